@@ -1,0 +1,153 @@
+"""The constraint dynamics (3) of the two-link body and its exact flow for a constant joint rate.
+
+The state is ``q = (psi, theta)``: ``psi`` the joint angle (leg relative to body, counterclockwise),
+``theta`` the absolute angle of the body (Fig. 1). The input is the joint rate ``u = d psi/dt``.
+Conservation of the angular momentum ``P0`` about the common CM, (1),
+
+    P0 = (M1 + A1 cos psi) theta' + (M2 + A2 cos psi) psi'                                     (1)
+
+solved for the rates gives the affine system (3)-(4):
+
+    psi'   = u
+    theta' = (P0 - (M2 + A2 cos psi) u) / (M1 + A1 cos psi)                                     (3)
+
+With ``F(phi) = int_0^phi dp/(M1 + A1 cos p)`` and ``w`` of (7), ``theta' = P0 F'(psi) - u w'(psi)``,
+so for ``u`` constant over ``[0, h]`` the flow is exact in closed form:
+
+    psi(h)   = psi + u h
+    theta(h) = theta + P0 int_0^h dt / (M1 + A1 cos(psi + u t)) - (w(psi + u h) - w(psi))
+
+The time integral is ``Inertia.F_increment_rate(psi, u h, h)``, which is free of cancellation (and
+tends to ``h/(M1 + A1 cos psi)`` as ``u h -> 0``), and the ``w`` difference is
+``Inertia.w_increment``. Both are exact only for ``|u h| < 2 pi``, so the move is split as
+``u h = 2 pi n + rest`` with ``|rest| <= pi``, using that one full turn of the joint adds exactly
+``2 pi / sqrt(M1^2 - A1^2)`` to ``F`` and ``2 pi (A2/A1 + (M2 - M1 A2/A1)/sqrt(M1^2 - A1^2))`` to ``w``.
+
+All functions broadcast over numpy arrays. They do not validate (see :mod:`plant.model` for that).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from controller.body import Body
+
+__all__ = [
+    "total_inertia",
+    "coupling",
+    "theta_dot",
+    "rhs",
+    "angular_momentum",
+    "flow",
+    "canonical",
+]
+
+TWO_PI = 2.0 * math.pi
+
+
+def total_inertia(psi, body: Body):
+    """Moment of inertia of the whole robot about its CM, ``M1 + A1 cos psi`` (kg m^2), (1), (8).
+
+    Largest at ``psi = 0`` (straight), smallest, ``M1 - A1 > 0``, at ``psi = +-pi`` (folded).
+    """
+    return body.inertia.total(psi)
+
+
+def coupling(psi, body: Body):
+    """``M2 + A2 cos psi`` (kg m^2): the coefficient of ``psi'`` in the angular momentum (1)."""
+    return body.inertia.coupling(psi)
+
+
+def theta_dot(psi, u, body: Body, P0: float):
+    """The body's absolute angular rate ``theta' = (P0 - (M2 + A2 cos psi) u)/(M1 + A1 cos psi)`` (3), rad/s."""
+    inertia = body.inertia
+    return (P0 - inertia.coupling(psi) * u) / inertia.total(psi)
+
+
+def rhs(t, q, u, body: Body, P0: float):
+    """Right-hand side of (3) for ``scipy.integrate.solve_ivp``: ``rhs(t, q, u, body, P0) -> [psi', theta']``.
+
+    ``q = (psi, theta)`` (shape ``(2,)`` or ``(2, k)`` for ``vectorized=True``); ``u`` is the joint
+    rate in rad/s, a number or a callable ``u(t)``. Use as
+    ``solve_ivp(rhs, (t0, t1), q0, args=(u, body, P0))``.
+    """
+    psi = np.asarray(q[0], dtype=float)
+    rate = u(t) if callable(u) else u
+    rate = np.broadcast_to(np.asarray(rate, dtype=float), psi.shape)
+    return np.stack([rate, theta_dot(psi, rate, body, P0)])
+
+
+def angular_momentum(q, qdot, body: Body):
+    """Angular momentum about the common CM, (1): ``(M1 + A1 cos psi) theta' + (M2 + A2 cos psi) psi'`` (kg m^2/s).
+
+    ``q = (psi, theta)`` and ``qdot = (psi', theta')``. Along solutions of (3) it equals ``P0``.
+    """
+    psi = np.asarray(q[0], dtype=float)
+    psi_rate = np.asarray(qdot[0], dtype=float)
+    theta_rate = np.asarray(qdot[1], dtype=float)
+    inertia = body.inertia
+    return inertia.total(psi) * theta_rate + inertia.coupling(psi) * psi_rate
+
+
+def _w_period(body: Body) -> float:
+    """``w(psi + 2 pi) - w(psi)`` for every ``psi`` (one full turn of the joint), from (7)."""
+    inertia = body.inertia
+    if inertia.A1 == 0.0:
+        return TWO_PI * inertia.M2 / inertia.M1
+    k = inertia.A2 / inertia.A1
+    return TWO_PI * (k + (inertia.M2 - inertia.M1 * k) / inertia.root)
+
+
+def flow(q, u, h, body: Body, P0: float):
+    """Exact state of (3) after time ``h`` with the joint rate ``u`` held constant: ``[psi(h), theta(h)]``.
+
+    ``q = (psi, theta)`` in rad (shape ``(2,)`` or ``(2, ...)``), ``u`` in rad/s, ``h`` in s (any real
+    ``h``; negative flows backward); ``q``'s components, ``u`` and ``h`` broadcast together. Returns
+    an array of shape ``(2, *broadcast_shape)``.
+
+    Closed form (see the module docstring): ``psi + u h`` and
+    ``theta + P0 * F_increment_rate(psi, u h, h) - w_increment(psi, u h)``, with joint moves of a
+    full turn or more (``|u h| > pi``) split into whole turns, whose increments are known exactly,
+    and a remainder ``|rest| <= pi``. Accurate to rounding for every ``u`` including ``u = 0`` and
+    ``u = 1e-14`` (no division by ``u`` unless ``|u h| > pi``).
+    """
+    inertia = body.inertia
+    psi = np.asarray(q[0], dtype=float)
+    theta = np.asarray(q[1], dtype=float)
+    u = np.asarray(u, dtype=float)
+    h = np.asarray(h, dtype=float)
+    psi, theta, u, h = np.broadcast_arrays(psi, theta, u, h)
+
+    delta = u * h
+    turns = np.round(delta / TWO_PI)
+    whole = turns != 0.0
+    rest = np.where(whole, delta - turns * TWO_PI, delta)
+    u_safe = np.where(whole, u, 1.0)  # |u h| > pi there, so u != 0
+    h_rest = np.where(whole, rest / u_safe, h)  # time spent on the remainder (sign of rest/u)
+
+    # int_0^h dt/(M1 + A1 cos(psi + u t)) = (F(psi + u h) - F(psi))/u
+    time_integral = inertia.F_increment_rate(psi, rest, h_rest)
+    time_integral = time_integral + np.where(whole, turns * (TWO_PI / inertia.root) / u_safe, 0.0)
+    w_change = inertia.w_increment(psi, rest) + turns * _w_period(body)
+
+    theta_new = theta + P0 * time_integral - w_change
+    psi_new = psi + delta
+    return np.stack([psi_new, theta_new])
+
+
+def canonical(q, q_r, body: Body):
+    """Canonical coordinates (6): ``x1 = psi - psi_r``, ``x2 = theta + w(psi) - (theta_r + w(psi_r))``, rad.
+
+    In them (3) becomes (5): ``x1' = u``, ``x2' = P0/(M1 + A1 cos(x1 + psi_r))``; ``x2`` is the
+    rotation angle of the whole robot about its CM (8). Returns an array ``[x1, x2]``.
+    """
+    inertia = body.inertia
+    psi = np.asarray(q[0], dtype=float)
+    theta = np.asarray(q[1], dtype=float)
+    psi_r = np.asarray(q_r[0], dtype=float)
+    theta_r = np.asarray(q_r[1], dtype=float)
+    x1 = psi - psi_r
+    x2 = theta + inertia.w(psi) - (theta_r + inertia.w(psi_r))
+    x1, x2 = np.broadcast_arrays(x1, x2)
+    return np.stack([x1, x2])
