@@ -1,0 +1,425 @@
+"""Problem files: one TOML file describes one posture-control problem of the paper.
+
+The file has the sections of :data:`SCHEMA`; each key is declared once there, with its checker,
+its default (or :data:`REQUIRED`), its unit and a one-line description. Adding a section later
+(``[simulation]``, ``[plant_body]``) is one more entry in that table plus one line in
+:func:`_build` that puts the checked values into the record.
+
+    [body]                       # Fig. 1; the constants (2) follow from these
+    M = 30.0                     # kg      mass of the body (trunk)
+    L = 0.75                     # m       joint to the body's CM
+    J_L = 5.0                    # kg m^2  body's inertia about its CM
+    m = 25.0                     # kg      mass of the leg
+    l = 0.8                      # m       joint to the leg's CM
+    J_l = 4.5                    # kg m^2  leg's inertia about its CM
+
+    [motion]
+    P0 = 170.0                   # kg m^2/s  angular momentum (1), nonzero
+    u_max = 5.0                  # rad/s     bound on u = d psi/dt (13)
+    q0 = [0.0, 1.5707963267948966]    # [psi, theta] at t = 0, rad
+    q_r = [0.0, 10.995574287564276]   # [psi_r, theta_r], rad (7*pi/2)
+
+    [flight]                     # optional
+    v0 = [1.5, 1.8]              # m/s  initial velocity of the common CM
+
+    [options]                    # optional
+    target = "nearest"           # "nearest" | "modulo": which theta_r + 2 pi k to reach
+    fold_margin = 0.0            # rad, Remark 1: singular line at |psi| = pi - fold_margin
+
+Every error is a :class:`ProblemError` naming the field (``motion.u_max``), the value found and
+what is allowed; the command line prints it as one line.
+"""
+from __future__ import annotations
+
+import math
+import re
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable, Mapping
+
+from controller.body import DIVER, Body, ParameterError
+
+__all__ = [
+    "Problem",
+    "ProblemError",
+    "Key",
+    "Section",
+    "SCHEMA",
+    "REQUIRED",
+    "MISSING",
+    "load_problem",
+    "parse_problem",
+    "diver_problem",
+    "solve_problem",
+]
+
+
+class ProblemError(ValueError):
+    """A problem file (or problem value) that cannot be used.
+
+    ``field`` is the dotted name in the file (``motion.u_max``) or ``FILE`` for the file itself,
+    ``value`` the value found, ``allowed`` what would be accepted. ``source`` is the file it came
+    from, if any. ``str(err)`` is the one line the command line prints.
+    """
+
+    def __init__(self, field: str, value: object, allowed: str, source: str | None = None):
+        self.field, self.value, self.allowed, self.source = field, value, allowed, source
+        super().__init__(f"`{field}` = {_show(value)}: {allowed}")
+
+    def with_source(self, source: str | None) -> "ProblemError":
+        return ProblemError(self.field, self.value, self.allowed, source)
+
+    @classmethod
+    def from_parameter_error(
+        cls, err: ParameterError, *, body_section: str = "body", source: str | None = None
+    ) -> "ProblemError":
+        """Map a ``controller.ParameterError`` (``P0``, ``q0[0]``, ``M``...) onto the file's names."""
+        return cls(controller_field(err.field, body_section=body_section), err.value, err.allowed, source)
+
+
+def _show(value: object) -> str:
+    if isinstance(value, float):
+        return repr(value)
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(_show(v) for v in value) + "]"
+    return repr(value)
+
+
+# --- checkers: (field, raw value) -> checked value, or ProblemError ------------------------------
+
+Checker = Callable[[str, object], Any]
+
+
+def _type_name(value: object) -> str:
+    return {str: "a string", bool: "a boolean", list: "an array", dict: "a table"}.get(type(value), type(value).__name__)
+
+
+def _is_number(value: object) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+def number(allowed: str, ok: Callable[[float], bool]) -> Checker:
+    """A finite TOML number (int or float, not a boolean) with ``ok(value)``; ``allowed`` says which."""
+
+    def check(field: str, raw: object) -> float:
+        if not _is_number(raw):
+            raise ProblemError(field, raw, f"{allowed} (got {_type_name(raw)})")
+        v = float(raw)
+        if not math.isfinite(v) or not ok(v):
+            raise ProblemError(field, raw, allowed)
+        return v
+
+    return check
+
+
+def pair(allowed: str, first: Checker, second: Checker) -> Checker:
+    """A TOML array of exactly two numbers, each checked under the name ``field[i]``."""
+
+    def check(field: str, raw: object) -> tuple[float, float]:
+        if not isinstance(raw, list) or len(raw) != 2:
+            got = f"an array of {len(raw)}" if isinstance(raw, list) else _type_name(raw)
+            raise ProblemError(field, raw, f"{allowed} (got {got})")
+        return (first(f"{field}[0]", raw[0]), second(f"{field}[1]", raw[1]))
+
+    return check
+
+
+def choice(*options: str) -> Checker:
+    allowed = "must be one of " + ", ".join(f'"{o}"' for o in options)
+
+    def check(field: str, raw: object) -> str:
+        if raw not in options or not isinstance(raw, str):
+            raise ProblemError(field, raw, allowed)
+        return raw
+
+    return check
+
+
+positive = number("must be a finite number > 0", lambda v: v > 0.0)
+nonzero = number("must be a finite number other than 0", lambda v: v != 0.0)
+finite = number("must be a finite number", lambda v: True)
+relative_angle = number("must be a finite number in [-pi, pi] (rad)", lambda v: -math.pi <= v <= math.pi)
+margin = number("must be a finite number >= 0 and < pi (rad)", lambda v: 0.0 <= v < math.pi)
+posture = pair("must be an array [psi, theta] of two numbers (rad)", relative_angle, finite)
+velocity = pair("must be an array [vx, vy] of two numbers (m/s)", finite, finite)
+
+
+# --- the schema ------------------------------------------------------------------------------------
+
+class _Required:
+    def __repr__(self) -> str:
+        return "REQUIRED"
+
+
+#: Marks a key without default: it must be in the file whenever its section is.
+REQUIRED: Any = _Required()
+
+
+class _Missing:
+    def __repr__(self) -> str:
+        return "(missing)"
+
+
+#: The ``value`` of a ProblemError for a key or section that is not in the file.
+MISSING: Any = _Missing()
+
+
+class _Text(str):
+    """A value quoted from the file as typed (shown without quotes)."""
+
+    def __repr__(self) -> str:
+        return str(self)
+
+
+@dataclass(frozen=True)
+class Key:
+    """One key of a section: how to check it, its default, unit and meaning."""
+
+    check: Checker
+    default: Any = REQUIRED
+    unit: str = ""
+    doc: str = ""
+
+
+@dataclass(frozen=True)
+class Section:
+    """One ``[section]``. A section that is not ``required`` may be left out of the file: its keys
+    then take their defaults, or, if one of them has none, the whole section is ``None``."""
+
+    keys: Mapping[str, Key]
+    required: bool = True
+    doc: str = ""
+
+
+def _body_keys(what: str) -> dict[str, Key]:
+    return {
+        "M": Key(positive, unit="kg", doc=f"mass of the {what}'s body (trunk)"),
+        "L": Key(positive, unit="m", doc="distance from the joint to the body's CM"),
+        "J_L": Key(positive, unit="kg m^2", doc="inertia of the body about its CM"),
+        "m": Key(positive, unit="kg", doc=f"mass of the {what}'s leg"),
+        "l": Key(positive, unit="m", doc="distance from the joint to the leg's CM"),
+        "J_l": Key(positive, unit="kg m^2", doc="inertia of the leg about its CM"),
+    }
+
+
+#: section -> key -> (checker, default, unit, description). The one place a key is declared.
+SCHEMA: dict[str, Section] = {
+    "body": Section(_body_keys("acrobat"), doc="the two links of Fig. 1; (2) gives M1, A1, M2, A2"),
+    "motion": Section(
+        {
+            "P0": Key(nonzero, unit="kg m^2/s", doc="angular momentum about the common CM (1); its sign sets the turning direction"),
+            "u_max": Key(positive, unit="rad/s", doc="bound |u| <= u_max on the joint speed u = d psi/dt (13)"),
+            "q0": Key(posture, unit="rad", doc="initial posture [psi, theta]; psi in [-pi, pi]"),
+            "q_r": Key(posture, unit="rad", doc="reference posture [psi_r, theta_r] to pass through; psi_r in [-pi, pi]"),
+        },
+        doc="the posture-control problem of section II",
+    ),
+    "flight": Section(
+        {"v0": Key(velocity, default=(0.0, 0.0), unit="m/s", doc="initial velocity [vx, vy] of the common CM (not controllable; for the flight path)")},
+        required=False,
+        doc="the free flight of the common CM",
+    ),
+    "options": Section(
+        {
+            "target": Key(
+                choice("nearest", "modulo"),
+                default="nearest",
+                doc='"nearest": theta_r as given if reachable, else shifted by 2 pi k, smallest |k| in the turning direction; '
+                '"modulo": theta_r modulo 2 pi, the k of least T',
+            ),
+            "fold_margin": Key(margin, default=0.0, unit="rad", doc="Remark 1: singular line at |psi| = pi - fold_margin instead of pi"),
+        },
+        required=False,
+        doc="how the controller reads the target",
+    ),
+}
+
+
+# --- the record ------------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class Problem:
+    """One posture-control problem: the body, ``P0`` and ``u_max`` of (1), (13), the postures
+    ``q0 = (psi0, theta0)``, ``q_r = (psi_r, theta_r)`` of (6), the CM's initial velocity ``v0``,
+    and the controller's ``target`` rule and Remark 1 ``fold_margin``.
+
+    Build it with :func:`load_problem` (checked) or :func:`diver_problem`.
+    """
+
+    body: Body
+    P0: float
+    u_max: float
+    q0: tuple[float, float]
+    q_r: tuple[float, float]
+    v0: tuple[float, float] = (0.0, 0.0)
+    target: str = "nearest"
+    fold_margin: float = 0.0
+
+
+def diver_problem() -> Problem:
+    """The paper's example (section III-B): the diver, ``P0 = 170``, ``u_m = 5``,
+    ``q0 = (0, pi/2)``, ``q_r = (0, 7 pi/2)``, ``V_X = 1.5``, ``V_Y = 1.8`` m/s."""
+    return Problem(
+        body=DIVER,
+        P0=170.0,
+        u_max=5.0,
+        q0=(0.0, math.pi / 2),
+        q_r=(0.0, 7 * math.pi / 2),
+        v0=(1.5, 1.8),
+    )
+
+
+# --- reading ---------------------------------------------------------------------------------------
+
+def load_problem(path: str | Path | None = None) -> Problem:
+    """Read a problem file; ``None`` gives :func:`diver_problem`. Raises :class:`ProblemError`."""
+    if path is None:
+        return diver_problem()
+    source = str(path)
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ProblemError("FILE", source, "no such file; give a TOML problem file such as examples/diver.toml") from None
+    except IsADirectoryError:
+        raise ProblemError("FILE", source, "is a directory; give a TOML problem file") from None
+    except (OSError, UnicodeDecodeError) as err:
+        raise ProblemError("FILE", source, f"cannot be read as UTF-8 text: {err}") from None
+    try:
+        return parse_problem(text, source)
+    except ProblemError as err:
+        raise err.with_source(source) from None
+
+
+def parse_problem(text: str, source: str = "<string>") -> Problem:
+    """Check the text of a problem file against :data:`SCHEMA` and build the :class:`Problem`."""
+    try:
+        doc = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as err:
+        duplicate = _find_duplicate(text)
+        if duplicate is not None:
+            raise duplicate from None
+        raise ProblemError("FILE", source, f"is not valid TOML: {err}") from None
+    return _build(check_document(doc))
+
+
+def check_document(doc: Mapping[str, Any], schema: Mapping[str, Section] = SCHEMA) -> dict[str, Any]:
+    """Parsed TOML -> ``{section: {key: checked value}}`` (or ``{section: None}``), by the schema."""
+    sections = ", ".join(f"[{s}]" for s in schema)
+    for name, table in doc.items():
+        if name not in schema:
+            raise ProblemError(name, table, f"unknown section; the sections are {sections}")
+        if not isinstance(table, dict):
+            raise ProblemError(name, table, f"keys belong inside a section; the sections are {sections}")
+    values: dict[str, Any] = {}
+    for name, section in schema.items():
+        table = doc.get(name)
+        if table is None:
+            if section.required:
+                raise ProblemError(name, MISSING, f"the section [{name}] is required ({section.doc})")
+            if any(key.default is REQUIRED for key in section.keys.values()):
+                values[name] = None
+            else:
+                values[name] = {k: key.default for k, key in section.keys.items()}
+            continue
+        for k, v in table.items():
+            if k not in section.keys:
+                known = ", ".join(section.keys)
+                raise ProblemError(f"{name}.{k}", v, f"unknown key; [{name}] has {known}")
+        checked = {}
+        for k, key in section.keys.items():
+            if k in table:
+                checked[k] = key.check(f"{name}.{k}", table[k])
+            elif key.default is REQUIRED:
+                unit = f" in {key.unit}" if key.unit else ""
+                raise ProblemError(f"{name}.{k}", MISSING, f"required: {key.doc}{unit}")
+            else:
+                checked[k] = key.default
+        values[name] = checked
+    return values
+
+
+def _build(values: Mapping[str, Any]) -> Problem:
+    try:
+        body = Body(**values["body"])
+    except ParameterError as err:
+        raise ProblemError.from_parameter_error(err, body_section="body") from None
+    motion, flight, options = values["motion"], values["flight"], values["options"]
+    return Problem(
+        body=body,
+        P0=motion["P0"],
+        u_max=motion["u_max"],
+        q0=motion["q0"],
+        q_r=motion["q_r"],
+        v0=flight["v0"],
+        target=options["target"],
+        fold_margin=options["fold_margin"],
+    )
+
+
+# --- duplicated keys: tomllib only says "Cannot overwrite a value" ---------------------------------
+
+_HEADER = re.compile(r"^\s*\[\s*([^\[\]]+?)\s*\]\s*(#.*)?$")
+_ASSIGN = re.compile(r"^\s*([A-Za-z0-9_\-.\"' ]+?)\s*=\s*(.*?)\s*$")
+
+
+def _find_duplicate(text: str) -> ProblemError | None:
+    """The first key or section defined twice, as a ProblemError, or None if there is none.
+
+    A line scanner good enough for problem files (bare or quoted keys, ``[section]`` headers); it
+    runs only after tomllib has rejected the text, to name the field tomllib's message leaves out.
+    """
+    seen: dict[str, int] = {}
+    table = ""
+    for lineno, line in enumerate(text.splitlines(), start=1):
+        if line.lstrip().startswith("#") or line.lstrip().startswith("[["):
+            continue
+        header = _HEADER.match(line)
+        if header:
+            table = ".".join(part.strip().strip("\"'") for part in header.group(1).split("."))
+            if table in seen:
+                return ProblemError(table, _Text(f"[{table}]"), f"declared twice (lines {seen[table]} and {lineno}); each section may appear once")
+            seen[table] = lineno
+            continue
+        assign = _ASSIGN.match(line)
+        if assign:
+            key = ".".join(part.strip().strip("\"'") for part in assign.group(1).split("."))
+            full = f"{table}.{key}" if table else key
+            value = assign.group(2).split("#", 1)[0].strip()
+            if full in seen:
+                return ProblemError(full, _Text(value), f"set twice (lines {seen[full]} and {lineno}); each key may appear once")
+            seen[full] = lineno
+    return None
+
+
+# --- controller names -> file names ----------------------------------------------------------------
+
+_OWNER = {k: s for s in ("motion", "options") for k in SCHEMA[s].keys}
+
+
+def controller_field(name: str, *, body_section: str = "body") -> str:
+    """``u_max`` -> ``motion.u_max``, ``q0[0]`` -> ``motion.q0[0]``, ``M`` -> ``body.M``; others unchanged."""
+    root = re.split(r"[\[.(]", name, maxsplit=1)[0]
+    if root in SCHEMA["body"].keys:
+        return f"{body_section}.{name}"
+    if root in _OWNER:
+        return f"{_OWNER[root]}.{name}"
+    return name
+
+
+def solve_problem(problem: Problem):
+    """``controller.solve`` on the problem; its ``ParameterError`` comes back as :class:`ProblemError`."""
+    from controller import solve
+
+    try:
+        return solve(
+            problem.body,
+            problem.P0,
+            problem.u_max,
+            problem.q0,
+            problem.q_r,
+            target=problem.target,
+            fold_margin=problem.fold_margin,
+        )
+    except ParameterError as err:
+        raise ProblemError.from_parameter_error(err) from None
