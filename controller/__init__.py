@@ -1,0 +1,14 @@
+"""The closed-form time-optimal posture control of a two-link acrobat (Mita, Hyon, Nam 2001).
+
+Pure numerics (numpy/scipy): no FMI, no files, no plots. The FMUs, the master, the tests and a
+user's notebook all call this package.
+"""
+from .body import DIVER, Body, Inertia, ParameterError
+from .canonical import Canonical
+from .law import Arc, Phase, Plan, Solution, plan, solve
+
+__all__ = ["Body", "DIVER", "Inertia", "ParameterError", "Canonical", "Arc", "Phase", "Plan", "Solution", "plan", "solve"]
+from .batch import CASES, BatchSolution, solve_batch  # noqa: E402
+from .feedback import Decision, FeedbackLaw  # noqa: E402
+
+__all__ += ["CASES", "BatchSolution", "solve_batch", "Decision", "FeedbackLaw"]

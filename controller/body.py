@@ -51,15 +51,14 @@ class Inertia:
     M2: float
     A2: float
 
-    @property
-    def root(self) -> float:
-        """``sqrt(M1^2 - A1^2)``, the scale of (7) and (23)."""
-        return math.sqrt((self.M1 - self.A1) * (self.M1 + self.A1))
+    #: ``sqrt(M1^2 - A1^2)``, the scale of (7) and (23).
+    root: float = field(init=False, repr=False, compare=False)
+    #: ``r = sqrt((M1 - A1)/(M1 + A1))`` inside the arctangent of (7) and (23).
+    ratio: float = field(init=False, repr=False, compare=False)
 
-    @property
-    def ratio(self) -> float:
-        """``r = sqrt((M1 - A1)/(M1 + A1))`` inside the arctangent of (7) and (23)."""
-        return math.sqrt((self.M1 - self.A1) / (self.M1 + self.A1))
+    def __post_init__(self):
+        object.__setattr__(self, "root", math.sqrt((self.M1 - self.A1) * (self.M1 + self.A1)))
+        object.__setattr__(self, "ratio", math.sqrt((self.M1 - self.A1) / (self.M1 + self.A1)))
 
     def total(self, psi):
         """Total moment of inertia ``M1 + A1 cos(psi)`` about the CM of the whole robot (8)."""
@@ -71,13 +70,25 @@ class Inertia:
 
     # --- the primitive F and its inverse -----------------------------------------------------
     def F(self, phi):
-        """``int_0^phi dp/(M1 + A1 cos p)``, continuous and increasing on the real line ((7), (9)-(10))."""
+        """``int_0^phi dp/(M1 + A1 cos p)``, continuous and increasing on the real line ((7), (9)-(10)).
+
+        A Python float gives a float through :mod:`math` (the scalar solver's speed depends on it);
+        anything else is treated as an array.
+        """
+        if type(phi) is float:
+            h = 0.5 * phi
+            angle = math.atan2(self.ratio * math.sin(h), math.cos(h)) + TWO_PI * round(h / TWO_PI)
+            return (2.0 / self.root) * angle
         h = 0.5 * np.asarray(phi, dtype=float)
         angle = np.arctan2(self.ratio * np.sin(h), np.cos(h)) + TWO_PI * np.round(h / TWO_PI)
         return (2.0 / self.root) * angle
 
     def F_inv(self, y):
         """The inverse of :meth:`F` on the whole real line (``F`` is strictly increasing)."""
+        if type(y) is float:
+            angle = 0.5 * self.root * y
+            h = math.atan2(math.sin(angle), self.ratio * math.cos(angle)) + TWO_PI * round(angle / TWO_PI)
+            return 2.0 * h
         angle = 0.5 * self.root * np.asarray(y, dtype=float)
         h = np.arctan2(np.sin(angle), self.ratio * np.cos(angle)) + TWO_PI * np.round(angle / TWO_PI)
         return 2.0 * h
@@ -110,7 +121,8 @@ class Inertia:
         Written as ``(A2/A1) psi + (M2 - M1 A2/A1) F(psi)``, which is (7) and also holds for
         ``A1 = 0`` (a leg or body of zero length), where (7) divides by zero.
         """
-        psi = np.asarray(psi, dtype=float)
+        if type(psi) is not float:
+            psi = np.asarray(psi, dtype=float)
         if self.A1 == 0.0:
             return (self.M2 / self.M1) * psi
         k = self.A2 / self.A1

@@ -1,0 +1,123 @@
+"""The state-feedback form of the time-optimal law: u*(x) from switching lines I/II and the singular line.
+
+A controller that reads the measured posture decides the control at any moment without a
+precomputed schedule. It keeps two pieces of memory, the :class:`~controller.law.Phase` and the
+direction of the first arc (+1 case A, -1 case B), because the target is passed, not held: after
+arrival ``x2`` keeps growing, and on the last arc the side of line I/II must not flip with noise.
+
+The switching conditions are the paper's robust ones (end of III-B): the state reaching the
+switching line, i.e. ``x2`` reaching ``x2(t1)``/``x2(t2)`` of (31)/(36), not a clock. Each phase
+has a *switching function* that is negative inside the phase and rises through zero at its end:
+
+====================  ============================================  ==================
+phase                 switching function (normalised, s = sgn P0)    rate at the switch
+====================  ============================================  ==================
+first arc, case A     ``max(x2n + gn(x1)/u_max, x1 - x1_max)``       ``2|p|`` or ``u_max``
+first arc, case B     ``max(x2n - gn(x1)/u_max, x1_min - x1)``       ``2|p|`` or ``u_max``
+singular (A / B)      ``x2n +- gn(x1)/u_max``                        ``|K|`` (38)
+second arc            ``-d * x1`` (arrival at ``x1 = 0``)            ``u_max``
+arrived               ``1``                                          --
+====================  ============================================  ==================
+
+so a master watching for a rising zero crossing sees every switch and the arrival.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from .body import Body
+from .canonical import Canonical, check_problem
+from .law import Phase, Solution, plan, reach_margin
+
+__all__ = ["Decision", "FeedbackLaw"]
+
+TWO_PI = 2.0 * math.pi
+
+
+@dataclass(frozen=True)
+class Decision:
+    """What the law commands from one measured state, and what it predicts from there.
+
+    ``phase``/``direction`` are the law's memory *after* this decision (commit them when the step
+    that applies ``u`` is taken). ``switching_function`` belongs to the phase held *before* the
+    decision, so that its rising zero crossing marks the switch. Times are relative to now.
+    """
+
+    u: float
+    phase: Phase
+    direction: int
+    switching_function: float
+    time_to_switch: float
+    u_next: float
+    time_to_arrival: float
+    x: tuple[float, float]
+
+
+class FeedbackLaw:
+    """u*(x) for the target ``q_r`` shifted by ``2 pi k_shift`` (take ``k_shift`` from :func:`solve`).
+
+    ``tol`` (rad) is how close to a switching line, the singular line or the target the state
+    must come for the switch to happen; it absorbs rounding and the event location tolerance of
+    a master, and costs at most ``tol/(2|p|)`` seconds of switching time.
+    """
+
+    def __init__(self, body: Body, P0: float, u_max: float, q_r, *, k_shift: int = 0, fold_margin: float = 0.0, tol: float = 1e-9):
+        P0, u_max, _, q_r, fold_margin = check_problem(P0, u_max, q_r, q_r, fold_margin)
+        self.canonical = Canonical(body, P0, u_max, q_r[0], q_r[1] + TWO_PI * int(k_shift), fold_margin)
+        self.k_shift = int(k_shift)
+        self.tol = float(tol)
+
+    @classmethod
+    def for_solution(cls, solution: Solution, tol: float = 1e-9) -> "FeedbackLaw":
+        c = solution.canonical
+        return cls(c.body, c.P0, c.u_max, solution.q_r, k_shift=solution.k_shift, fold_margin=c.fold_margin, tol=tol)
+
+    def decide(self, q, phase: Phase = Phase.FIRST_ARC, direction: int = 0) -> Decision:
+        """The control for the measured posture ``q = (psi, theta)`` given the law's memory."""
+        c, tol, um = self.canonical, self.tol, self.canonical.u_max
+        x1, x2 = c.x_from_q(float(q[0]), float(q[1]))
+        x = (x1, x2)
+        s = c.sign
+        gn_over_um = s * c.g(x1) / um
+        x2n = s * x2
+        phase = Phase(phase)
+        if phase is Phase.ARRIVED:
+            return Decision(0.0, Phase.ARRIVED, direction, 1.0, math.inf, 0.0, 0.0, x)
+        if phase is Phase.FIRST_ARC:
+            if reach_margin(c, x1, x2) > tol:
+                # Above the switching lines (model mismatch, noise): no optimal continuation
+                # exists; head for x1 = 0 as the last arc would.
+                d = 1 if x1 > 0 else -1
+                sf = max(x2n + d * gn_over_um, d * (x1 - (c.x1_max if d > 0 else c.x1_min)))
+                return self._second_arc(x1, x, d, sf)
+            p = plan(c, x1, x2)
+            d = p.direction
+            edge = c.x1_max if d > 0 else c.x1_min
+            to_line = x2n + d * gn_over_um
+            to_edge = d * (x1 - edge)
+            sf = max(to_line, to_edge)
+            if sf < -tol:
+                u_next = 0.0 if p.singular else -d * um
+                return Decision(d * um, Phase.FIRST_ARC, d, sf, p.t_first, u_next, p.T, x)
+            if to_line < -tol:  # at the singular line, still under the switching line
+                return self._singular(x1, x, d, x2n, gn_over_um, sf)
+            return self._second_arc(x1, x, d, sf)
+        if phase is Phase.SINGULAR:
+            return self._singular(x1, x, direction, x2n, gn_over_um, x2n + direction * gn_over_um)
+        return self._second_arc(x1, x, direction, -direction * x1)
+
+    def _singular(self, x1, x, d, x2n, gn_over_um, sf):
+        to_line = x2n + d * gn_over_um
+        if to_line >= -self.tol:
+            return self._second_arc(x1, x, d, sf)
+        t_sw = -to_line / abs(self.canonical.K)  # (38)
+        um = self.canonical.u_max
+        return Decision(0.0, Phase.SINGULAR, d, sf, t_sw, -d * um, t_sw + abs(x1) / um, x)
+
+    def _second_arc(self, x1, x, d, sf):
+        um = self.canonical.u_max
+        if -d * x1 >= -self.tol:
+            return Decision(0.0, Phase.ARRIVED, d, sf, math.inf, 0.0, 0.0, x)
+        t_arr = d * x1 / um
+        return Decision(-d * um, Phase.SECOND_ARC, d, sf, t_arr, 0.0, t_arr, x)
