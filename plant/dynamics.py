@@ -44,6 +44,7 @@ __all__ = [
 ]
 
 TWO_PI = 2.0 * math.pi
+_NEGLIGIBLE_MOVE = 1e-100  # rad; joint moves below this are exact as zero moves (see flow)
 
 
 def total_inertia(psi, body: Body):
@@ -127,7 +128,10 @@ def flow(q, u, h, body: Body, P0: float):
     h_rest = np.where(whole, rest / u_safe, h)  # time spent on the remainder (sign of rest/u)
 
     # int_0^h dt/(M1 + A1 cos(psi + u t)) = (F(psi + u h) - F(psi))/u
-    time_integral = inertia.F_increment_rate(psi, rest, h_rest)
+    # Inertia.F_increment_rate divides subnormal numbers for |delta| < ~1e-300 and loses relative
+    # accuracy there; below _NEGLIGIBLE_MOVE the joint move changes the integral by a relative
+    # O(delta) < 1e-100, so it is taken as delta = 0 (giving h/(M1 + A1 cos psi) exactly).
+    time_integral = inertia.F_increment_rate(psi, np.where(np.abs(rest) < _NEGLIGIBLE_MOVE, 0.0, rest), h_rest)
     time_integral = time_integral + np.where(whole, turns * (TWO_PI / inertia.root) / u_safe, 0.0)
     w_change = inertia.w_increment(psi, rest) + turns * _w_period(body)
 
