@@ -278,10 +278,13 @@ def min_time(body_params, P0, u_max, q0, q_target, *, structure_hint=None, N=200
         T_free, u_free, X = best
         t_grid = np.linspace(0.0, T_free, N + 1)
         structure_free = _read_structure(u_free, X[0], u_max)
-        tries = [structure_free] if structure_free else []
+        # a single arc ('+', '-') has one duration for two terminal equations: it is refined as
+        # the degenerate case of the two-arc structures, which all are tried anyway
+        tries = [structure_free] if len(structure_free) > 1 else []
         tries += [s for s in ("+-", "-+", "+0-", "-0+") if s not in tries]
     else:
-        tries = [structure_hint] + [s for s in ("+0-", "-0+") if s != structure_hint]
+        tries = [structure_hint] if len(structure_hint) > 1 else []
+        tries += [s for s in ("+0-", "-0+") if s != structure_hint]
 
     flow = _phase_integrator(consts, P0, tol)
     candidates = {}
