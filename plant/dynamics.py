@@ -40,6 +40,7 @@ __all__ = [
     "rhs",
     "angular_momentum",
     "flow",
+    "flow_scalar",
     "canonical",
 ]
 
@@ -100,6 +101,9 @@ def _w_period(body: Body) -> float:
     return TWO_PI * (k + (inertia.M2 - inertia.M1 * k) / inertia.root)
 
 
+_SCALARS = (float, int, np.float64)
+
+
 def flow(q, u, h, body: Body, P0: float):
     """Exact state of (3) after time ``h`` with the joint rate ``u`` held constant: ``[psi(h), theta(h)]``.
 
@@ -111,8 +115,11 @@ def flow(q, u, h, body: Body, P0: float):
     ``theta + P0 * F_increment_rate(psi, u h, h) - w_increment(psi, u h)``, with joint moves of a
     full turn or more (``|u h| > pi``) split into whole turns, whose increments are known exactly,
     and a remainder ``|rest| <= pi``. Accurate to rounding for every ``u`` including ``u = 0`` and
-    ``u = 1e-14`` (no division by ``u`` unless ``|u h| > pi``).
+    ``u = 1e-14`` (no division by ``u`` unless ``|u h| > pi``). Scalar arguments take the same
+    formulas in plain ``math`` (:func:`flow_scalar`, about 10x faster).
     """
+    if type(q[0]) in _SCALARS and type(q[1]) in _SCALARS and type(u) in _SCALARS and type(h) in _SCALARS:
+        return np.array(flow_scalar(q[0], q[1], u, h, body, P0))
     inertia = body.inertia
     psi = np.asarray(q[0], dtype=float)
     theta = np.asarray(q[1], dtype=float)
@@ -138,6 +145,46 @@ def flow(q, u, h, body: Body, P0: float):
     theta_new = theta + P0 * time_integral - w_change
     psi_new = psi + delta
     return np.stack([psi_new, theta_new])
+
+
+def flow_scalar(psi: float, theta: float, u: float, h: float, body: Body, P0: float) -> tuple[float, float]:
+    """:func:`flow` for one state, in plain ``math``: ``(psi(h), theta(h))`` as floats (for FMU steps).
+
+    The same formulas as ``Inertia.F_increment_rate`` and ``Inertia.w_increment`` written out: with
+    ``a = psi/2``, ``b = a + rest/2``, ``r = sqrt((M1 - A1)/(M1 + A1))``, the increment of ``F`` is
+    ``(2/sqrt(M1^2 - A1^2)) atan2(r sin(rest/2), cos a cos b + r^2 sin a sin b)`` (7), (9)-(10).
+    """
+    inertia = body.inertia
+    psi, theta, u, h = float(psi), float(theta), float(u), float(h)
+    delta = u * h
+    turns = round(delta / TWO_PI)
+    if turns:
+        rest = delta - turns * TWO_PI
+        h_rest = rest / u  # |u h| > pi, so u != 0
+    else:
+        rest, h_rest = delta, h
+    r = inertia.ratio
+    scale = 2.0 / inertia.root
+    half_a = 0.5 * psi
+    half_b = half_a + 0.5 * rest
+    dot = math.cos(half_a) * math.cos(half_b) + r * r * math.sin(half_a) * math.sin(half_b)
+    angle = math.atan2(r * math.sin(0.5 * rest), dot)  # (F(psi + rest) - F(psi)) / scale
+    # time integral (F(psi + rest) - F(psi)) * h_rest/rest, cancellation-free for tiny rest
+    if abs(rest) < _NEGLIGIBLE_MOVE:
+        time_integral = h_rest / (inertia.M1 + inertia.A1 * math.cos(psi))
+    else:
+        x = 0.5 * rest
+        cross = r * math.sin(x)
+        time_integral = scale * (angle / cross) * (r * 0.5 * h_rest * (math.sin(x) / x))
+    if turns:
+        time_integral += turns * (TWO_PI / inertia.root) / u
+    if inertia.A1 == 0.0:
+        w_change = (inertia.M2 / inertia.M1) * rest
+    else:
+        k = inertia.A2 / inertia.A1
+        w_change = k * rest + (inertia.M2 - inertia.M1 * k) * scale * angle
+    w_change += turns * _w_period(body)
+    return psi + delta, theta + P0 * time_integral - w_change
 
 
 def canonical(q, q_r, body: Body):

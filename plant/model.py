@@ -13,13 +13,14 @@ import numpy as np
 
 from controller.body import Body, ParameterError
 
-from ._outputs import output_values
+from ._outputs import output_values, output_values_scalar
 from .variables import PLANT_VARIABLES, names
 
 __all__ = ["default_parameters", "check_parameters", "body_from", "initial_state", "outputs"]
 
 _PARAMETERS = {v.name: v for v in PLANT_VARIABLES if v.causality == "parameter"}
 _POSITIVE = ("M", "L", "J_L", "m", "l", "J_l")  # strictly > 0 (the table's min = 0 is inclusive)
+_SCALARS = (float, int, np.float64)
 _ANGLE_SLACK = 1e-12  # psi0 = +-pi computed as e.g. 3*pi/3 may be one rounding off
 
 
@@ -82,7 +83,12 @@ def outputs(t, q, u, body: Body, params: Mapping[str, float]) -> dict[str, float
     Keys are exactly the table's output names, in table order. Values are floats for scalar
     arguments and arrays when ``t``, ``q`` or ``u`` are arrays. The rates are those of (3) with the
     given ``u``; ``angular_momentum`` is (1) evaluated with them, ``inertia`` is (8), ``x1, x2`` are (6).
+    All-scalar arguments take a plain-``math`` path (same formulas, a few microseconds).
     """
+    psi, theta = q[0], q[1]
+    if type(t) in _SCALARS and type(psi) in _SCALARS and type(theta) in _SCALARS and type(u) in _SCALARS:
+        values = output_values_scalar(float(t), float(psi), float(theta), float(u), body, params)
+        return {name: values[name] for name in _OUTPUT_NAMES}
     values = output_values(t, q, u, body, params)
     return {name: _value(values[name]) for name in _OUTPUT_NAMES}
 

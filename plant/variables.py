@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 from controller.body import Body
 
-from ._outputs import output_values
+from ._outputs import output_values_scalar
 
 __all__ = [
     "Variable",
@@ -136,7 +136,7 @@ def _output_starts() -> dict[str, float]:
     """Outputs at t = 0 for the default parameters and u = 0 (the plant's own formulas)."""
     p = {v.name: v.start for v in _PARAMETERS}
     body = Body(p["M"], p["L"], p["J_L"], p["m"], p["l"], p["J_l"])
-    values = output_values(0.0, (p["psi0"], p["theta0"]), 0.0, body, p)
+    values = output_values_scalar(0.0, p["psi0"], p["theta0"], 0.0, body, p)
     return {name: float(value) for name, value in values.items()}
 
 

@@ -78,6 +78,15 @@ def ivp_theta(psi, theta, u, h, body=BODY, P0=P0):
     return sol.y[:, -1]
 
 
+def flow_both(q, u, h):
+    """flow by its scalar path (plain math) and its array path; they must agree to rounding."""
+    scalar = flow((float(q[0]), float(q[1])), float(u), float(h), BODY, P0)
+    array = flow((np.array([q[0]]), np.array([q[1]])), np.array([u]), np.array([h]), BODY, P0)[:, 0]
+    # same formulas, different libm calls (math vs numpy) and operation order: a few ulps
+    assert np.all(np.abs(scalar - array) <= 8e-16 * (1.0 + np.abs(scalar) + abs(u * h))), (scalar, array)
+    return scalar
+
+
 PSIS = (-math.pi, -2.5, -1.0, 0.0, 0.3, 1.7, math.pi)
 RATES = (0.0, 1e-14, -1e-14, 1e-8, -3e-5, 0.5, -2.0, 5.0, -5.0, 20.0)
 STEPS = (1e-9, 1e-3, 0.05, 0.3, 1.2, 2.5)
@@ -92,7 +101,7 @@ def test_flow_matches_quadrature(psi, u):
     theta = 0.4
     worst = 0.0
     for h in STEPS:
-        psi_h, theta_h = flow((psi, theta), u, h, BODY, P0)
+        psi_h, theta_h = flow_both((psi, theta), u, h)
         assert psi_h == psi + u * h
         err = abs(theta_h - quad_theta(psi, theta, u, h))
         worst = max(worst, err)
@@ -108,7 +117,7 @@ def test_flow_matches_quadrature(psi, u):
 def test_flow_matches_solve_ivp(psi, u, h):
     theta = -1.3
     ref = ivp_theta(psi, theta, u, h)
-    got = flow((psi, theta), u, h, BODY, P0)
+    got = flow_both((psi, theta), u, h)
     # DOP853 at rtol = atol = 1e-13 over <= 10 rad of joint travel: measured global error < 3e-12
     assert abs(got[0] - ref[0]) < 1e-12
     assert abs(got[1] - ref[1]) < 1e-11
@@ -117,7 +126,7 @@ def test_flow_matches_solve_ivp(psi, u, h):
 @pytest.mark.parametrize("psi", PSIS)
 @pytest.mark.parametrize("h", (1e-6, 0.1, 1.0, 7.0, 1e3))
 def test_flow_with_zero_rate_is_closed_form(psi, h):
-    got = flow((psi, 2.0), 0.0, h, BODY, P0)
+    got = flow_both((psi, 2.0), 0.0, h)
     expected = 2.0 + P0 * h / (I.M1 + I.A1 * math.cos(psi))
     assert got[0] == psi
     assert abs(got[1] - expected) <= 4e-16 * abs(expected)  # a few roundings
@@ -131,7 +140,7 @@ def test_flow_with_tiny_rate_matches_taylor_series(psi, u, h):
     inertia = I.M1 + I.A1 * math.cos(psi)
     first = P0 * I.A1 * math.sin(psi) * h * h / (2 * inertia**2) - (I.M2 + I.A2 * math.cos(psi)) * h / inertia
     expected = 0.5 + P0 * h / inertia + u * first
-    got = flow((psi, 0.5), u, h, BODY, P0)
+    got = flow_both((psi, 0.5), u, h)
     assert np.all(np.isfinite(got))
     assert abs(got[1] - expected) <= 1e-15 * abs(expected)  # O(u^2) ~ 1e-26 here: rounding only
 
@@ -146,7 +155,7 @@ def test_flow_over_whole_turns(psi, u, h):
     # |u h| >= pi: split into whole turns plus a remainder; compared with quadrature and with
     # the same motion composed of small flows (|u h| < 0.5 each)
     theta = 0.1
-    got = flow((psi, theta), u, h, BODY, P0)
+    got = flow_both((psi, theta), u, h)
     ref = quad_theta(psi, theta, u, h)
     # error relative to the size of the largest term (the joint-travel part), rounding only
     scale = 1.0 + abs(ref) + abs(u * h)
@@ -158,6 +167,17 @@ def test_flow_over_whole_turns(psi, u, h):
     assert abs(q[1] - got[1]) < 1e-14 * scale * math.sqrt(n)
 
 
+@settings(max_examples=300, deadline=None)
+@given(
+    psi=st.floats(-4.0, 4.0),
+    theta=st.floats(-10.0, 10.0),
+    u=st.one_of(st.floats(-100.0, 100.0), st.floats(-1e-12, 1e-12)),
+    h=st.floats(0.0, 3.0),
+)
+def test_scalar_and_array_paths_agree(psi, theta, u, h):
+    flow_both((psi, theta), u, h)
+
+
 def test_flow_broadcasts_like_scalar_calls():
     psi = np.linspace(-math.pi, math.pi, 7)
     u = np.array([0.0, 1e-14, -5.0, 5.0, 40.0, -0.3, 2.0])
@@ -165,7 +185,8 @@ def test_flow_broadcasts_like_scalar_calls():
     got = flow(np.stack([psi, np.full(7, 1.0)]), u, h, BODY, P0)
     assert got.shape == (2, 7)
     for k in range(7):
-        np.testing.assert_array_equal(got[:, k], flow((psi[k], 1.0), u[k], h, BODY, P0))
+        # the scalar path uses math instead of numpy: equal to a few ulps
+        np.testing.assert_allclose(got[:, k], flow((psi[k], 1.0), u[k], h, BODY, P0), rtol=1e-15, atol=1e-15)
     grid = flow((0.3, 0.0), 5.0, np.linspace(0, 1, 5)[:, None] * np.ones(3), BODY, P0)
     assert grid.shape == (2, 5, 3)
 
@@ -191,6 +212,9 @@ def test_flow_composes(psi, theta, u, h1, h2):
     one = flow((psi, theta), u, h1 + h2, BODY, P0)
     assert abs(two[0] - one[0]) < 1e-12
     assert abs(two[1] - one[1]) < 1e-12
+    q_array = (np.array([psi]), np.array([theta]))
+    two_array = flow(flow(q_array, np.array([u]), h1, BODY, P0), u, np.array([h2]), BODY, P0)
+    assert np.max(np.abs(two_array[:, 0] - one)) < 1e-12
 
 
 @pytest.mark.parametrize("psi", PSIS)
@@ -412,6 +436,26 @@ def test_outputs_along_a_step():
     pts = link_points((out["cm_x"], out["cm_y"]), q[0], q[1], body)
     assert (out["leg_end_x"], out["leg_end_y"]) == (pts.leg_end[0], pts.leg_end[1])
     assert all(isinstance(v, float) for v in out.values())
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    t=st.floats(0.0, 3.0),
+    psi=st.floats(-math.pi, math.pi),
+    theta=st.floats(-20.0, 20.0),
+    u=st.floats(-10.0, 10.0),
+    psi_r=st.floats(-math.pi, math.pi),
+)
+def test_outputs_scalar_and_array_paths_agree(t, psi, theta, u, psi_r):
+    p = check_parameters(psi_r=psi_r, y0=5.0)
+    body = body_from(p)
+    scalar = outputs(t, (psi, theta), u, body, p)
+    array = outputs(np.array([t]), (np.array([psi]), np.array([theta])), np.array([u]), body, p)
+    assert tuple(scalar) == tuple(array) == names("output")
+    for name in scalar:
+        assert isinstance(scalar[name], float)
+        # math vs numpy libm and operation order: a few ulps of the largest term (|x2| <~ 40)
+        assert abs(scalar[name] - array[name][0]) <= 1e-14, name
 
 
 @pytest.mark.parametrize(
