@@ -12,6 +12,7 @@ its value and what is allowed, and exit status 2; any other failure is one line 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import traceback
 from pathlib import Path
@@ -129,6 +130,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return args.run(args)
+    except BrokenPipeError:  # `acrobat solve | head`: the reader left; say nothing more
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return EXIT_FAILED
     except (ProblemError, ParameterError) as err:
         return _fail(args, err, EXIT_BAD_INPUT)
     except Exception as err:  # one line, not a traceback, unless --debug

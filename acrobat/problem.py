@@ -31,6 +31,7 @@ what is allowed; the command line prints it as one line.
 """
 from __future__ import annotations
 
+import json
 import math
 import re
 import tomllib
@@ -52,6 +53,7 @@ __all__ = [
     "parse_problem",
     "diver_problem",
     "solve_problem",
+    "schema_markdown",
 ]
 
 
@@ -79,10 +81,15 @@ class ProblemError(ValueError):
 
 
 def _show(value: object) -> str:
-    if isinstance(value, float):
-        return repr(value)
+    """A value as TOML would spell it: ``true``, ``"30"``, ``nan``, ``[4.0, 1.0]``."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, str) and type(value) is str:
+        return json.dumps(value)
     if isinstance(value, (list, tuple)):
         return "[" + ", ".join(_show(v) for v in value) + "]"
+    if isinstance(value, dict):
+        return "{" + ", ".join(f"{k} = {_show(v)}" for k, v in value.items()) + "}"
     return repr(value)
 
 
@@ -110,6 +117,7 @@ def number(allowed: str, ok: Callable[[float], bool]) -> Checker:
             raise ProblemError(field, raw, allowed)
         return v
 
+    check.allowed = allowed
     return check
 
 
@@ -122,6 +130,7 @@ def pair(allowed: str, first: Checker, second: Checker) -> Checker:
             raise ProblemError(field, raw, f"{allowed} (got {got})")
         return (first(f"{field}[0]", raw[0]), second(f"{field}[1]", raw[1]))
 
+    check.allowed = allowed
     return check
 
 
@@ -133,6 +142,7 @@ def choice(*options: str) -> Checker:
             raise ProblemError(field, raw, allowed)
         return raw
 
+    check.allowed = allowed
     return check
 
 
@@ -141,8 +151,8 @@ nonzero = number("must be a finite number other than 0", lambda v: v != 0.0)
 finite = number("must be a finite number", lambda v: True)
 relative_angle = number("must be a finite number in [-pi, pi] (rad)", lambda v: -math.pi <= v <= math.pi)
 margin = number("must be a finite number >= 0 and < pi (rad)", lambda v: 0.0 <= v < math.pi)
-posture = pair("must be an array [psi, theta] of two numbers (rad)", relative_angle, finite)
-velocity = pair("must be an array [vx, vy] of two numbers (m/s)", finite, finite)
+posture = pair("must be an array [psi, theta] of two finite numbers with psi in [-pi, pi] (rad)", relative_angle, finite)
+velocity = pair("must be an array [vx, vy] of two finite numbers (m/s)", finite, finite)
 
 
 # --- the schema ------------------------------------------------------------------------------------
@@ -210,8 +220,8 @@ SCHEMA: dict[str, Section] = {
         {
             "P0": Key(nonzero, unit="kg m^2/s", doc="angular momentum about the common CM (1); its sign sets the turning direction"),
             "u_max": Key(positive, unit="rad/s", doc="bound |u| <= u_max on the joint speed u = d psi/dt (13)"),
-            "q0": Key(posture, unit="rad", doc="initial posture [psi, theta]; psi in [-pi, pi]"),
-            "q_r": Key(posture, unit="rad", doc="reference posture [psi_r, theta_r] to pass through; psi_r in [-pi, pi]"),
+            "q0": Key(posture, unit="rad", doc="initial posture [psi0, theta0]: joint angle, body angle"),
+            "q_r": Key(posture, unit="rad", doc="reference posture [psi_r, theta_r] to pass through at T"),
         },
         doc="the posture-control problem of section II",
     ),
@@ -234,6 +244,20 @@ SCHEMA: dict[str, Section] = {
         doc="how the controller reads the target",
     ),
 }
+
+
+def schema_markdown(schema: Mapping[str, Section] = SCHEMA) -> str:
+    """The file format as a Markdown table (pasted into README.md; a test keeps the two equal)."""
+    rows = ["| key | unit | default | allowed | meaning |", "| --- | --- | --- | --- | --- |"]
+    for name, section in schema.items():
+        need = "required" if section.required else "optional"
+        rows.append(f"| **[{name}]** | | | {need} section | {section.doc} |")
+        for k, key in section.keys.items():
+            default = "required" if key.default is REQUIRED else f"`{_show(key.default)}`"
+            allowed = getattr(key.check, "allowed", "").removeprefix("must be ").replace("|", "\\|")
+            doc = key.doc.replace("|", "\\|")
+            rows.append(f"| `{k}` | {key.unit} | {default} | {allowed} | {doc} |")
+    return "\n".join(rows)
 
 
 # --- the record ------------------------------------------------------------------------------------
@@ -339,11 +363,25 @@ def check_document(doc: Mapping[str, Any], schema: Mapping[str, Section] = SCHEM
     return values
 
 
-def _build(values: Mapping[str, Any]) -> Problem:
+def make_body(table: Mapping[str, float], section: str) -> Body:
+    """``controller.Body`` from a checked ``[body]`` table; the constants (2) must come out finite
+    with ``M1 > A1`` (sizes near the float range overflow them)."""
     try:
-        body = Body(**values["body"])
+        body = Body(**table)
+        inertia = body.inertia
+        constants = (inertia.M1, inertia.A1, inertia.M2, inertia.A2)
+        ok = all(math.isfinite(c) for c in constants) and inertia.M1 > inertia.A1 and inertia.root > 0.0
     except ParameterError as err:
-        raise ProblemError.from_parameter_error(err, body_section="body") from None
+        raise ProblemError.from_parameter_error(err, body_section=section) from None
+    except ArithmeticError:  # OverflowError from L**2 etc.
+        ok = False
+    if not ok:
+        raise ProblemError(section, dict(table), "the inertia constants M1, A1, M2, A2 of (2) overflow; give physical sizes")
+    return body
+
+
+def _build(values: Mapping[str, Any]) -> Problem:
+    body = make_body(values["body"], "body")
     motion, flight, options = values["motion"], values["flight"], values["options"]
     return Problem(
         body=body,

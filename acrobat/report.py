@@ -90,6 +90,6 @@ def solution_table(problem: Problem, solution, title: str) -> str:
     lines += ["", f"  {'arc':<5}{'t_start [s]':>12}{'t_end [s]':>11}{'u [rad/s]':>11}  phase"]
     for i, a in enumerate(solution.arcs, start=1):
         u = _f(a.u)
-        u = 0.0 if u == 0.0 else u  # no "-0.0000"
-        lines.append(f"  {i:<5}{_f(a.t_start):>12.4f}{_f(a.t_end):>11.4f}{u:>+11.4f}  {_phase_name(a.phase)}")
+        u_text = "0" if u == 0.0 else f"{u:+.4f}"  # the singular arc's u = 0 exactly, (38)
+        lines.append(f"  {i:<5}{_f(a.t_start):>12.4f}{_f(a.t_end):>11.4f}{u_text:>11}  {_phase_name(a.phase)}")
     return "\n".join(lines)
