@@ -5,7 +5,7 @@ FMU and the docs are generated; the exact flow for a constant joint rate; the ri
 (3) for a numerical integrator; the angular momentum (1) and total inertia (8) as checks; the
 planar geometry (ballistic CM, joint and link ends) for pictures.
 """
-from .dynamics import angular_momentum, canonical, coupling, flow, rhs, theta_dot, total_inertia
+from .dynamics import angular_momentum, canonical, coupling, flow, flow_scalar, rhs, theta_dot, total_inertia
 from .geometry import BODY_DRAW_FACTOR, LEG_DRAW_FACTOR, LinkPoints, ballistic_cm, link_points, pose
 from .model import body_from, check_parameters, default_parameters, initial_state, outputs
 from .variables import PLANT_VARIABLES, UNIT_DEFINITIONS, Variable, names, variable, variables_markdown
@@ -19,6 +19,7 @@ __all__ = [
     "variables_markdown",
     "rhs",
     "flow",
+    "flow_scalar",
     "theta_dot",
     "total_inertia",
     "coupling",
