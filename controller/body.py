@@ -108,9 +108,10 @@ class Inertia:
         half_b = half_a + 0.5 * delta
         dot = np.cos(half_a) * np.cos(half_b) + r * r * np.sin(half_a) * np.sin(half_b)
         cross = r * np.sin(0.5 * delta)
-        # atan2(cross, dot) / cross  ->  1/dot as cross -> 0
-        with np.errstate(invalid="ignore", divide="ignore"):
-            atan_over_cross = np.where(cross == 0.0, 1.0 / dot, np.arctan2(cross, dot) / cross)
+        # atan2(cross, dot) / cross  ->  1/dot as cross -> 0; below 1e-150 the ratio is 1/dot to
+        # rounding (relative error O(cross^2)), and subnormal cross would lose digits in the division
+        with np.errstate(invalid="ignore", divide="ignore", under="ignore"):
+            atan_over_cross = np.where(np.abs(cross) < 1e-150, 1.0 / dot, np.arctan2(cross, dot) / cross)
         # cross / (delta/h) = r * (h/2) * sinc(delta/2)  (np.sinc is sin(pi x)/(pi x))
         cross_over_rate = r * 0.5 * h * np.sinc(0.5 * delta / math.pi)
         return (2.0 / self.root) * atan_over_cross * cross_over_rate
