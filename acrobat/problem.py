@@ -2,8 +2,9 @@
 
 The file has the sections of :data:`SCHEMA`; each key is declared once there, with its checker,
 its default (or :data:`REQUIRED`), its unit and a one-line description. Adding a section later
-(``[simulation]``, ``[plant_body]``) is one more entry in that table plus one line in
-:func:`_build` that puts the checked values into the record.
+(``[simulation]``, ``[plant_body]``) is one more entry in that table, one field of
+:class:`Problem` and one line in :func:`_build` that puts the checked values into it (a second
+body goes through :func:`make_body` with its own section name, so its errors say ``plant_body.M``).
 
     [body]                       # Fig. 1; the constants (2) follow from these
     M = 30.0                     # kg      mass of the body (trunk)
@@ -54,6 +55,9 @@ __all__ = [
     "diver_problem",
     "solve_problem",
     "schema_markdown",
+    "check_document",
+    "make_body",
+    "controller_field",
 ]
 
 
