@@ -1,0 +1,222 @@
+"""AcrobatController: the paper's time-optimal posture control law as an FMI 2.0 co-simulation slave.
+
+A thin wrapper over :mod:`controller` (bundled under ``resources/acrobat_bundle`` and imported in
+isolation). Two modes (Boolean parameter ``feedback``):
+
+* schedule (``feedback = false``, the default): at the first doStep the time-optimal motion is
+  solved once from the measured state (``controller.solve``, section III) and played back;
+* state feedback (``feedback = true``): every output follows from the measured state at that
+  instant (``controller.FeedbackLaw``: switching lines I/II (28)-(36) and the singular line),
+  with the law's memory (phase, direction of the first arc) committed at each doStep.
+
+All outputs are computed from the inputs when they are read (direct feedthrough of ``psi``,
+``theta``): the command applied over ``[t, t + h]`` is the one for the state at ``t``, with no
+hidden one-step delay. After arrival ``u = 0`` is held (only ``psi`` can be settled; ``theta``
+keeps turning with the conserved angular momentum).
+"""
+from __future__ import annotations
+
+import math
+
+import acrobat_fmu_support as support
+
+_MODULES = support.isolated_import(support.bundle_root(__file__), ("controller", "plant"))
+_controller = _MODULES["controller"]
+Phase = _controller.Phase
+
+PI = math.pi
+Var = support.Var
+
+
+def _param(name, unit, description, start, min=None, max=None):  # noqa: A002  (FMI's names)
+    return Var(name, "parameter", "fixed", "Real", unit, description, float(start), min, max)
+
+
+def _out(name, unit, description, type_="Real", variability="continuous", min=None, max=None):  # noqa: A002
+    start = {"Real": 0.0, "Integer": 0, "Boolean": False}[type_]
+    return Var(name, "output", variability, type_, unit, description, start, min, max)
+
+
+_VARIABLES = (
+    # body (trunk) and leg, Fig. 1, (2); defaults: the paper's diver (III-B)
+    _param("M", "kg", "Mass of the body (trunk); must be > 0", 30.0, min=0.0),
+    _param("L", "m", "Distance from the joint to the body's CM; must be > 0", 0.75, min=0.0),
+    _param("J_L", "kg.m2", "Moment of inertia of the body about its own CM; must be > 0", 5.0, min=0.0),
+    _param("m", "kg", "Mass of the leg; must be > 0", 25.0, min=0.0),
+    _param("l", "m", "Distance from the joint to the leg's CM; must be > 0", 0.8, min=0.0),
+    _param("J_l", "kg.m2", "Moment of inertia of the leg about its own CM; must be > 0", 4.5, min=0.0),
+    _param("P0", "kg.m2/s", "Angular momentum about the whole robot's CM, conserved (1); must be != 0", 170.0),
+    _param("u_max", "rad/s", "Bound |u| <= u_max of the joint rate (the control constraint); must be > 0", 5.0, min=0.0),
+    _param("psi_r", "rad", "Target joint angle psi_r, in [-pi, pi] (0 straight, +-pi folded)", 0.0, min=-PI, max=PI),
+    _param("theta_r", "rad", "Target body angle theta_r (shifted by 2 k pi unless reachable, see k_shift)", 3.5 * PI),
+    _param(
+        "fold_margin", "rad",
+        "Remark 1's margin a: singular arcs at psi = +-(pi - a) instead of the folded posture; in [0, pi)",
+        0.0, min=0.0, max=PI,
+    ),
+    Var("feedback", "parameter", "fixed", "Boolean", "1",
+        "false: play back the schedule solved from the measured state at the first step; "
+        "true: state feedback from the measured state at every step", False),
+    Var("target_modulo", "parameter", "fixed", "Boolean", "1",
+        "false: keep theta_r if reachable, else the nearest 2 k pi shift ahead; "
+        "true: theta_r modulo 2 pi, the shift of least time", False),
+    # measured posture
+    Var("psi", "input", "continuous", "Real", "rad", "Measured joint angle psi (plant output psi), in [-pi, pi]",
+        0.0, -PI, PI),
+    Var("theta", "input", "continuous", "Real", "rad", "Measured absolute body angle theta (plant output theta)",
+        PI / 2),
+    # commands and predictions
+    _out("u", "rad/s", "Joint-rate command d psi/dt for the step starting now (+-u_max on bang arcs, 0 singular/arrived)"),
+    _out("phase", "1", "Arc of the motion: 1 first arc, 2 singular arc, 3 second arc, 4 arrived (u = 0 held)",
+         "Integer", "discrete", 1, 4),
+    _out("t_arrival", "s", "Predicted time of arrival at the target (time of arrival once arrived)"),
+    _out("t_next_switch", "s", "Time of the next change of u (a switch or the arrival); equals t_arrival once arrived"),
+    _out("u_next", "rad/s", "Joint rate from t_next_switch on (0 after the arrival)"),
+    _out("x1", "rad", "Canonical coordinate x1 = psi - psi_r of the measured state (6)"),
+    _out("x2", "rad", "Canonical coordinate x2 = theta + w(psi) - (theta_r + 2 pi k_shift + w(psi_r)) of the measured state (6)"),
+    _out("switching_function", "rad",
+         "Switching function of the current phase: negative inside it, rising through 0 at its end (feedback law)"),
+    _out("k_shift", "1", "Target shift: the target body angle is theta_r + 2 pi k_shift", "Integer", "discrete"),
+)
+
+_BODY = ("M", "L", "J_L", "m", "l", "J_l")
+_PROBLEM = _BODY + ("P0", "u_max", "psi_r", "theta_r", "fold_margin", "target_modulo")
+_OUTPUT_NAMES = tuple(v.name for v in _VARIABLES if v.causality == "output")
+
+
+def _direction(solution) -> int:
+    """Direction d of the first arc (u = d u_max there, -d u_max on the second arc); 0 if no arcs."""
+    for arc in solution.arcs:
+        if arc.phase == Phase.FIRST_ARC and arc.u != 0.0:
+            return 1 if arc.u > 0 else -1
+        if arc.phase == Phase.SECOND_ARC and arc.u != 0.0:
+            return -1 if arc.u > 0 else 1
+    return 0
+
+
+class AcrobatController(support.AcrobatSlave):
+    """Time-optimal posture control (section III): inputs the measured ``psi, theta``, output ``u`` and its plan."""
+
+    VARIABLES = _VARIABLES
+    FEEDTHROUGH = {name: ("psi", "theta") for name in _OUTPUT_NAMES}
+    DEFAULT_EXPERIMENT = {"startTime": 0.0, "stopTime": 1.5, "stepSize": 0.01}
+    MODEL_DESCRIPTION = (
+        "Time-optimal posture control of a two-link free-flying acrobat (Mita, Hyon, Nam 2001): "
+        "bang-bang/singular law from the measured posture, as a schedule or as state feedback"
+    )
+
+    # ---- helpers ----------------------------------------------------------------------------
+    def _problem(self, values):
+        body = _controller.Body(*(values[n] for n in _BODY))
+        return body, (values["psi_r"], values["theta_r"])
+
+    def _plan(self, values, q0):
+        """``(Solution, FeedbackLaw)`` from ``q0``, cached per (parameters, q0); deterministic."""
+        key = (tuple(values[n] for n in _PROBLEM), tuple(q0))
+        cache = self._derived
+        hit = cache.get(key)
+        if hit is None:
+            body, q_r = self._problem(values)
+            solution = _controller.solve(
+                body, values["P0"], values["u_max"], q0, q_r,
+                target="modulo" if values["target_modulo"] else "nearest", fold_margin=values["fold_margin"],
+            )
+            hit = (solution, _controller.FeedbackLaw.for_solution(solution))
+            if len(cache) > 8:
+                cache.clear()
+            cache[key] = hit
+        return hit
+
+    # ---- the AcrobatSlave contract ----------------------------------------------------------
+    def check(self, values):
+        body, q_r = self._problem(values)
+        _controller.canonical.check_problem(values["P0"], values["u_max"], q_r, q_r, values["fold_margin"])
+
+    def rebuild_cache(self, values, internal):
+        return {}
+
+    def initial_internal(self, values, start_time):
+        return {
+            "frozen": False,  # schedule solved / law's k_shift fixed (at the first doStep)
+            "q_start": (0.0, 0.0),
+            "t_start": start_time,
+            "phase": int(Phase.FIRST_ARC),  # the feedback law's memory, committed at each doStep
+            "direction": 0,
+            "arrived_time": math.nan,
+            "last_phase": 0,  # for logEvents
+        }
+
+    def compute_outputs(self, values, internal):
+        return self._evaluate(values, internal)[0]
+
+    def _evaluate(self, values, internal):
+        t = internal["t"]
+        q = (values["psi"], values["theta"])
+        if internal["frozen"]:
+            q0, t_start = internal["q_start"], internal["t_start"]
+        else:
+            q0, t_start = q, t
+        solution, law = self._plan(values, q0)
+        if not values["feedback"]:
+            tau = t - t_start
+            phase = solution.phase(tau)
+            u = solution.control(tau)
+            t_next, u_next = solution.next_switch(tau)
+            t_arrival = t_start + solution.T
+            t_next = t_arrival if math.isinf(t_next) else t_start + t_next
+            decision = law.decide(q, phase, _direction(solution))
+            direction = decision.direction
+        else:
+            phase_in = Phase(internal["phase"]) if internal["frozen"] else Phase.FIRST_ARC
+            direction_in = internal["direction"] if internal["frozen"] else 0
+            decision = law.decide(q, phase_in, direction_in)
+            phase, u, u_next, direction = decision.phase, decision.u, decision.u_next, decision.direction
+            if phase == Phase.ARRIVED:
+                arrived = internal["arrived_time"]
+                t_arrival = t if (phase_in != Phase.ARRIVED or math.isnan(arrived)) else arrived
+                t_next = t_arrival
+            else:
+                t_arrival = t + decision.time_to_arrival
+                t_next = t + decision.time_to_switch
+        outputs = {
+            "u": u,
+            "phase": int(phase),
+            "t_arrival": t_arrival,
+            "t_next_switch": t_next,
+            "u_next": u_next,
+            "x1": decision.x[0],
+            "x2": decision.x[1],
+            "switching_function": decision.switching_function,
+            "k_shift": solution.k_shift,
+        }
+        return outputs, solution, int(phase), int(direction)
+
+    def step(self, values, internal, t, h):
+        outputs, solution, phase, direction = self._evaluate(values, internal)
+        new = dict(internal)
+        if not internal["frozen"]:
+            new["frozen"] = True
+            new["q_start"] = (float(values["psi"]), float(values["theta"]))
+            new["t_start"] = t
+            self.event(
+                f"t = {t!r} s: plan from psi = {values['psi']!r}, theta = {values['theta']!r} rad: case {solution.case}, "
+                f"k_shift = {solution.k_shift}, T = {solution.T!r} s, switches at "
+                f"{[t + s for s in solution.switch_times]!r} s, mode {'feedback' if values['feedback'] else 'schedule'}"
+            )
+        if values["feedback"]:
+            new["phase"], new["direction"] = phase, direction
+        if phase == int(Phase.ARRIVED) and math.isnan(internal["arrived_time"]):
+            new["arrived_time"] = outputs["t_arrival"]
+        if phase != internal["last_phase"]:
+            if internal["last_phase"]:
+                self.event(
+                    f"t = {t!r} s: {Phase(internal['last_phase']).name} -> {Phase(phase).name}, u = {outputs['u']!r} rad/s"
+                )
+            new["last_phase"] = phase
+        if not values["feedback"]:
+            t_start = new["t_start"]
+            for ts in tuple(solution.switch_times) + (solution.T,):
+                if t < t_start + ts < t + h:
+                    self.event(f"t = {t_start + ts!r} s: scheduled switch inside the step [{t!r}, {t + h!r}] s "
+                               "(the command changes at the next communication point)")
+        return new

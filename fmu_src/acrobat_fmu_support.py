@@ -1,0 +1,641 @@
+"""What both acrobat FMUs share: the variable table -> pythonfmu variables, the modelDescription
+fix-ups, the whole-state save/restore, the error policy and the isolated import of the bundled packages.
+
+The slaves (``acrobat_plant_fmu.AcrobatPlant``, ``acrobat_controller_fmu.AcrobatController``)
+subclass :class:`AcrobatSlave` and only say what their variables are, how their outputs follow
+from parameters, inputs and internal state, and what one step does.
+
+Measured facts this module designs around (pythonfmu 0.7.0, see ../../shared/FMI-FIELD-NOTES.md):
+
+* Any Python exception that escapes into pythonfmu's C++ layer becomes fmi2Fatal and can leave
+  dangling references in the host. So every FMI entry point here catches everything, logs one
+  line naming the variable, its value and what is allowed, and returns a safe value.
+* The only non-OK status Python can return without an exception is ``do_step`` returning False,
+  which the C++ layer reports as fmi2Discard and marks the instance terminated
+  (``fmi2GetBooleanStatus(fmi2Terminated)`` is then true). The return values of
+  ``setup_experiment``, ``enter_initialization_mode`` and ``exit_initialization_mode`` are
+  ignored (always fmi2OK), and getters/setters cannot fail without an exception. Hence bad
+  parameters are logged at ``exit_initialization_mode`` and every later ``doStep`` is refused with
+  fmi2Discard.
+* Log messages reach the importer only when it instantiated with ``loggingOn=True``; errors are
+  therefore also written as one line to ``sys.stderr``.
+* pythonfmu's own state save/restore keeps only registered variables, as lossy JSON; here the
+  whole state (parameters, inputs, internal memory) is kept as Python objects in memory and
+  serialized with pickle restricted to plain data (floats round-trip bit-exactly).
+* All pythonfmu FMUs share one interpreter and one ``sys.modules``: the bundled ``controller``
+  and ``plant`` packages are imported by :func:`isolated_import` and never left in
+  ``sys.modules``; this module and the two scripts carry names no other FMU is likely to use.
+"""
+from __future__ import annotations
+
+import importlib
+import io
+import math
+import pickle
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+from types import ModuleType
+from typing import Any, Callable, Iterable, Mapping
+from xml.etree.ElementTree import Element, SubElement
+
+from pythonfmu import Fmi2Slave
+from pythonfmu.enums import Fmi2Causality, Fmi2Status, Fmi2Variability
+from pythonfmu.variables import Boolean, Integer, Real
+
+__all__ = [
+    "Var",
+    "AcrobatSlave",
+    "BUNDLE_DIR",
+    "CAPABILITY_FLAGS",
+    "LOG_CATEGORIES",
+    "UNIT_DEFINITIONS",
+    "bundle_root",
+    "isolated_import",
+    "format_value",
+]
+
+#: Name of the folder under ``resources/`` holding copies of the repository's pure packages.
+BUNDLE_DIR = "acrobat_bundle"
+
+#: Capability flags, set on purpose (the builder is given the same values explicitly).
+CAPABILITY_FLAGS: dict[str, bool] = {
+    # the FMU runs Python code: it needs a Python 3.11 interpreter with numpy and scipy
+    "needsExecutionTool": True,
+    # each doStep integrates exactly over whatever step it is given
+    "canHandleVariableCommunicationStepSize": True,
+    # inputs are held constant over a step (zero-order hold); no input derivatives
+    "canInterpolateInputs": False,
+    "canBeInstantiatedOnlyOncePerProcess": False,
+    # the whole state (also what is not a variable) is saved, restored and serialized exactly
+    "canGetAndSetFMUstate": True,
+    "canSerializeFMUstate": True,
+}
+
+#: SI base-unit exponents of every unit the two FMUs use (FMI 2.0 ``<BaseUnit>``).
+UNIT_DEFINITIONS: dict[str, dict[str, int]] = {
+    "1": {},
+    "s": {"s": 1},
+    "kg": {"kg": 1},
+    "m": {"m": 1},
+    "kg.m2": {"kg": 1, "m": 2},
+    "rad": {"rad": 1},
+    "rad/s": {"rad": 1, "s": -1},
+    "kg.m2/s": {"kg": 1, "m": 2, "s": -1},
+    "m/s": {"m": 1, "s": -1},
+    "m/s2": {"m": 1, "s": -2},
+}
+
+LOG_CATEGORIES: dict[str, str] = {
+    "logEvents": "Switches of the control (arc changes), arrival, and other events, with their times",
+    "logStatusWarning": "Messages with fmi2Warning status (e.g. the joint passing the folded posture)",
+    "logStatusDiscard": "Messages with fmi2Discard status (a refused step)",
+    "logStatusError": "Messages with fmi2Error status (bad parameters or inputs: variable, value, allowed range)",
+    "logStatusFatal": "Messages with fmi2Fatal status (should never occur: no Python exception escapes)",
+    "logAll": "All messages",
+}
+
+_NAN = math.nan
+
+
+@dataclass(frozen=True)
+class Var:
+    """One FMI 2.0 ScalarVariable, with the same fields as ``plant.variables.Variable``.
+
+    ``causality`` in ``parameter|input|output``; ``variability`` in ``fixed|tunable|discrete|continuous``;
+    ``type`` in ``Real|Integer|Boolean``; ``unit`` a key of :data:`UNIT_DEFINITIONS` (Real only).
+    """
+
+    name: str
+    causality: str
+    variability: str
+    type: str
+    unit: str
+    description: str
+    start: float | int | bool
+    min: float | None = None
+    max: float | None = None
+
+
+# --------------------------------------------------------------------------------------------
+# isolated import of the bundled pure packages
+# --------------------------------------------------------------------------------------------
+def bundle_root(script_file: str | Path) -> Path:
+    """Where ``controller/`` and ``plant/`` are: ``resources/acrobat_bundle`` inside an FMU, the
+    repository root when the script runs from ``fmu_src/`` (unit tests, the builder's first import)."""
+    here = Path(script_file).resolve().parent
+    bundled = here / BUNDLE_DIR
+    return bundled if bundled.is_dir() else here.parent
+
+
+def _owned(name: str, packages: Iterable[str]) -> bool:
+    return any(name == p or name.startswith(p + ".") for p in packages)
+
+
+def isolated_import(root: str | Path, packages: Iterable[str]) -> dict[str, ModuleType]:
+    """Import ``packages`` (and their submodules) from ``root`` without touching anyone else's modules.
+
+    Any ``sys.modules`` entries with those names (another FMU's ``controller``, the host's own
+    ``plant``...) are stashed, ``root`` goes to ``sys.path[0]``, the packages are imported, and then
+    ``sys.modules`` and ``sys.path`` are put back exactly as they were. The returned module objects
+    keep working because every import inside the packages is at module top (checked by a test).
+    Returns ``{dotted name: module}`` for the packages and all submodules they loaded.
+    """
+    packages = tuple(packages)
+    root = str(root)
+    stashed = {name: sys.modules.pop(name) for name in list(sys.modules) if _owned(name, packages)}
+    path_before = list(sys.path)
+    sys.path.insert(0, root)
+    importlib.invalidate_caches()
+    try:
+        for name in packages:
+            importlib.import_module(name)
+        loaded = {name: mod for name, mod in sys.modules.items() if _owned(name, packages)}
+    finally:
+        for name in [n for n in sys.modules if _owned(n, packages)]:
+            del sys.modules[name]
+        sys.modules.update(stashed)
+        sys.path[:] = path_before
+        sys.path_importer_cache.pop(root, None)
+    for name in packages:
+        module_file = getattr(loaded[name], "__file__", None) or ""
+        if not Path(module_file).resolve().is_relative_to(Path(root).resolve()):
+            raise ImportError(f"`{name}` was imported from {module_file!r}, not from {root!r}")
+    return loaded
+
+
+# --------------------------------------------------------------------------------------------
+# formatting and state serialization
+# --------------------------------------------------------------------------------------------
+def format_value(value: Any, type_: str) -> str:
+    """An XML attribute value that reads back bit-exactly (``repr`` of floats, not 16 digits)."""
+    if type_ == "Boolean":
+        return "true" if value else "false"
+    if type_ == "Integer":
+        return str(int(value))
+    value = float(value)
+    if math.isnan(value):
+        return "NaN"
+    if math.isinf(value):
+        return "INF" if value > 0 else "-INF"
+    return repr(value)
+
+
+class _PlainUnpickler(pickle.Unpickler):
+    """Unpickles plain data only (dict, list, tuple, str, bytes, int, float, bool, None)."""
+
+    def find_class(self, module, name):  # noqa: D401  (pickle's API)
+        raise pickle.UnpicklingError(f"FMU state holds a `{module}.{name}` object: only plain data is allowed")
+
+
+_STATE_FORMAT = "acrobat-fmu-state-1"
+
+
+def _plain(value: Any, where: str) -> Any:
+    """Check that ``value`` is plain data (so the state pickles without any class); returns it."""
+    if value is None or isinstance(value, (bool, int, float, str)):
+        return value
+    if isinstance(value, tuple):
+        return tuple(_plain(v, where) for v in value)
+    if isinstance(value, dict):
+        return {str(k): _plain(v, where) for k, v in value.items()}
+    raise TypeError(f"state entry {where!r} holds a {type(value).__name__}: only plain data is allowed")
+
+
+# --------------------------------------------------------------------------------------------
+# the slave base class
+# --------------------------------------------------------------------------------------------
+_PY_TYPES: dict[str, type] = {"Real": float, "Integer": int, "Boolean": bool}
+_PYTHONFMU_TYPES = {"Real": Real, "Integer": Integer, "Boolean": Boolean}
+_DEFAULT_OUT: dict[str, Any] = {"Real": _NAN, "Integer": 0, "Boolean": False}
+
+
+class AcrobatSlave(Fmi2Slave):
+    """A pythonfmu slave driven by a variable table, that never lets an exception escape.
+
+    Subclasses set :attr:`VARIABLES` (parameters, inputs, outputs), :attr:`FEEDTHROUGH`
+    (output name -> input names it depends on at the same instant), :attr:`DEFAULT_EXPERIMENT`
+    and implement the contract below; everything FMI is handled here.
+
+    * ``check(values) -> None``: raise ``ValueError`` (e.g. ``ParameterError``) naming the
+      variable, its value and what is allowed; called at ``exit_initialization_mode``.
+    * ``initial_internal(values, start_time) -> dict``: the internal state (plain data only:
+      floats, ints, bools, strings, tuples, dicts) after initialization.
+    * ``compute_outputs(values, internal) -> dict[name, value]``: every output from the current
+      parameters, inputs and internal state; pure (called lazily from the getters, so outputs
+      that depend on inputs are direct feedthrough).
+    * ``step(values, internal, t, h) -> dict``: the internal state after ``[t, t + h]``; may log
+      events through :meth:`event` / :meth:`warning`; raises ``ValueError`` to refuse the step.
+    * ``rebuild_cache(values, internal)`` (optional): derived objects kept between calls (a
+      solved schedule...); must be a deterministic function of ``values`` and ``internal``, so a
+      restored state recomputes them bit-identically.
+    """
+
+    VARIABLES: tuple = ()
+    FEEDTHROUGH: Mapping[str, tuple[str, ...]] = {}
+    DEFAULT_EXPERIMENT: Mapping[str, float] = {}
+    MODEL_DESCRIPTION: str = ""
+    log_categories = dict(LOG_CATEGORIES)
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.author = "acrobat project"
+        self.license = "MIT"
+        self.version = "0.1.0"
+        self.description = self.MODEL_DESCRIPTION
+        self._specs = {v.name: v for v in self.VARIABLES}
+        self._values: dict[str, Any] = {
+            v.name: _PY_TYPES[v.type](v.start) for v in self.VARIABLES if v.causality != "output"
+        }
+        self._internal: dict[str, Any] = {"start_time": 0.0, "initialized": False}
+        self._derived: Any = None  # cache rebuilt from (values, internal); never serialized
+        self._outputs: dict[str, Any] | None = None
+        self._error: str | None = None  # first fatal-for-the-run problem (state; refuses steps)
+        self._reported: set[str] = set()
+        self._sys_path_cleaned = False
+        self._getters: list[Callable[[], Any]] = []
+        self._setters: list[Callable[[Any], None] | None] = []
+        for spec in self.VARIABLES:
+            self._register(spec)
+
+    # ---- variables ------------------------------------------------------------------------
+    def _register(self, spec) -> None:
+        name, type_ = spec.name, spec.type
+        if spec.causality == "output":
+            default = _DEFAULT_OUT[type_]
+            convert = _PY_TYPES[type_]
+
+            def getter(name=name, default=default, convert=convert):
+                outputs = self._current_outputs()
+                try:
+                    return convert(outputs[name])
+                except Exception:  # NaN into an Integer, a missing key...
+                    return default
+
+            setter = None
+        else:
+            convert = _PY_TYPES[type_]
+
+            def getter(name=name):
+                return self._values[name]
+
+            def setter(value, name=name, convert=convert):
+                self._values[name] = convert(value)
+                self._outputs = None
+                if self._internal.get("initialized") and self._specs[name].causality == "parameter":
+                    self._derived = None  # a (tunable) parameter changed after initialization
+
+        var = _PYTHONFMU_TYPES[type_](
+            name,
+            causality=Fmi2Causality[spec.causality],
+            variability=Fmi2Variability[spec.variability],
+            description=spec.description,
+            getter=getter,
+            setter=setter,
+        )
+        if spec.causality != "output":
+            var.start = self._values[name]
+        self.register_variable(var)
+        self._getters.append(getter)
+        self._setters.append(setter)
+
+    def _current_outputs(self) -> dict[str, Any]:
+        if self._outputs is None:
+            try:
+                if self._error is not None:
+                    self._outputs = {}
+                else:
+                    self._ensure_derived()
+                    self._outputs = dict(self.compute_outputs(self._values, self._internal))
+            except Exception as exc:  # an output that cannot be computed is NaN, and reported once
+                self._report(Fmi2Status.warning, f"outputs not computable at t = {self._internal.get('t', _NAN)!r} s: {exc}")
+                self._outputs = {}
+        return self._outputs
+
+    def _ensure_derived(self) -> None:
+        if self._derived is None:
+            self._derived = self.rebuild_cache(self._values, self._internal)
+
+    # ---- the subclass contract (defaults) ------------------------------------------------
+    def check(self, values: Mapping[str, Any]) -> None:
+        """Raise ``ValueError`` for bad parameters (subclass)."""
+
+    def initial_internal(self, values: Mapping[str, Any], start_time: float) -> dict:
+        return {}
+
+    def rebuild_cache(self, values: Mapping[str, Any], internal: Mapping[str, Any]) -> Any:
+        return True
+
+    def compute_outputs(self, values: Mapping[str, Any], internal: Mapping[str, Any]) -> dict:
+        raise NotImplementedError
+
+    def step(self, values: Mapping[str, Any], internal: Mapping[str, Any], t: float, h: float) -> dict:
+        raise NotImplementedError
+
+    # ---- logging and the error policy ------------------------------------------------------
+    def event(self, message: str) -> None:
+        """An event (switch, arrival) for the importer's log, category ``logEvents``."""
+        self.log(message, Fmi2Status.ok, "logEvents")
+
+    def warning(self, message: str) -> None:
+        self._report(Fmi2Status.warning, message)
+
+    def _report(self, status: Fmi2Status, message: str, *, once: bool = True) -> None:
+        """Log ``message``; errors also go to stderr (the C++ layer drops all logs when loggingOn is off)."""
+        if once:
+            if message in self._reported:
+                return
+            self._reported.add(message)
+        category = {Fmi2Status.warning: "logStatusWarning", Fmi2Status.discard: "logStatusDiscard",
+                    Fmi2Status.error: "logStatusError", Fmi2Status.fatal: "logStatusFatal"}.get(status, "logAll")
+        line = f"{self.modelName} `{self.instance_name}`: {message}"
+        try:
+            self.log(line, status, category)
+            if status >= Fmi2Status.error:
+                print(f"[{status.name.upper()}] {line}", file=sys.stderr, flush=True)
+        except Exception:  # a closed stderr must not become an fmi2Fatal
+            pass
+
+    def _fail(self, message: str) -> None:
+        """Record the first run-stopping problem: from now on every doStep returns fmi2Discard."""
+        if self._error is None:
+            self._error = message
+            self._outputs = None
+        self._report(Fmi2Status.error, message)
+
+    # ---- FMI entry points (never raise) ---------------------------------------------------
+    def setup_experiment(self, start_time: float, stop_time=None, tolerance=None):
+        try:
+            start = float(start_time)
+            if not math.isfinite(start):
+                self._fail(f"`startTime` = {start_time!r}: must be finite (s)")
+                return False
+            self._internal["start_time"] = start
+            self._internal["t"] = start
+            self._outputs = None
+            return True
+        except Exception as exc:
+            self._fail(f"setupExperiment failed: {exc}")
+            return False
+
+    def enter_initialization_mode(self):
+        try:
+            self._forget_sys_path_entry()
+            return True
+        except Exception as exc:
+            self._fail(f"enterInitializationMode failed: {exc}")
+            return False
+
+    def exit_initialization_mode(self):
+        return self._initialize()
+
+    def _initialize(self) -> bool:
+        try:
+            if self._error is not None:
+                return False
+            self.check(self._values)
+            start = float(self._internal.get("start_time", 0.0))
+            internal = {"start_time": start, "t": start, "initialized": True}
+            internal.update(self.initial_internal(self._values, start))
+            _plain(internal, "internal")
+            self._internal = internal
+            self._derived = None
+            self._outputs = None
+            self._ensure_derived()
+            return True
+        except ValueError as exc:  # ParameterError: "`field` = value: allowed"
+            self._fail(str(exc))
+            return False
+        except Exception as exc:
+            self._fail(f"initialization failed: {type(exc).__name__}: {exc}")
+            return False
+
+    def do_step(self, current_time: float, step_size: float) -> bool:
+        try:
+            if not self._internal.get("initialized") and self._error is None:
+                if "t" not in self._internal:
+                    self._internal["t"] = float(self._internal.get("start_time", 0.0))
+                if not self._initialize():
+                    return False
+            if self._error is not None:
+                self._report(Fmi2Status.discard, f"doStep refused (returns fmi2Discard) because: {self._error}")
+                return False
+            t, h = float(current_time), float(step_size)
+            if not (math.isfinite(t) and math.isfinite(h) and h >= 0.0):
+                self._fail(f"doStep(currentCommunicationPoint = {current_time!r}, communicationStepSize = {step_size!r}): "
+                           "both must be finite and the step >= 0 (s)")
+                return False
+            self._ensure_derived()
+            internal = dict(self.step(self._values, self._internal, t, h))
+            internal["t"] = t + h
+            _plain(internal, "internal")
+            self._internal = internal
+            self._outputs = None
+            return True
+        except ValueError as exc:
+            self._fail(f"doStep at t = {current_time!r} s: {exc}")
+            return False
+        except Exception as exc:
+            self._fail(f"doStep at t = {current_time!r} s failed: {type(exc).__name__}: {exc}")
+            return False
+
+    def terminate(self):
+        try:
+            self._forget_sys_path_entry()
+        except Exception:
+            pass
+
+    def _forget_sys_path_entry(self) -> None:
+        """pythonfmu inserts ``resources/`` into ``sys.path`` once per instantiation and never removes
+        it; after the script is imported nothing needs it, so each instance removes one entry."""
+        if self._sys_path_cleaned or not self.resources:
+            return
+        self._sys_path_cleaned = True
+        target = str(Path(self.resources))
+        for i, entry in enumerate(sys.path):
+            if entry == target or entry == self.resources:
+                del sys.path[i]
+                break
+
+    # getters/setters: same contract as pythonfmu's, but never raising and a bit faster
+    def _get(self, vrs, type_: str) -> list:
+        default = _DEFAULT_OUT[type_]
+        out = []
+        for vr in vrs:
+            try:
+                var = self.vars[vr]
+                if type(var) is not _PYTHONFMU_TYPES[type_]:
+                    raise TypeError(f"is a {type(var).__name__}, not a {type_}")
+                out.append(_PY_TYPES[type_](self._getters[vr]()))
+            except Exception as exc:
+                self._report(Fmi2Status.error, f"get{type_}(valueReference = {vr!r}): {exc}")
+                out.append(default)
+        return out
+
+    def _set(self, vrs, values, type_: str) -> None:
+        for vr, value in zip(vrs, values):
+            try:
+                var = self.vars[vr]
+                if type(var) is not _PYTHONFMU_TYPES[type_]:
+                    raise TypeError(f"is a {type(var).__name__}, not a {type_}")
+                setter = self._setters[vr]
+                if setter is None:
+                    raise TypeError(f"`{var.name}` is an output and cannot be set")
+                setter(value)
+            except Exception as exc:
+                self._report(Fmi2Status.error, f"set{type_}(valueReference = {vr!r}, value = {value!r}): {exc}")
+
+    def get_real(self, vrs):
+        return self._get(vrs, "Real")
+
+    def get_integer(self, vrs):
+        return self._get(vrs, "Integer")
+
+    def get_boolean(self, vrs):
+        return self._get(vrs, "Boolean")
+
+    def get_string(self, vrs):
+        self._report(Fmi2Status.error, f"getString(valueReference = {list(vrs)!r}): this FMU has no String variables")
+        return ["" for _ in vrs]
+
+    def set_real(self, vrs, values):
+        self._set(vrs, values, "Real")
+
+    def set_integer(self, vrs, values):
+        self._set(vrs, values, "Integer")
+
+    def set_boolean(self, vrs, values):
+        self._set(vrs, values, "Boolean")
+
+    def set_string(self, vrs, values):
+        self._report(Fmi2Status.error, f"setString(valueReference = {list(vrs)!r}): this FMU has no String variables")
+
+    # ---- whole-state save / restore -------------------------------------------------------
+    def _get_fmu_state(self) -> dict:
+        """Everything: parameters, inputs, internal state, the error; plus the derived cache (in memory only)."""
+        try:
+            return {
+                "format": _STATE_FORMAT,
+                "model": self.modelName,
+                "values": dict(self._values),
+                "internal": dict(self._internal),
+                "error": self._error,
+                "derived": self._derived,
+            }
+        except Exception as exc:
+            self._report(Fmi2Status.error, f"getFMUstate failed: {exc}")
+            return {"format": _STATE_FORMAT, "model": self.modelName, "broken": str(exc)}
+
+    def _set_fmu_state(self, state) -> None:
+        try:
+            if not isinstance(state, dict) or state.get("format") != _STATE_FORMAT:
+                raise ValueError(f"not a state of this FMU (format {getattr(state, 'get', lambda k: None)('format')!r})")
+            if state.get("model") != self.modelName:
+                raise ValueError(f"a state of {state.get('model')!r}, not of {self.modelName!r}")
+            if "broken" in state:
+                raise ValueError(f"the state was saved broken: {state['broken']}")
+            values, internal = state["values"], state["internal"]
+            if set(values) != set(self._values):
+                raise ValueError("the state's variables do not match this FMU's")
+            self._values = {name: _PY_TYPES[self._specs[name].type](v) for name, v in values.items()}
+            self._internal = dict(internal)
+            self._error = state.get("error")
+            self._derived = state.get("derived")  # None after deserialization: rebuilt on demand
+            self._outputs = None
+        except Exception as exc:
+            self._fail(f"setFMUstate refused: {exc}")
+
+    @staticmethod
+    def _fmu_state_to_bytes(state) -> bytes:
+        try:
+            plain = {k: _plain(state[k], k) for k in ("format", "model", "values", "internal", "error") if k in state}
+            if "broken" in state:
+                plain["broken"] = str(state["broken"])
+            return pickle.dumps(plain, protocol=4)
+        except Exception as exc:
+            return pickle.dumps({"format": _STATE_FORMAT, "model": None, "broken": f"serialization failed: {exc}"}, protocol=4)
+
+    @staticmethod
+    def _fmu_state_from_bytes(data: bytes) -> dict:
+        try:
+            state = _PlainUnpickler(io.BytesIO(bytes(data))).load()
+            if not isinstance(state, dict):
+                raise ValueError("not a dict")
+            state.setdefault("derived", None)
+            return state
+        except Exception as exc:
+            return {"format": _STATE_FORMAT, "model": None, "broken": f"deserialization failed: {exc}"}
+
+    # ---- modelDescription.xml -------------------------------------------------------------
+    def to_xml(self, model_options: Mapping[str, Any] = {}) -> Element:  # noqa: B006  (pythonfmu's signature)
+        """pythonfmu's root and ``<CoSimulation>``, then everything else written here:
+        units, log categories, the default experiment, variables with unit/min/max/exact start,
+        and a ModelStructure with output dependencies and InitialUnknowns (fmpy validates clean)."""
+        options = dict(CAPABILITY_FLAGS)
+        options.update(model_options)
+        root = super().to_xml(options)
+        for child in list(root):
+            if child.tag != "CoSimulation":
+                root.remove(child)
+
+        used_units = [u for u in UNIT_DEFINITIONS if any(v.type == "Real" and v.unit == u for v in self.VARIABLES)]
+        units = SubElement(root, "UnitDefinitions")
+        for name in used_units:
+            unit = SubElement(units, "Unit", name=name)
+            exponents = UNIT_DEFINITIONS[name]
+            if exponents:
+                SubElement(unit, "BaseUnit", {k: str(e) for k, e in exponents.items()})
+
+        categories = SubElement(root, "LogCategories")
+        for name, text in self.log_categories.items():
+            SubElement(categories, "Category", name=name, description=text)
+
+        if self.DEFAULT_EXPERIMENT:
+            SubElement(root, "DefaultExperiment", {k: format_value(v, "Real") for k, v in self.DEFAULT_EXPERIMENT.items()})
+
+        variables = SubElement(root, "ModelVariables")
+        index = {}
+        for i, spec in enumerate(self.VARIABLES):
+            index[spec.name] = i + 1
+            attrib = {
+                "name": spec.name,
+                "valueReference": str(i),
+                "description": spec.description,
+                "causality": spec.causality,
+                "variability": spec.variability,
+            }
+            type_attrib: dict[str, str] = {}
+            if spec.causality == "parameter":
+                attrib["initial"] = "exact"
+            elif spec.causality == "output":
+                attrib["initial"] = "calculated"
+            if spec.type == "Real":
+                type_attrib["unit"] = spec.unit
+            if spec.type != "Boolean":
+                if spec.min is not None:
+                    type_attrib["min"] = format_value(spec.min, spec.type)
+                if spec.max is not None:
+                    type_attrib["max"] = format_value(spec.max, spec.type)
+            if spec.causality != "output":
+                type_attrib["start"] = format_value(self._values[spec.name], spec.type)
+            sv = SubElement(variables, "ScalarVariable", attrib)
+            SubElement(sv, spec.type, type_attrib)
+
+        structure = SubElement(root, "ModelStructure")
+        outputs = [s for s in self.VARIABLES if s.causality == "output"]
+        inputs = [s.name for s in self.VARIABLES if s.causality == "input"]
+        parameters = [s.name for s in self.VARIABLES if s.causality == "parameter"]
+        if outputs:
+            node = SubElement(structure, "Outputs")
+            for spec in outputs:
+                deps = [index[n] for n in self.FEEDTHROUGH.get(spec.name, ())]
+                SubElement(node, "Unknown", index=str(index[spec.name]), dependencies=" ".join(map(str, deps)))
+            node = SubElement(structure, "InitialUnknowns")
+            for spec in outputs:
+                # at initialization an output may depend on every parameter and on its feedthrough inputs
+                deps = sorted({index[n] for n in parameters} | {index[n] for n in self.FEEDTHROUGH.get(spec.name, ())})
+                SubElement(node, "Unknown", index=str(index[spec.name]), dependencies=" ".join(map(str, deps)))
+        unknown_inputs = [n for deps in self.FEEDTHROUGH.values() for n in deps if n not in inputs]
+        if unknown_inputs:
+            raise ValueError(f"FEEDTHROUGH names {unknown_inputs!r}, which are not inputs")
+        return root
