@@ -86,10 +86,9 @@ def _add_build(sub) -> None:
 def _run_build(args: argparse.Namespace) -> int:
     from build_scripts.build import build_fmus  # lazy: pythonfmu is only needed here
 
-    built = build_fmus(args.out)
-    if built is not None:
-        for path in (built.values() if isinstance(built, dict) else built):
-            print(path)
+    built = build_fmus(args.out)  # {model name: path of the .fmu}
+    for name, path in built.items():
+        print(f"{name}: {path}")
     return EXIT_OK
 
 

@@ -241,6 +241,29 @@ def test_usage_errors_are_status_2():
     assert res.returncode == 2 and "--frobnicate" in res.stderr
 
 
+def test_build_writes_the_two_fmus(tmp_path):
+    import zipfile
+    import xml.etree.ElementTree as ET
+
+    res = acrobat("build", "--out", "fmus", cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+    names = ["AcrobatController", "AcrobatPlant"]
+    assert res.stdout.splitlines() == [f"{n}: fmus/{n}.fmu" for n in names]
+    for n in names:
+        with zipfile.ZipFile(tmp_path / "fmus" / f"{n}.fmu") as fmu:
+            md = ET.fromstring(fmu.read("modelDescription.xml"))
+        assert (md.get("fmiVersion"), md.get("modelName")) == ("2.0", n)
+        assert md.find("CoSimulation") is not None
+
+
+def test_build_into_a_file_fails_in_one_line(tmp_path):
+    (tmp_path / "taken").write_text("")
+    res = acrobat("build", "--out", "taken/fmus", cwd=tmp_path)
+    assert res.returncode == 1
+    assert len(res.stderr.splitlines()) == 1 and "Traceback" not in res.stderr
+    assert res.stderr.startswith("acrobat build: error: ") and "taken/fmus" in res.stderr
+
+
 def test_help_lists_the_subcommands():
     res = acrobat("--help")
     assert res.returncode == 0
