@@ -21,18 +21,30 @@ BIN = VENV / "bin"
 STAMP = VENV / ".installed-pyproject"
 
 
-def _run(cmd: list[str], **kw) -> None:
+class SetupError(Exception):
+    """A set-up step failed; the message is the one line dev.py prints."""
+
+
+def _run(cmd: list[str], hint: str = "", **kw) -> None:
     print("+", " ".join(cmd), flush=True)
-    subprocess.run(cmd, check=True, **kw)
+    status = subprocess.run(cmd, **kw).returncode
+    if status != 0:
+        raise SetupError(f"`{' '.join(cmd)}` failed with exit status {status}" + (f"; {hint}" if hint else ""))
 
 
 def _ensure_libtbb() -> None:
     """ecospy's native engine links libtbb.so.12 (Debian package libtbb12)."""
-    probe = subprocess.run(["/sbin/ldconfig", "-p"], capture_output=True, text=True)
-    if "libtbb.so.12" in probe.stdout:
+    ldconfig = shutil.which("ldconfig") or "/sbin/ldconfig"
+    if os.path.exists(ldconfig):
+        found = "libtbb.so.12" in subprocess.run([ldconfig, "-p"], capture_output=True, text=True).stdout
+    else:
+        import ctypes.util
+
+        found = ctypes.util.find_library("tbb") is not None
+    if found:
         return
     if shutil.which("apt-get") is None or os.geteuid() != 0:
-        sys.exit("dev.py: libtbb12 is missing; install Debian's libtbb12 (needed by ecospy)")
+        raise SetupError("libtbb12 is missing; install Debian's libtbb12 (needed by ecospy), e.g. `sudo apt-get install libtbb12`")
     env = dict(os.environ, DEBIAN_FRONTEND="noninteractive")
     _run(["apt-get", "update", "-qq"], env=env)
     _run(["apt-get", "install", "-y", "-qq", "libtbb12"], env=env)
@@ -40,11 +52,11 @@ def _ensure_libtbb() -> None:
 
 def _ensure_venv() -> None:
     if not (BIN / "python").exists():
-        _run([sys.executable, "-m", "venv", str(VENV)])
+        _run([sys.executable, "-m", "venv", str(VENV)], hint="on Debian/Ubuntu install python3-venv; then delete .venv/ and retry")
     spec = (ROOT / "pyproject.toml").read_text()
     if not STAMP.exists() or STAMP.read_text() != spec:
         _run([str(BIN / "python"), "-m", "pip", "install", "-q", "--upgrade", "pip"])
-        _run([str(BIN / "python"), "-m", "pip", "install", "-q", "-e", f"{ROOT}[test,plot]"])
+        _run([str(BIN / "python"), "-m", "pip", "install", "-q", "-e", f"{ROOT}[test,plot]"], hint="see pip's message above")
         STAMP.write_text(spec)
     _ensure_libtbb()
 
@@ -53,7 +65,14 @@ def main(argv: list[str]) -> int:
     if not argv or argv[0] not in {"run", "test"}:
         print(__doc__)
         return 2
-    _ensure_venv()
+    if sys.version_info < (3, 11):
+        print(f"dev.py: error: needs Python >= 3.11 (this is {sys.version.split()[0]}); run it with a newer python3", file=sys.stderr)
+        return 2
+    try:
+        _ensure_venv()
+    except SetupError as err:
+        print(f"dev.py: error: {err}", file=sys.stderr)
+        return 1
     env = dict(os.environ, PATH=f"{BIN}{os.pathsep}{os.environ.get('PATH', '')}", MPLBACKEND="Agg")
     if argv[0] == "run":
         cmd = [str(BIN / "acrobat"), "solve", *argv[1:]]
