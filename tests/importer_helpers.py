@@ -1,0 +1,518 @@
+"""Drive FMUs through importers other than our own master: libcosim, ecos and a native C host.
+
+Each runner takes the same description of a system (FMU paths by instance name, connections
+``(from_instance, output, to_instance, input)``, start values by instance and variable name, a
+fixed communication step and a number of steps) and returns a :class:`Trajectory` with one row per
+communication point ``t_k = k h`` (``k = 0..n_steps``), labelled with the tool that produced it.
+
+The importers know nothing of this project: value references and types come from each FMU's
+``modelDescription.xml`` (read here with the standard library, not with fmpy, so that a fault in
+fmpy's reader cannot hide a fault in the FMU).
+
+Measured conventions (libcosimpy 0.0.6, ecospy 0.7.2, see FMI-FIELD-NOTES.md): both masters are
+fixed-step Jacobi schemes. Every instance steps ``[t_k, t_k + h]`` with the inputs it got at
+``t_k``; outputs are transferred to the connected inputs only after all instances stepped. So
+every link carries one step of delay and the input is a zero-order hold of the sender's output
+at the step start.
+"""
+from __future__ import annotations
+
+import ctypes
+import os
+import shutil
+import subprocess
+import sys
+import sysconfig
+import time
+import zipfile
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from importlib import metadata
+from pathlib import Path
+from xml.etree import ElementTree
+
+import numpy as np
+
+__all__ = [
+    "ModelVariable",
+    "FmuInfo",
+    "fmu_info",
+    "Trajectory",
+    "run_libcosim",
+    "run_libcosim_ssp",
+    "run_ecos",
+    "NATIVE_HOST_SOURCE",
+    "compile_native_host",
+    "native_host_environment",
+    "extract_fmu",
+    "run_native_host",
+]
+
+Connection = tuple[str, str, str, str]  # (from_instance, output name, to_instance, input name)
+StartValues = Mapping[str, Mapping[str, float | bool | int]]  # instance -> variable name -> value
+
+NATIVE_HOST_SOURCE = Path(__file__).resolve().parent / "native_host" / "fmi2_host.c"
+
+
+# --------------------------------------------------------------------------------------------- FMU
+
+
+@dataclass(frozen=True)
+class ModelVariable:
+    """One ScalarVariable of a modelDescription.xml (FMI 2.0 section 2.2.7)."""
+
+    name: str
+    value_reference: int
+    type: str  # Real | Integer | Boolean | String | Enumeration
+    causality: str
+    variability: str
+    start: str | None
+
+
+@dataclass(frozen=True)
+class FmuInfo:
+    """What an importer needs from an FMU's modelDescription.xml."""
+
+    path: Path
+    model_identifier: str
+    guid: str
+    variables: dict[str, ModelVariable]
+
+    def variable(self, name: str) -> ModelVariable:
+        """The variable ``name``; a KeyError naming the FMU and the variables it has otherwise."""
+        try:
+            return self.variables[name]
+        except KeyError:
+            raise KeyError(
+                f"`{name}`: not a variable of {self.path.name}; it has {', '.join(self.variables)}"
+            ) from None
+
+    def names(self, causality: str) -> list[str]:
+        """Names of the variables with this causality, in modelDescription order."""
+        return [v.name for v in self.variables.values() if v.causality == causality]
+
+
+def fmu_info(fmu: str | os.PathLike) -> FmuInfo:
+    """Read ``modelDescription.xml`` of an FMI 2.0 co-simulation FMU (zip file or extracted folder)."""
+    path = Path(fmu)
+    if path.is_dir():
+        xml = (path / "modelDescription.xml").read_bytes()
+    else:
+        with zipfile.ZipFile(path) as archive:
+            xml = archive.read("modelDescription.xml")
+    root = ElementTree.fromstring(xml)
+    if root.get("fmiVersion") != "2.0":
+        raise ValueError(f"`fmiVersion` = {root.get('fmiVersion')!r} in {path.name}: allowed '2.0'")
+    cosim = root.find("CoSimulation")
+    if cosim is None:
+        raise ValueError(f"{path.name}: no <CoSimulation> element; allowed: FMI 2.0 co-simulation FMUs")
+    variables = {}
+    for sv in root.find("ModelVariables"):
+        typed = next(child for child in sv if child.tag in ("Real", "Integer", "Boolean", "String", "Enumeration"))
+        variables[sv.get("name")] = ModelVariable(
+            name=sv.get("name"),
+            value_reference=int(sv.get("valueReference")),
+            type=typed.tag,
+            causality=sv.get("causality", "local"),
+            variability=sv.get("variability", "continuous"),
+            start=typed.get("start"),
+        )
+    return FmuInfo(path, cosim.get("modelIdentifier"), root.get("guid"), variables)
+
+
+def extract_fmu(fmu: str | os.PathLike, directory: str | os.PathLike) -> Path:
+    """Unzip ``fmu`` into ``directory`` (created) and return it (absolute)."""
+    target = Path(directory).resolve()
+    target.mkdir(parents=True, exist_ok=True)
+    with zipfile.ZipFile(fmu) as archive:
+        archive.extractall(target)
+    return target
+
+
+# ---------------------------------------------------------------------------------------- results
+
+
+@dataclass
+class Trajectory:
+    """Values at the communication points ``time[k] = k h`` of one run of one importer.
+
+    ``values`` maps ``"instance.variable"`` to an array as long as ``time``. ``tool`` names the
+    importer and its version, ``steps_per_second`` the master's stepping rate in that run (wall
+    clock of the stepping alone, recording included).
+    """
+
+    tool: str
+    time: np.ndarray
+    values: dict[str, np.ndarray] = field(default_factory=dict)
+    steps_per_second: float = float("nan")
+
+    def __getitem__(self, key: str) -> np.ndarray:
+        try:
+            return self.values[key]
+        except KeyError:
+            raise KeyError(f"`{key}`: not recorded by {self.tool}; recorded: {', '.join(self.values)}") from None
+
+
+def _version(distribution: str) -> str:
+    return metadata.version(distribution)
+
+
+def _infos(models: Mapping[str, str | os.PathLike]) -> dict[str, FmuInfo]:
+    return {instance: fmu_info(path) for instance, path in models.items()}
+
+
+def _check_connections(infos: Mapping[str, FmuInfo], connections: Sequence[Connection]) -> None:
+    for source, output, sink, input_ in connections:
+        out_var, in_var = infos[source].variable(output), infos[sink].variable(input_)
+        if out_var.causality != "output" or in_var.causality != "input":
+            raise ValueError(
+                f"connection `{source}.{output}` -> `{sink}.{input_}`: causalities are "
+                f"{out_var.causality} -> {in_var.causality}; allowed output -> input"
+            )
+        if out_var.type != in_var.type:
+            raise ValueError(
+                f"connection `{source}.{output}` -> `{sink}.{input_}`: types {out_var.type} -> {in_var.type}; must match"
+            )
+
+
+# --------------------------------------------------------------------------------------- libcosim
+
+
+def _libcosim_samples(observer, slave: int, vr: int, variable_type: str, count: int):
+    """All ``count`` time-series samples of one variable, from step 0.
+
+    Calls libcosimc directly: libcosimpy 0.0.6's ``time_series_real_samples`` trims its result by
+    the number of zero step numbers, so it always drops one sample when step 0 is included.
+    """
+    from libcosimpy._internal import libcosimc, wrap_function
+    from libcosimpy.CosimObserver import CosimObserver
+
+    c_type = {"Real": ctypes.c_double, "Integer": ctypes.c_int, "Boolean": ctypes.c_int}[variable_type]
+    funcname = "cosim_observer_slave_get_real_samples" if variable_type == "Real" else "cosim_observer_slave_get_integer_samples"
+    get_samples = wrap_function(
+        lib=libcosimc(),
+        funcname=funcname,
+        argtypes=[
+            ctypes.POINTER(CosimObserver), ctypes.c_int, ctypes.c_uint32, ctypes.c_int64, ctypes.c_size_t,
+            c_type * count, ctypes.c_int64 * count, ctypes.c_int64 * count,
+        ],
+        restype=ctypes.c_int64,
+    )
+    values, steps, times = (c_type * count)(), (ctypes.c_int64 * count)(), (ctypes.c_int64 * count)()
+    got = get_samples(observer.ptr(), slave, vr, 0, count, values, steps, times)
+    if got != count:
+        raise RuntimeError(f"libcosim returned {got} samples of value reference {vr} of slave {slave}; expected {count}")
+    return np.array(times[:], dtype=np.int64), np.array(steps[:], dtype=np.int64), np.array(values[:], dtype=float)
+
+
+def _libcosim_error(what: str) -> RuntimeError:
+    from libcosimpy._internal import get_last_error_message
+
+    return RuntimeError(f"libcosim: {what} failed: {get_last_error_message()}")
+
+
+def _libcosim_set_start(execution, slave: int, var: ModelVariable, value) -> None:
+    setters = {
+        "Real": lambda: execution.real_initial_value(slave, var.value_reference, float(value)),
+        "Integer": lambda: execution.integer_initial_value(slave, var.value_reference, int(value)),
+        "Boolean": lambda: execution.boolean_initial_value(slave, var.value_reference, bool(value)),
+    }
+    if var.type not in setters:
+        raise ValueError(f"`{var.name}` of type {var.type}: allowed start values of Real, Integer, Boolean")
+    if not setters[var.type]():
+        raise _libcosim_error(f"setting the start value {var.name} = {value!r}")
+
+
+def _libcosim_record(execution, observer, slaves, infos, observe, n_steps, step_ns, tool, seconds) -> Trajectory:
+    count = n_steps + 1
+    values = {}
+    times = None
+    for instance, names in observe.items():
+        for name in names:
+            var = infos[instance].variable(name)
+            t_ns, steps, samples = _libcosim_samples(observer, slaves[instance], var.value_reference, var.type, count)
+            if not np.array_equal(steps, np.arange(count)):
+                raise RuntimeError(f"libcosim: samples of {instance}.{name} at steps {steps}; expected 0..{n_steps}")
+            times = t_ns
+            values[f"{instance}.{name}"] = samples
+    if times is None:
+        times = np.arange(count, dtype=np.int64) * step_ns
+    return Trajectory(tool, times * 1e-9, values, n_steps / seconds if seconds > 0 else float("inf"))
+
+
+def run_libcosim(
+    models: Mapping[str, str | os.PathLike],
+    connections: Sequence[Connection],
+    start_values: StartValues,
+    step: float,
+    n_steps: int,
+    observe: Mapping[str, Sequence[str]],
+) -> Trajectory:
+    """Run the system in Open Simulation Platform's libcosim (its fixed-step algorithm, step ``step`` s).
+
+    Time in libcosim is an integer number of nanoseconds: ``step`` must be a whole number of ns.
+    """
+    from libcosimpy.CosimEnums import CosimVariableType
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+    from libcosimpy.CosimObserver import CosimObserver
+    from libcosimpy.CosimSlave import CosimLocalSlave
+
+    step_ns = round(step * 1e9)
+    if abs(step_ns * 1e-9 - step) > 1e-15 * max(1.0, step) or step_ns <= 0:
+        raise ValueError(f"`step` = {step!r}: must be a positive whole number of nanoseconds for libcosim")
+    infos = _infos(models)
+    _check_connections(infos, connections)
+    log_output_level(CosimLogLevel.WARNING)
+    execution = CosimExecution.from_step_size(step_ns)
+    slaves = {}
+    keep_alive = []  # the local slave objects must outlive the execution's use of them
+    for instance, path in models.items():
+        local = CosimLocalSlave(os.fspath(Path(path).resolve()), instance)
+        keep_alive.append(local)
+        index = execution.add_local_slave(local)
+        if index < 0:
+            raise _libcosim_error(f"loading {instance} from {path}")
+        slaves[instance] = index
+    for instance, values in start_values.items():
+        for name, value in values.items():
+            _libcosim_set_start(execution, slaves[instance], infos[instance].variable(name), value)
+    connect = {"Real": execution.connect_real_variables, "Integer": execution.connect_integer_variables,
+               "Boolean": execution.connect_boolean_variables}
+    for source, output, sink, input_ in connections:
+        out_var, in_var = infos[source].variable(output), infos[sink].variable(input_)
+        if connect[out_var.type](slaves[source], out_var.value_reference, slaves[sink], in_var.value_reference) != 0:
+            raise _libcosim_error(f"connecting {source}.{output} -> {sink}.{input_}")
+    observer = CosimObserver.create_time_series(buffer_size=n_steps + 1)  # default buffer: 10000 samples
+    if not execution.add_observer(observer):
+        raise _libcosim_error("adding the time-series observer")
+    cosim_type = {"Real": CosimVariableType.REAL, "Integer": CosimVariableType.INTEGER, "Boolean": CosimVariableType.BOOLEAN}
+    for instance, names in observe.items():
+        for name in names:
+            var = infos[instance].variable(name)
+            if not observer.start_time_series(slaves[instance], var.value_reference, cosim_type[var.type]):
+                raise _libcosim_error(f"observing {instance}.{name}")
+    started = time.perf_counter()
+    ok = execution.step(n_steps)
+    seconds = time.perf_counter() - started
+    if not ok:
+        raise _libcosim_error(f"stepping {n_steps} steps of {step} s (status: {execution.status()})")
+    tool = f"libcosim (libcosimpy {_version('libcosimpy')}, fixed-step algorithm, h = {step:g} s)"
+    trajectory = _libcosim_record(execution, observer, slaves, infos, observe, n_steps, step_ns, tool, seconds)
+    del keep_alive
+    return trajectory
+
+
+def run_libcosim_ssp(
+    ssp: str | os.PathLike,
+    step: float,
+    n_steps: int,
+    observe: Mapping[str, Sequence[str]],
+    fmus: Mapping[str, str | os.PathLike],
+) -> Trajectory:
+    """Run an SSP system file in libcosim with its fixed step ``step`` s.
+
+    ``fmus`` maps instance names of the SSP to FMU files, only to read their value references.
+    """
+    from libcosimpy.CosimEnums import CosimVariableType
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+    from libcosimpy.CosimObserver import CosimObserver
+
+    step_ns = round(step * 1e9)
+    log_output_level(CosimLogLevel.WARNING)
+    try:
+        execution = CosimExecution.from_ssp_file(os.fspath(Path(ssp).resolve()), step_ns)
+    except AssertionError as error:
+        raise _libcosim_error(f"loading the SSP {ssp} ({error})") from None
+    infos = _infos(fmus)
+    slaves = {instance: execution.slave_index_from_instance_name(instance) for instance in fmus}
+    missing = [instance for instance, index in slaves.items() if index is None]
+    if missing:
+        names = [info.name.decode() for info in execution.slave_infos()]
+        raise ValueError(f"instances {missing}: not in the SSP {Path(ssp).name}; it has {names}")
+    observer = CosimObserver.create_time_series(buffer_size=n_steps + 1)
+    if not execution.add_observer(observer):
+        raise _libcosim_error("adding the time-series observer")
+    cosim_type = {"Real": CosimVariableType.REAL, "Integer": CosimVariableType.INTEGER, "Boolean": CosimVariableType.BOOLEAN}
+    for instance, names in observe.items():
+        for name in names:
+            var = infos[instance].variable(name)
+            observer.start_time_series(slaves[instance], var.value_reference, cosim_type[var.type])
+    started = time.perf_counter()
+    ok = execution.step(n_steps)
+    seconds = time.perf_counter() - started
+    if not ok:
+        raise _libcosim_error(f"stepping the SSP {n_steps} steps of {step} s")
+    tool = f"libcosim (libcosimpy {_version('libcosimpy')}, SSP {Path(ssp).name}, h = {step:g} s)"
+    return _libcosim_record(execution, observer, slaves, infos, observe, n_steps, step_ns, tool, seconds)
+
+
+# ------------------------------------------------------------------------------------------- ecos
+
+
+def _ecos_error(what: str) -> RuntimeError:
+    from ecospy.lib import EcosLib
+
+    return RuntimeError(f"ecos: {what} failed: {EcosLib.get_last_error()}")
+
+
+def run_ecos(
+    models: Mapping[str, str | os.PathLike],
+    connections: Sequence[Connection],
+    start_values: StartValues,
+    step: float,
+    n_steps: int,
+    observe: Mapping[str, Sequence[str]],
+    *,
+    record: bool = True,
+) -> Trajectory:
+    """Run the system in ecos (ecospy's fixed-step algorithm, step ``step`` s).
+
+    ``record=False`` reads the observed variables only at the end (``time`` then holds the last
+    point only): the stepping rate is then ecos's own, without a Python callback per step.
+    Needs Debian's ``libtbb12`` (ecospy's library links it).
+    """
+    from ecospy.EcosSimulation import EcosSimulation, SimulationListener
+    from ecospy.EcosSimulationStructure import EcosSimulationStructure
+    from ecospy.lib import EcosLib
+
+    infos = _infos(models)
+    _check_connections(infos, connections)
+    EcosLib.set_log_level("warn")
+    parameters = {}
+    for instance, values in start_values.items():
+        for name, value in values.items():
+            kind = infos[instance].variable(name).type
+            cast = {"Real": float, "Integer": int, "Boolean": bool}[kind]
+            parameters[f"{instance}::{name}"] = cast(value)
+    identifiers = [(f"{instance}::{name}", f"{instance}.{name}", infos[instance].variable(name).type)
+                   for instance, names in observe.items() for name in names]
+    getters = {"Real": "get_real", "Integer": "get_integer", "Boolean": "get_bool"}
+
+    with EcosSimulationStructure() as structure:
+        for instance, path in models.items():
+            structure.add_model(instance, os.fspath(Path(path).resolve()))
+        make = {"Real": structure.make_real_connection, "Integer": structure.make_int_connection,
+                "Boolean": structure.make_bool_connection}
+        for source, output, sink, input_ in connections:
+            make[infos[source].variable(output).type](f"{source}::{output}", f"{sink}::{input_}")
+        if parameters and not structure.add_parameter_set("start", parameters):
+            raise _ecos_error("adding the start values")
+        with EcosSimulation(structure=structure, step_size=step) as sim:
+            rows: list[list[float]] = []
+
+            def read() -> list[float]:
+                return [float(getattr(sim, getters[kind])(ident)) for ident, _, kind in identifiers]
+
+            class Recorder(SimulationListener):
+                def post(self, info):
+                    rows.append(read())
+
+            if not sim.init(parameter_set="start" if parameters else None):
+                raise _ecos_error("initialization")
+            if record:
+                rows.append(read())
+                sim.add_listener("recorder", Recorder())
+            started = time.perf_counter()
+            sim.step(n_steps)
+            seconds = time.perf_counter() - started
+            t_end = sim.get_time()
+            if not record:
+                rows.append(read())
+            sim.terminate()
+    expected = n_steps * step
+    if abs(t_end - expected) > 1e-9 * max(1.0, expected):
+        raise RuntimeError(f"ecos stopped at t = {t_end!r} s after {n_steps} steps of {step} s; expected {expected!r}")
+    data = np.array(rows, dtype=float).reshape(len(rows), len(identifiers))
+    times = np.arange(n_steps + 1) * step if record else np.array([n_steps * step])
+    if len(times) != len(data):
+        raise RuntimeError(f"ecos recorded {len(data)} rows for {n_steps} steps; expected {len(times)}")
+    tool = f"ecos (ecospy {_version('ecospy')}, fixed-step algorithm, h = {step:g} s)"
+    values = {key: data[:, k] for k, (_, key, _) in enumerate(identifiers)}
+    return Trajectory(tool, times, values, n_steps / seconds if seconds > 0 else float("inf"))
+
+
+# ------------------------------------------------------------------------------------ native host
+
+
+def compile_native_host(out_dir: str | os.PathLike) -> Path:
+    """Compile ``native_host/fmi2_host.c`` with gcc into ``out_dir/fmi2_host`` and return its path.
+
+    Fails (RuntimeError with gcc's message) when gcc is missing or the compilation fails.
+    """
+    gcc = shutil.which("gcc")
+    if gcc is None:
+        raise RuntimeError("gcc: not found on PATH; the native-host test needs a C compiler (apt-get install gcc)")
+    binary = Path(out_dir).resolve() / "fmi2_host"
+    command = [gcc, "-O2", "-std=c99", "-Wall", "-Wextra", "-Werror", "-o", str(binary), str(NATIVE_HOST_SOURCE), "-ldl"]
+    done = subprocess.run(command, capture_output=True, text=True)
+    if done.returncode != 0:
+        raise RuntimeError(f"gcc failed ({done.returncode}): {' '.join(command)}\n{done.stderr}")
+    return binary
+
+
+def native_host_environment() -> dict[str, str]:
+    """The environment a non-Python host needs to run a pythonfmu FMU (FMI-FIELD-NOTES, "Native hosts").
+
+    Only these variables (plus a minimal PATH without python): ``LD_PRELOAD`` = the base
+    interpreter's shared libpython (``sysconfig`` LIBDIR/INSTSONAME; the FMU binary does not link
+    it), ``PYTHONHOME`` = ``sys.base_prefix`` (the standard library) and ``PYTHONPATH`` = this
+    venv's site-packages (numpy, scipy for the FMU's code).
+    """
+    libdir, soname = sysconfig.get_config_var("LIBDIR"), sysconfig.get_config_var("INSTSONAME")
+    if not libdir or not soname:
+        raise RuntimeError(f"sysconfig LIBDIR = {libdir!r}, INSTSONAME = {soname!r}: this Python has no shared libpython")
+    libpython = Path(libdir) / soname
+    if not libpython.is_file() or soname.endswith(".a"):
+        raise RuntimeError(f"`libpython` = {libpython}: no such shared library (build Python with --enable-shared)")
+    return {
+        "PATH": "/usr/bin:/bin",
+        "LD_PRELOAD": str(libpython),
+        "PYTHONHOME": sys.base_prefix,
+        "PYTHONPATH": sysconfig.get_paths()["purelib"],
+    }
+
+
+def run_native_host(
+    host: str | os.PathLike,
+    extracted: str | os.PathLike,
+    step: float,
+    n_steps: int,
+    *,
+    start_values: Mapping[str, float] = {},
+    inputs: Mapping[str, float] = {},
+    outputs: Sequence[str],
+    instance: str = "fmu",
+    env: Mapping[str, str] | None = None,
+    timeout: float = 60.0,
+) -> tuple[Trajectory, str]:
+    """Run the compiled C host on an extracted FMU; returns the trajectory and the host's stderr.
+
+    Value references are looked up here by name in the FMU's modelDescription.xml and passed to
+    the host on its command line. ``inputs`` are Real inputs held constant. Values are keyed
+    ``"{instance}.{name}"`` like the other runners'. Raises RuntimeError
+    with the host's stderr when it exits non-zero.
+    """
+    info = fmu_info(extracted)
+    command = [os.fspath(host), os.fspath(Path(extracted).resolve()), info.model_identifier, info.guid, repr(float(step)), str(n_steps)]
+    for name, value in start_values.items():
+        command += ["-s", f"{info.variable(name).value_reference}={float(value)!r}"]
+    for name, value in inputs.items():
+        command += ["-i", f"{info.variable(name).value_reference}={float(value)!r}"]
+    for name in outputs:
+        command += ["-o", f"{name}={info.variable(name).value_reference}"]
+    environment = native_host_environment() if env is None else dict(env)
+    done = subprocess.run(command, capture_output=True, text=True, env=environment, timeout=timeout)
+    if done.returncode != 0:
+        raise RuntimeError(f"fmi2_host exited with {done.returncode}: {' '.join(command)}\n{done.stderr}")
+    lines = done.stdout.strip().splitlines()
+    header = lines[0].split(",")
+    data = np.array([[float(x) for x in line.split(",")] for line in lines[1:]], dtype=float)
+    rate = float("nan")
+    for line in done.stderr.splitlines():
+        if line.startswith("fmi2_host:") and "steps/s" in line:
+            rate = float(line.rsplit("(", 1)[1].split()[0])
+    values = {f"{instance}.{name}": data[:, k + 1] for k, name in enumerate(header[1:])}
+    tool = f"native C host (tests/native_host/fmi2_host.c, dlopen, h = {step:g} s)"
+    return Trajectory(tool, data[:, 0], values, rate), done.stderr
