@@ -1,0 +1,21 @@
+"""A generic, event-exact co-simulation master for FMI 2.0 co-simulation FMUs, on fmpy.
+
+It knows FMI and nothing of the models it runs::
+
+    from cosim import System, Component, Connection, simulate
+    system = System([Component("plant", "plant.fmu", {"y0": 0.0}), Component("controller", "ctrl.fmu")],
+                    [Connection("plant", "y", "controller", "y"), Connection("controller", "u", "plant", "u")])
+    result = simulate(system, stop_time=2.0, step_size=1e-3,
+                      state_event_outputs={"controller": ["switching_function"]})
+    result.samples["plant.y"], result.events, result.write_csv("out.csv")
+
+Systems can also be read from and written to SSP files (:func:`read_ssp`, :func:`write_ssp`).
+"""
+from .errors import AlgebraicLoopError, ConfigurationError, MasterError
+from .master import Master, simulate
+from .result import Event, Result
+from .ssp import read_ssp, write_ssp
+from .system import Component, Connection, System
+
+__all__ = ["AlgebraicLoopError", "ConfigurationError", "MasterError", "Master", "simulate", "Event", "Result",
+           "read_ssp", "write_ssp", "Component", "Connection", "System"]

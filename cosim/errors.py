@@ -1,0 +1,49 @@
+"""Exceptions of the co-simulation master.
+
+``ConfigurationError`` (a ``ValueError``) is raised before any FMU runs: a bad system, option or
+file. ``MasterError`` (a ``RuntimeError``) is raised while running: it names the FMU, the FMI
+function, the simulation time and the FMU's recent log lines, and carries the partial result.
+"""
+from __future__ import annotations
+
+from typing import Any, Sequence
+
+
+class ConfigurationError(ValueError):
+    """A system description or option the master cannot use: ``field`` names it, ``value`` and
+    ``allowed`` say why (message "`field` = value: allowed")."""
+
+    def __init__(self, field: str, value: object, allowed: str):
+        self.field, self.value, self.allowed = field, value, allowed
+        super().__init__(f"`{field}` = {value!r}: {allowed}")
+
+
+class AlgebraicLoopError(ConfigurationError):
+    """A cycle of direct-feedthrough links; ``loop`` lists it as ``comp.var`` names, in order."""
+
+    def __init__(self, loop: Sequence[str]):
+        self.loop = tuple(loop)
+        super().__init__("connections", " -> ".join(self.loop + self.loop[:1]),
+                         "algebraic loop (every link is direct feedthrough); break it with a component "
+                         "whose output does not depend on its input")
+
+
+class MasterError(RuntimeError):
+    """A simulation that stopped early.
+
+    Attributes: ``status`` ('discard', 'error', 'fatal', 'terminated', 'timeout', 'event'),
+    ``component`` (instance name or None), ``function`` (FMI function or None), ``time``
+    (communication point where it happened), ``log`` (the FMU's last log lines), ``result``
+    (a :class:`cosim.Result` with everything computed before the failure, or None).
+    """
+
+    def __init__(self, message: str, *, status: str, component: str | None = None,
+                 function: str | None = None, time: float | None = None,
+                 log: Sequence[str] = (), result: Any = None):
+        self.status, self.component, self.function, self.time = status, component, function, time
+        self.log = tuple(log)
+        self.result = result
+        text = message
+        if self.log:
+            text += " | last FMU log: " + " / ".join(self.log[-3:])
+        super().__init__(text)

@@ -1,0 +1,632 @@
+"""The co-simulation master: FMI 2.0 co-simulation FMUs on fmpy, event-exact.
+
+Time grid
+    Communication points t_n = t0 + n*h from an integer counter (never a running sum), the last one
+    clipped to ``stop_time``. Event instants are extra points between grid points; after an event
+    the master steps on to the next grid point.
+
+Exchange
+    At every communication point the outputs are propagated in the order of
+    :func:`cosim.graph.exchange_waves`: outputs without direct feedthrough first (a plant's state at
+    t), then the inputs they drive, then the feedthrough outputs computed from them (a controller's
+    command for [t, t+h)), ..., and only then every FMU steps. An algebraic loop is an error.
+
+Time events
+    Outputs named in ``time_event_outputs`` announce the next event instant (absolute time). The
+    master ends a step exactly there (``t + h == t_event`` in floating point) when every FMU can
+    handle variable communication steps.
+
+State events
+    Outputs named in ``state_event_outputs`` are switching functions. A sign change between two
+    communication points (values after the exchange) makes the master roll every FMU back with
+    fmi2SetFMUstate and bracket the crossing with the Illinois variant of regula falsi (bisection
+    safeguard) until the bracket is narrower than ``event_tolerance``; it then steps to the right
+    end of the bracket, so after the event the function has changed sign. Every trial is one step
+    from the saved state at the left end, so the accepted step is bit-identical to a replay.
+
+State saving policy (``state_saving``)
+    'always': fmi2GetFMUstate of every FMU before every step (simple, costs one get+free per FMU
+    per step). 'predict' (default): a snapshot is taken before a step only when the linear
+    extrapolation of a switching function over twice the step predicts a sign change, or after an
+    event, plus a checkpoint every ``checkpoint_interval`` steps. If a crossing comes without a
+    snapshot at the step start, the master restores the last checkpoint and replays the logged
+    steps (deterministic, so bit-identical) up to the step start. Both policies give the same
+    result; 'predict' saves the state-saving cost on most steps.
+
+Failures
+    fmi2Discard: roll back and retry with half the step, down to ``min_step``, then
+    :class:`MasterError`. fmi2Error / fmi2Fatal: stop at once with :class:`MasterError` naming the
+    FMU, function, time and log lines and carrying the partial :class:`Result`; the failed
+    instance is then only freed (Error) or left alone (Fatal).
+"""
+from __future__ import annotations
+
+import math
+import time as _time
+from typing import Callable, Iterable, Mapping, Sequence
+
+from .errors import ConfigurationError, MasterError
+from .fmu import STATUS, FmuCallFailed, Unit
+from .graph import exchange_waves
+from .result import Event, Result, make_samples
+from .system import System
+
+ProgressCallback = Callable[[float, float], object]
+
+
+def simulate(system: System, *, stop_time: float, step_size: float, start_time: float = 0.0,
+             output_interval: float | None = None, record: Sequence[str] | None = None,
+             events: bool = True,
+             time_event_outputs: Mapping[str, str | Sequence[str]] | None = None,
+             state_event_outputs: Mapping[str, str | Sequence[str] | Mapping[str, int]] | None = None,
+             event_tolerance: float = 1e-12, min_step: float | None = None,
+             state_saving: str = "predict", checkpoint_interval: int = 100,
+             respect_terminated: bool = False, max_wall_time: float | None = None,
+             progress: ProgressCallback | None = None, log_lines: int = 50) -> Result:
+    """Run ``system`` from ``start_time`` to ``stop_time`` and return a :class:`Result`.
+
+    ``step_size``: the communication grid step h, also the longest step taken. ``output_interval``:
+    a multiple of h (default h). ``record``: 'comp.var' names to record (default: every output).
+    ``events=False``: fixed-step baseline, no time or state events (sign changes are only logged as
+    'step-end'). ``time_event_outputs``: {component: output or [outputs]} holding absolute next
+    event times. ``state_event_outputs``: {component: output, [outputs] or {output: direction}}
+    with direction -1 (falling only), +1 (rising only) or 0 (either). ``event_tolerance``: width
+    of the final bracket in seconds. ``min_step``: shortest retry after fmi2Discard (default
+    h / 2**20). ``respect_terminated``: stop on a Discard whose fmi2Terminated status is true (the
+    FMI 2.0 reading; pythonfmu sets it on every Discard, so the default retries). ``max_wall_time``:
+    seconds of wall clock after which the run stops with :class:`MasterError` (checked between
+    steps). ``progress(t, stop_time)``: called about every 1 % of simulated time.
+    """
+    return Master(system, stop_time=stop_time, step_size=step_size, start_time=start_time,
+                  output_interval=output_interval, record=record, events=events,
+                  time_event_outputs=time_event_outputs, state_event_outputs=state_event_outputs,
+                  event_tolerance=event_tolerance, min_step=min_step, state_saving=state_saving,
+                  checkpoint_interval=checkpoint_interval, respect_terminated=respect_terminated,
+                  max_wall_time=max_wall_time, progress=progress, log_lines=log_lines).run()
+
+
+def _number(field: str, value, *, positive=False, allow_none=False):
+    if value is None and allow_none:
+        return None
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(float(value)):
+        raise ConfigurationError(field, value, "must be a finite number")
+    if positive and value <= 0:
+        raise ConfigurationError(field, value, "must be > 0")
+    return float(value)
+
+
+def exact_step(t: float, t_end: float) -> float:
+    """A step h > 0 with ``t + h == t_end`` in floating point whenever such an h exists."""
+    h = t_end - t
+    for _ in range(4):
+        s = t + h
+        if s == t_end:
+            break
+        h = math.nextafter(h, math.inf if s < t_end else -math.inf)
+    return h
+
+
+class Master:
+    """A compiled co-simulation: see :func:`simulate` for the options. ``run()`` may be called once."""
+
+    def __init__(self, system: System, *, stop_time: float, step_size: float, start_time: float = 0.0,
+                 output_interval: float | None = None, record: Sequence[str] | None = None,
+                 events: bool = True, time_event_outputs=None, state_event_outputs=None,
+                 event_tolerance: float = 1e-12, min_step: float | None = None,
+                 state_saving: str = "predict", checkpoint_interval: int = 100,
+                 respect_terminated: bool = False, max_wall_time: float | None = None,
+                 progress: ProgressCallback | None = None, log_lines: int = 50):
+        if not isinstance(system, System):
+            raise ConfigurationError("system", type(system).__name__, "must be a cosim.System")
+        self.system = system
+        self.t0 = _number("start_time", start_time)
+        self.t_stop = _number("stop_time", stop_time)
+        if self.t_stop <= self.t0:
+            raise ConfigurationError("stop_time", stop_time, f"must be > start_time = {start_time}")
+        self.h = _number("step_size", step_size, positive=True)
+        span = self.t_stop - self.t0
+        n = span / self.h
+        self.n_steps = max(1, round(n)) if abs(n - round(n)) <= 1e-9 * max(1.0, n) else math.ceil(n)
+        oi = self.h if output_interval is None else _number("output_interval", output_interval, positive=True)
+        k = oi / self.h
+        if abs(k - round(k)) > 1e-9 * max(1.0, k) or round(k) < 1:
+            raise ConfigurationError("output_interval", output_interval, f"must be a whole multiple of step_size = {step_size}")
+        self.record_every = int(round(k))
+        self.events_on = bool(events)
+        self.tol = _number("event_tolerance", event_tolerance, positive=True)
+        self.min_step = self.h / 2.0 ** 20 if min_step is None else _number("min_step", min_step, positive=True)
+        if state_saving not in ("predict", "always"):
+            raise ConfigurationError("state_saving", state_saving, "must be 'predict' or 'always'")
+        self.state_saving = state_saving
+        if isinstance(checkpoint_interval, bool) or not isinstance(checkpoint_interval, int) or checkpoint_interval < 1:
+            raise ConfigurationError("checkpoint_interval", checkpoint_interval, "must be an int >= 1")
+        self.checkpoint_interval = checkpoint_interval
+        self.respect_terminated = bool(respect_terminated)
+        self.max_wall_time = _number("max_wall_time", max_wall_time, positive=True, allow_none=True)
+        if progress is not None and not callable(progress):
+            raise ConfigurationError("progress", progress, "must be callable(t, stop_time)")
+        self.progress = progress
+        self._ran = False
+
+        self.units = [Unit(c.name, c.fmu_path, log_lines) for c in system.components]
+        self.by_name = {u.name: u for u in self.units}
+        for c in system.components:
+            for p in c.parameters:
+                self.by_name[c.name].variable(p, f"{c.name}.parameters")
+        conns = []
+        for c in system.connections:
+            su, du = self.by_name[c.src_comp], self.by_name[c.dst_comp]
+            sv = su.variable(c.src_var, "Connection")
+            dv = du.variable(c.dst_var, "Connection")
+            if sv.causality != "output":
+                raise ConfigurationError("Connection", c.source, f"source must be an output (causality {sv.causality})")
+            if dv.causality != "input":
+                raise ConfigurationError("Connection", c.destination, f"destination must be an input (causality {dv.causality})")
+            if su.kind(c.src_var) != du.kind(c.dst_var):
+                raise ConfigurationError("Connection", f"{c.source} -> {c.destination}",
+                                         f"types differ ({sv.type} -> {dv.type})")
+            conns.append((c.src_comp, c.src_var, c.dst_comp, c.dst_var))
+        self.connections = conns
+
+        self.time_event_vars = self._event_names("time_event_outputs", time_event_outputs, directions=False)
+        self.state_event_vars = self._event_names("state_event_outputs", state_event_outputs, directions=True)
+
+        if record is None:
+            record = [f"{u.name}.{o}" for u in self.units for o in u.outputs if u.kind(o) in ("Real", "Integer", "Boolean")]
+        self.record_names = []
+        for name in record:
+            comp, _, var = str(name).partition(".")
+            if comp not in self.by_name or not var:
+                raise ConfigurationError("record", name, f"must be 'component.variable' with a component in {list(self.by_name)}")
+            self.by_name[comp].variable(var, "record")
+            self.record_names.append(f"{comp}.{var}")
+
+        observed = {u.name: [] for u in self.units}
+        for sc, sv, _, _ in conns:
+            observed[sc].append(sv)
+        for comp, var, *_ in self.time_event_vars + self.state_event_vars:
+            observed[comp].append(var)
+        for name in self.record_names:
+            comp, var = name.split(".", 1)
+            if self.by_name[comp].variables[var].causality == "output":
+                observed[comp].append(var)
+        self.observed = {k: list(dict.fromkeys(v)) for k, v in observed.items()}
+        self.waves = exchange_waves({u.name: u.feedthrough for u in self.units}, conns, self.observed)
+
+        can_vary = all(u.variable_step for u in self.units)
+        can_save = all(u.can_save_state for u in self.units)
+        self.notes: list[str] = []
+        self.time_events_on = self.events_on and bool(self.time_event_vars) and can_vary
+        self.locate_on = self.events_on and bool(self.state_event_vars) and can_vary and can_save
+        self.discard_retry = can_save
+        if self.events_on and self.time_event_vars and not can_vary:
+            self.notes.append("time events ignored: an FMU cannot handle variable communication steps ("
+                              + ", ".join(u.name for u in self.units if not u.variable_step) + ")")
+        if self.events_on and self.state_event_vars and not self.locate_on:
+            self.notes.append("state events only seen at step ends: an FMU cannot vary its step or save its state")
+
+    def _event_names(self, field, spec, directions):
+        out = []
+        if spec is None:
+            return out
+        if not isinstance(spec, Mapping):
+            raise ConfigurationError(field, spec, "must map component name -> output name(s)")
+        for comp, names in spec.items():
+            if comp not in self.by_name:
+                raise ConfigurationError(field, comp, f"unknown component; known: {', '.join(self.by_name)}")
+            if isinstance(names, str):
+                items = {names: 0}
+            elif isinstance(names, Mapping):
+                if not directions:
+                    raise ConfigurationError(field, names, "give output names (a name or a list)")
+                items = dict(names)
+            else:
+                items = {n: 0 for n in names}
+            for var, d in items.items():
+                v = self.by_name[comp].variable(var, field)
+                if v.causality != "output" or v.type != "Real":
+                    raise ConfigurationError(field, f"{comp}.{var}", f"must be a Real output (is {v.type} {v.causality})")
+                if d not in (-1, 0, 1):
+                    raise ConfigurationError(f"{field}[{comp!r}][{var!r}]", d, "direction must be -1, 0 or +1")
+                out.append((comp, var, d) if directions else (comp, var))
+        return out
+
+    # ------------------------------------------------------------------------------------------
+    def _compile(self):
+        """Prebuilt ctypes calls: exchange plan, left-value capture, record columns, event slots."""
+        slot = {}            # (comp, var) -> (buffer, index) of the latest value read
+        plan = []            # (is_set, fn, component, vr, n, buffer, copies, unit)
+        gets_only = []
+        for wave in self.waves:
+            groups: dict = {}
+            for kind_op, comp, var in wave:
+                u = self.by_name[comp]
+                groups.setdefault((comp, u.kind(var)), []).append(var)
+            for (comp, kind), names in groups.items():
+                u = self.by_name[comp]
+                vrs = [u.variables[n].valueReference for n in names]
+                if wave[0][0] == "get":
+                    fn, c, vr, n, buf = u.getter(kind, vrs)
+                    for i, name in enumerate(names):
+                        slot[(comp, name)] = (buf, i)
+                    op = (False, fn, c, vr, n, buf, (), u)
+                    plan.append(op)
+                    gets_only.append(op)
+                else:
+                    fn, c, vr, n, buf = u.setter(kind, vrs)
+                    copies = []
+                    for i, name in enumerate(names):
+                        sc, sv = next((a, b) for a, b, dc, dv in self.connections if dc == comp and dv == name)
+                        sbuf, si = slot[(sc, sv)]
+                        copies.append((i, sbuf, si))
+                    plan.append((True, fn, c, vr, n, buf, tuple(copies), u))
+        self.plan = plan
+        self.gets_only = gets_only
+        extra: dict = {}
+        for name in self.record_names:
+            comp, var = name.split(".", 1)
+            if (comp, var) not in slot:
+                u = self.by_name[comp]
+                extra.setdefault((comp, u.kind(var)), []).append(var)
+        self.extra_gets = []
+        for (comp, kind), names in extra.items():
+            u = self.by_name[comp]
+            fn, c, vr, n, buf = u.getter(kind, [u.variables[n_].valueReference for n_ in names])
+            for i, name in enumerate(names):
+                slot[(comp, name)] = (buf, i)
+            self.extra_gets.append((False, fn, c, vr, n, buf, (), u))
+        self.record_slots = [slot[tuple(n.split(".", 1))] for n in self.record_names]
+        self.te_slots = [slot[(c, v)] + (c, v) for c, v in self.time_event_vars]
+        self.se_slots = [slot[(c, v)] + (c, v, d) for c, v, d in self.state_event_vars]
+
+    def _exchange(self, ops):
+        for is_set, fn, c, vr, n, buf, copies, u in ops:
+            if is_set:
+                for i, sbuf, si in copies:
+                    buf[i] = sbuf[si]
+                st = fn(c, vr, n, buf)
+            else:
+                st = fn(c, vr, n, buf)
+            if st > 1:
+                u.status = max(u.status, st)
+                raise FmuCallFailed(u, fn.__name__, st)
+
+    def _row(self, t):
+        if self.extra_gets:
+            self._exchange(self.extra_gets)
+        return [t] + [b[i] for b, i in self.record_slots]
+
+    def _left_row(self, t):
+        self._exchange(self.gets_only)
+        return self._row(t)
+
+    def _s_values(self):
+        return [b[i] for b, i, *_ in self.se_slots]
+
+    # -- state snapshots ------------------------------------------------------------------------
+    def _snapshot(self, t):
+        old = self._snap
+        self._snap = [u.save_state(old[k] if old else None) for k, u in enumerate(self.units)]
+        self._snap_t = t
+        self._replay = []
+        self.result.state_saves += 1
+
+    def _rollback_to_snapshot(self):
+        for k, u in enumerate(self.units):
+            u.restore_state(self._snap[k])
+        self.result.rollbacks += 1
+
+    def _ensure_snapshot_at(self, t):
+        """Make the FMUs be at ``t`` with a snapshot taken at ``t`` (restore + replay if needed)."""
+        if self._snap is None:
+            raise MasterError(f"cannot roll back to t = {t!r}: no FMU state saved", status="event", time=t)
+        if self._snap_t == t:
+            self._rollback_to_snapshot()
+            return
+        self._rollback_to_snapshot()
+        for tt, hh in self._replay:
+            self._step_all(tt, hh)
+            self._exchange(self.plan)
+            self.result.replayed_steps += 1
+        self._snapshot(t)
+
+    # -- stepping ---------------------------------------------------------------------------------
+    def _step_all(self, t, h):
+        nsp = self._no_set_prior
+        for u in self.units:
+            st = u.do_step_fn(u.component, t, h, nsp)
+            if st > 1:
+                raise FmuCallFailed(u, "fmi2DoStep", st)
+
+    def _locate(self, t_a, t_b, sa, sb):
+        """Bracket the first sign change in (t_a, t_b] (Illinois regula falsi, bisection safeguard).
+
+        The FMUs are at t_b after the exchange on entry; on return they are at the right end b of a
+        bracket narrower than the tolerance, exchanged, and the left row at b is returned too."""
+        self._ensure_snapshot_at(t_a)
+        dirs = [d for *_, d in self.se_slots]
+        a, b, fa, fb = t_a, t_b, list(sa), list(sb)
+        wa = wb = 1.0
+        last_side = 0
+        widths = [b - a]
+        for _ in range(200):
+            if b - a <= self.tol:
+                break
+            c = None
+            for i, d in enumerate(dirs):
+                if _crossed(fa[i], fb[i], d):
+                    ya, yb = fa[i] * wa, fb[i] * wb
+                    ci = a + (b - a) * (ya / (ya - yb)) if ya != yb else 0.5 * (a + b)
+                    c = ci if c is None else min(c, ci)
+            if len(widths) >= 3 and widths[-1] > 0.5 * widths[-2]:
+                c = 0.5 * (a + b)  # the last step did not halve the bracket (a jump in s?): bisect
+            if c is None or not (c == c):
+                c = 0.5 * (a + b)
+            q = 0.25 * self.tol
+            c = min(max(c, a + q), b - q)
+            self._rollback_to_snapshot()
+            h = exact_step(t_a, c)
+            self._step_all(t_a, h)
+            c = t_a + h
+            self._exchange(self.plan)
+            fc = self._s_values()
+            if any(_crossed(fa[i], fc[i], d) for i, d in enumerate(dirs)):
+                b, fb = c, fc
+                wb = 1.0
+                wa = wa * 0.5 if last_side == -1 else 1.0
+                last_side = -1
+            else:
+                a, fa = c, fc
+                wa = 1.0
+                wb = wb * 0.5 if last_side == 1 else 1.0
+                last_side = 1
+            widths.append(b - a)
+        # final: step from t_a to b once more, capture the left values, exchange
+        self._rollback_to_snapshot()
+        h = exact_step(t_a, b)
+        self._step_all(t_a, h)
+        b = t_a + h
+        left = self._left_row(b)
+        self._exchange(self.plan)
+        fb = self._s_values()
+        crossed = [i for i, d in enumerate(dirs) if _crossed(sa[i], fb[i], d)]
+        return b, h, left, fb, crossed
+
+    # ------------------------------------------------------------------------------------------
+    def run(self) -> Result:
+        if self._ran:
+            raise ConfigurationError("Master.run", "second call", "a Master runs once; build a new one")
+        self._ran = True
+        wall0 = _time.perf_counter()
+        self.result = Result(samples=make_samples(self.record_names, []))
+        self.rows: list = []
+        self._snap = None
+        self._snap_t = None
+        self._replay = []
+        saving = self.locate_on or (self.events_on and self.discard_retry)
+        self._no_set_prior = 0 if saving else 1
+        t = self._t = self.t0
+        try:
+            try:
+                for u, c in zip(self.units, self.system.components):
+                    u.instantiate(self.t0, self.t_stop, dict(c.parameters))
+                self._compile()
+                for u in self.units:
+                    u.enter_initialization()
+                self._exchange(self.plan)
+                for u in self.units:
+                    u.exit_initialization()
+                self._exchange(self.plan)
+                self.rows.append(self._row(t))
+                self._loop(wall0)
+            except FmuCallFailed as e:
+                u = e.unit
+                u.status = max(u.status, e.status)
+                raise MasterError(f"{e.function} of `{u.name}` returned fmi2{STATUS[e.status]} at t = {self._t!r} s",
+                                  status=STATUS[e.status].lower(), component=u.name, function=e.function,
+                                  time=self._t, log=list(u.log)) from None
+        except MasterError as err:
+            self._finish(wall0, status=err.status, message=str(err))
+            err.result = self.result
+            raise
+        except BaseException:
+            self._finish(wall0, status="exception", message="interrupted by an exception")
+            raise
+        self._finish(wall0)
+        return self.result
+
+    _t = 0.0
+
+    def _finish(self, wall0, status="success", message=""):
+        for u in self.units:
+            if self._snap is not None and u.instantiated:
+                try:
+                    u.free_state(self._snap[self.units.index(u)])
+                except Exception:
+                    pass
+        self._snap = None
+        for u in self.units:
+            u.close()
+        res = self.result
+        res.samples = make_samples(self.record_names, getattr(self, "rows", []))
+        res.status = status
+        res.message = message or "; ".join(self.notes)
+        res.wall_time_s = _time.perf_counter() - wall0
+
+    def _loop(self, wall0):
+        res = self.result
+        rows = self.rows
+        t0, h_grid, N, t_stop, tol = self.t0, self.h, self.n_steps, self.t_stop, self.tol
+        plan = self.plan
+        exchange = self._exchange
+        step_all = self._step_all
+        se = self.se_slots
+        te = self.te_slots
+        dirs = [d for *_, d in se]
+        time_events = self.time_events_on
+        locate = self.locate_on
+        watch_s = bool(se)
+        always = self.state_saving == "always"
+        snap_needed = locate or (self.events_on and self.discard_retry)
+        record_every = self.record_every
+        record_slots = self.record_slots
+        extra = bool(self.extra_gets)
+        deadline = None if self.max_wall_time is None else wall0 + self.max_wall_time
+        progress = self.progress
+        next_progress = t0
+        dprog = (t_stop - t0) / 100.0
+        K = self.checkpoint_interval
+        units = self.units
+        nsp = self._no_set_prior
+        replay = None
+
+        t = t0
+        n = 0
+        s_cur = self._s_values() if watch_s else None
+        s_prev = None
+        h_prev = h_grid
+        if snap_needed:
+            self._snapshot(t)
+        iteration = 0
+        while n < N:
+            self._t = t
+            iteration += 1
+            if deadline is not None and (iteration & 63) == 0 and _time.perf_counter() > deadline:
+                raise MasterError(f"wall-clock budget max_wall_time = {self.max_wall_time} s used up at t = {t!r} s "
+                                  f"of {t_stop!r} s", status="timeout", time=t)
+            t_grid = t0 + (n + 1) * h_grid if n + 1 < N else t_stop
+            t_end = t_grid
+            ev = None
+            if time_events:
+                best = math.inf
+                for b, i, c, v in te:
+                    x = b[i]
+                    if t + tol < x < best:
+                        best, ev = x, (c, v)
+                if ev is not None:
+                    if best < t_grid - tol:
+                        t_end = best
+                    elif best > t_grid + tol:
+                        ev = None
+            # state saving before the step
+            if snap_needed:
+                if always:
+                    self._snapshot(t)
+                elif locate and _predicts(s_cur, s_prev, (t_end - t) / h_prev, dirs):
+                    self._snapshot(t)
+                elif len(self._replay) >= K:
+                    self._snapshot(t)
+                replay = self._replay
+            # the step (the fast path inlines _step_all; discards go through _advance_after_discard)
+            h = t_end - t
+            if t + h != t_end:
+                h = exact_step(t, t_end)
+            try:
+                for u in units:
+                    st = u.do_step_fn(u.component, t, h, nsp)
+                    if st > 1:
+                        raise FmuCallFailed(u, "fmi2DoStep", st)
+                reached = t + h
+            except FmuCallFailed as e:
+                if e.status != 2 or not snap_needed:
+                    raise
+                self._ensure_snapshot_at(t)
+                reached, h = self._advance_after_discard(t, h, e)
+                if reached != t_end:
+                    ev = None
+                replay = self._replay
+            res.steps += 1
+            left = self._left_row(reached) if ev is not None else None
+            exchange(plan)
+            event_rows = None
+            if watch_s:
+                s_new = [b[i] for b, i, *_ in se]
+                crossed = [k for k in range(len(dirs)) if _crossed(s_cur[k], s_new[k], dirs[k])]
+                if crossed:
+                    if locate:
+                        reached, h, left, s_new, crossed = self._locate(t, reached, s_cur, s_new)
+                        replay = self._replay
+                        ev = None
+                        event_rows = []
+                        for k in crossed:
+                            b, i, c, v, d = se[k]
+                            res.events.append(Event(reached, "state", c, v, s_cur[k], s_new[k]))
+                    else:
+                        for k in crossed:
+                            b, i, c, v, d = se[k]
+                            res.events.append(Event(reached, "step-end", c, v, s_cur[k], s_new[k]))
+                s_prev = s_cur if not crossed else None
+                s_cur = s_new
+            if ev is not None:
+                c, v = ev
+                b, i = next((b, i) for b, i, cc, vv in te if cc == c and vv == v)
+                res.events.append(Event(reached, "time", c, v, left[1 + self.record_names.index(f"{c}.{v}")]
+                                        if f"{c}.{v}" in self.record_names else math.nan, b[i]))
+                event_rows = True
+                s_prev = None
+            if replay is not None:
+                replay.append((t, h))
+            h_prev = h
+            t = reached
+            if t == t_grid:
+                n += 1
+            if event_rows is not None:
+                rows.append(left)
+                rows.append(self._row(t))
+            elif t == t_grid and (n % record_every == 0 or n == N):
+                if extra:
+                    rows.append(self._row(t))
+                else:
+                    rows.append([t] + [b[i] for b, i in record_slots])
+            if progress is not None and t >= next_progress:
+                progress(t, t_stop)
+                next_progress = t + dprog
+        self._t = t
+
+    def _advance_after_discard(self, t, h, err):
+        u = err.unit
+        term = u.terminated_flag()
+        if self.respect_terminated and term:
+            u.status = max(u.status, 2)
+            raise MasterError(f"fmi2DoStep of `{u.name}` returned fmi2Discard with fmi2Terminated = true at "
+                              f"t = {t!r} s", status="terminated", component=u.name, function="fmi2DoStep",
+                              time=t, log=list(u.log))
+        h_new = h / 2.0
+        while True:
+            if h_new < self.min_step:
+                raise MasterError(f"fmi2DoStep of `{u.name}` kept returning fmi2Discard at t = {t!r} s down to "
+                                  f"step {2 * h_new!r} s (min_step = {self.min_step!r} s)", status="discard",
+                                  component=u.name, function="fmi2DoStep", time=t, log=list(u.log))
+            self.result.events.append(Event(t, "discard", u.name, "", h_new * 2, h_new))
+            u.logger.warning("fmi2Discard for a step of %r s at t = %r s; retrying with %r s", 2 * h_new, t, h_new)
+            hh = exact_step(t, t + h_new)
+            try:
+                self._step_all(t, hh)
+                return t + hh, hh
+            except FmuCallFailed as e:
+                if e.status != 2:
+                    raise
+                u = e.unit
+                self._rollback_to_snapshot()
+                h_new = hh / 2.0
+
+
+def _crossed(sa: float, sb: float, direction: int) -> bool:
+    """A sign change from ``sa`` to ``sb`` in the given direction (a start at exactly 0 is none)."""
+    if sa > 0.0:
+        return sb <= 0.0 and direction <= 0
+    if sa < 0.0:
+        return sb >= 0.0 and direction >= 0
+    return False
+
+
+def _predicts(s_cur, s_prev, ratio, dirs) -> bool:
+    """Linear extrapolation over twice the coming step predicts a sign change (or no history)."""
+    if s_prev is None:
+        return True
+    for k in range(len(s_cur)):
+        s = s_cur[k]
+        pred = s + 2.0 * ratio * (s - s_prev[k])
+        if _crossed(s, pred, dirs[k]) or s == 0.0:
+            return True
+    return False

@@ -1,0 +1,92 @@
+"""Result of a co-simulation run: samples, event log, counters."""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+
+EVENT_KINDS = ("time", "state", "step-end", "discard")
+
+
+@dataclass(frozen=True)
+class Event:
+    """One event: ``kind`` is 'time' (an announced instant hit exactly), 'state' (a sign change of a
+    switching function located by bracketing), 'step-end' (a sign change seen only at the end of a
+    step: fixed-step mode or no rollback possible) or 'discard' (a step rejected and retried
+    shorter). ``left``/``right`` are the variable's values before/after the exchange at ``time``."""
+
+    time: float
+    kind: str
+    component: str
+    variable: str
+    left: float = float("nan")
+    right: float = float("nan")
+
+
+@dataclass
+class Result:
+    """Samples on the output grid plus two rows (left then right) at every event instant.
+
+    ``samples`` is a numpy structured array: field 'time' then one float64 field per recorded
+    variable named 'component.variable' (Integer and Boolean values are stored as floats).
+    """
+
+    samples: np.ndarray
+    events: list[Event] = field(default_factory=list)
+    steps: int = 0
+    rollbacks: int = 0
+    state_saves: int = 0
+    replayed_steps: int = 0
+    wall_time_s: float = 0.0
+    status: str = "success"
+    message: str = ""
+
+    @property
+    def n_events(self) -> int:
+        return sum(1 for e in self.events if e.kind in ("time", "state", "step-end"))
+
+    @property
+    def columns(self) -> tuple[str, ...]:
+        return self.samples.dtype.names[1:]
+
+    @property
+    def success(self) -> bool:
+        return self.status == "success"
+
+    def event_times(self, kind: str | None = None) -> np.ndarray:
+        return np.array([e.time for e in self.events if kind is None or e.kind == kind])
+
+    def write_csv(self, path: str | Path) -> Path:
+        """The samples as CSV in the layout ``fmpy.util.read_csv`` reads: a header of quoted names,
+        then one line of comma-separated numbers per row (``repr`` floats, exact round trip)."""
+        path = Path(path)
+        names = self.samples.dtype.names
+        with open(path, "w") as f:
+            f.write(",".join(f'"{n}"' for n in names) + "\n")
+            for row in self.samples.tolist():
+                f.write(",".join(repr(float(v)) for v in row) + "\n")
+        return path
+
+    def write_events_csv(self, path: str | Path) -> Path:
+        path = Path(path)
+        with open(path, "w") as f:
+            f.write('"time","kind","component","variable","left","right"\n')
+            for e in self.events:
+                f.write(f"{e.time!r},{e.kind},{e.component},{e.variable},{e.left!r},{e.right!r}\n")
+        return path
+
+    def summary(self) -> str:
+        return (f"{self.status}: {len(self.samples)} rows, {self.steps} steps, {self.n_events} events, "
+                f"{self.rollbacks} rollbacks, {self.wall_time_s:.3f} s")
+
+
+def make_samples(columns: Sequence[str], rows: list) -> np.ndarray:
+    dtype = [("time", np.float64)] + [(c, np.float64) for c in columns]
+    out = np.empty(len(rows), dtype=dtype)
+    if rows:
+        data = np.asarray(rows, dtype=np.float64).reshape(len(rows), len(columns) + 1)
+        for j, name in enumerate(out.dtype.names):
+            out[name] = data[:, j]
+    return out
