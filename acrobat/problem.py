@@ -153,10 +153,10 @@ def choice(*options: str) -> Checker:
 positive = number("must be a finite number > 0", lambda v: v > 0.0)
 nonzero = number("must be a finite number other than 0", lambda v: v != 0.0)
 finite = number("must be a finite number", lambda v: True)
-relative_angle = number("must be a finite number in [-pi, pi] (rad)", lambda v: -math.pi <= v <= math.pi)
-margin = number("must be a finite number >= 0 and < pi (rad)", lambda v: 0.0 <= v < math.pi)
-posture = pair("must be an array [psi, theta] of two finite numbers with psi in [-pi, pi] (rad)", relative_angle, finite)
-velocity = pair("must be an array [vx, vy] of two finite numbers (m/s)", finite, finite)
+relative_angle = number("must be a finite number in [-pi, pi]", lambda v: -math.pi <= v <= math.pi)
+margin = number("must be a finite number >= 0 and < pi", lambda v: 0.0 <= v < math.pi)
+posture = pair("must be an array [psi, theta] of two finite numbers with psi in [-pi, pi]", relative_angle, finite)
+velocity = pair("must be an array [vx, vy] of two finite numbers", finite, finite)
 
 
 # --- the schema ------------------------------------------------------------------------------------
@@ -357,10 +357,16 @@ def check_document(doc: Mapping[str, Any], schema: Mapping[str, Section] = SCHEM
         checked = {}
         for k, key in section.keys.items():
             if k in table:
-                checked[k] = key.check(f"{name}.{k}", table[k])
+                try:
+                    checked[k] = key.check(f"{name}.{k}", table[k])
+                except ProblemError as err:
+                    if not key.unit:
+                        raise
+                    head, got, tail = err.allowed.partition(" (got ")
+                    raise ProblemError(err.field, err.value, f"{head} in {key.unit}{got}{tail}") from None
             elif key.default is REQUIRED:
-                unit = f" in {key.unit}" if key.unit else ""
-                raise ProblemError(f"{name}.{k}", MISSING, f"required: {key.doc}{unit}")
+                unit = f" ({key.unit})" if key.unit else ""
+                raise ProblemError(f"{name}.{k}", MISSING, f"required{unit}: {key.doc}")
             else:
                 checked[k] = key.default
         values[name] = checked

@@ -364,6 +364,20 @@ def test_readme_shows_the_real_solve_output():
     assert block.group(1) == res.stdout
 
 
+def test_readme_format_table_is_the_schema():
+    from acrobat.problem import schema_markdown
+
+    assert schema_markdown() in README, "regenerate the table: python -c 'from acrobat.problem import schema_markdown; print(schema_markdown())'"
+
+
+def test_readme_bad_input_example_is_real(tmp_path):
+    block = re.search(r"<!-- bad input example: .*? -->\n```text\n\$ acrobat solve bad.toml\n(.*?)\n\$ echo \$\?\n(\d+)\n```", README, re.S)
+    assert block, "README lost its bad-input example"
+    (tmp_path / "bad.toml").write_text(set_key(DIVER_TOML, "u_max", "-5.0"))
+    res = acrobat("solve", "bad.toml", cwd=tmp_path)
+    assert (res.stderr.strip(), res.returncode) == (block.group(1), int(block.group(2)))
+
+
 def test_readme_documents_every_key():
     for section, sec in SCHEMA.items():
         assert f"[{section}]" in README, section
