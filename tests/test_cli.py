@@ -378,6 +378,10 @@ def test_readme_bad_input_example_is_real(tmp_path):
     assert (res.stderr.strip(), res.returncode) == (block.group(1), int(block.group(2)))
 
 
+def test_readme_shows_the_real_diver_file():
+    assert f"```toml\n{DIVER_TOML}```" in README
+
+
 def test_readme_documents_every_key():
     for section, sec in SCHEMA.items():
         assert f"[{section}]" in README, section
