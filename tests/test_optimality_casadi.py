@@ -6,8 +6,9 @@ canonical form (5)-(7) nor the switching lines (22)-(24) nor anything from ``con
 structure is read from a free-control direct solution, its T refined phase-wise with CVODES at
 1e-12 tolerances (T good to ~1e-10, checked below by a second integrator, scipy's DOP853).
 
-Tolerances: T to 1e-5 relative (the brief; the two agree to ~1e-10 in practice); switching times to
-1e-6 s; the refined arc durations reproduce the target through DOP853 to 1e-8 rad.
+Tolerances: T to 1e-5 relative (the brief; the two agree to <1e-10 in practice, worst 8e-11);
+switching times to 1e-8 s (1e-6 s around singular arcs); the refined arc durations reproduce the
+target through DOP853 to 1e-8 rad.
 """
 from __future__ import annotations
 
@@ -27,8 +28,11 @@ pytestmark = pytest.mark.slow
 PI = math.pi
 #: T agreement closed form vs CasADi (relative), from the brief; observed ~1e-10.
 T_RTOL = 1e-5
-#: switching-time agreement (s); CasADi's phase durations are good to ~1e-10 s.
-T_SWITCH_ATOL = 1e-6
+#: switching-time agreement (s). Regular arcs: CasADi's durations are good to ~1e-11 s (observed
+#: 3e-11). Around a singular arc IPOPT's barrier leaves ~1e-6 rad of slack at the weakly active fold
+#: bound (see below), which moves the switches by ~3e-7 s (observed) while T moves at second order.
+T_SWITCH_ATOL = 1e-8
+T_SWITCH_ATOL_SINGULAR = 1e-6
 #: arcs shorter than this fraction of T are not counted in a structure (CasADi keeps a bounded
 #: duration a hair above 0; the closed form drops arcs <= 1e-12 s).
 ARC_RTOL = 1e-7
@@ -142,7 +146,8 @@ def test_closed_form_is_the_numerical_optimum(case):
     # the switching instants
     ref_switches = np.cumsum(ref.durations)[:-1]
     if case.structure != "tie":
-        np.testing.assert_allclose(sol.switch_times, ref_switches, rtol=0, atol=T_SWITCH_ATOL)
+        atol = T_SWITCH_ATOL_SINGULAR if "0" in ref.structure else T_SWITCH_ATOL
+        np.testing.assert_allclose(sol.switch_times, ref_switches, rtol=0, atol=atol)
 
     # Theorem 1-2: the singular arc sits at the fold psi = +-pi, found by CasADi as an active bound.
     # The bound is only weakly active (the turn rate is stationary at the fold, (46), so T depends
