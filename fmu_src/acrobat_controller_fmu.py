@@ -94,6 +94,22 @@ def _direction(solution) -> int:
     return 0
 
 
+#: controller.solve's argument names -> this FMU's variable names (for error messages)
+_FIELD_NAMES = {"q0[0]": "psi", "q0[1]": "theta", "q_r[0]": "psi_r", "q_r[1]": "theta_r"}
+
+
+class _fmu_names:
+    """Re-raise a ``ParameterError`` of the controller package under the FMU's variable name."""
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, kind, exc, tb):
+        if isinstance(exc, _controller.ParameterError) and exc.field in _FIELD_NAMES:
+            raise _controller.ParameterError(_FIELD_NAMES[exc.field], exc.value, exc.allowed) from None
+        return False
+
+
 class AcrobatController(support.AcrobatSlave):
     """Time-optimal posture control (section III): inputs the measured ``psi, theta``, output ``u`` and its plan."""
 
@@ -117,10 +133,11 @@ class AcrobatController(support.AcrobatSlave):
         hit = cache.get(key)
         if hit is None:
             body, q_r = self._problem(values)
-            solution = _controller.solve(
-                body, values["P0"], values["u_max"], q0, q_r,
-                target="modulo" if values["target_modulo"] else "nearest", fold_margin=values["fold_margin"],
-            )
+            with _fmu_names():
+                solution = _controller.solve(
+                    body, values["P0"], values["u_max"], q0, q_r,
+                    target="modulo" if values["target_modulo"] else "nearest", fold_margin=values["fold_margin"],
+                )
             hit = (solution, _controller.FeedbackLaw.for_solution(solution))
             if len(cache) > 8:
                 cache.clear()
@@ -129,8 +146,9 @@ class AcrobatController(support.AcrobatSlave):
 
     # ---- the AcrobatSlave contract ----------------------------------------------------------
     def check(self, values):
-        body, q_r = self._problem(values)
-        _controller.canonical.check_problem(values["P0"], values["u_max"], q_r, q_r, values["fold_margin"])
+        with _fmu_names():
+            body, q_r = self._problem(values)
+            _controller.canonical.check_problem(values["P0"], values["u_max"], (0.0, 0.0), q_r, values["fold_margin"])
 
     def rebuild_cache(self, values, internal):
         return {}

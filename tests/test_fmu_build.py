@@ -1,0 +1,631 @@
+"""The two FMUs: build, modelDescription, the slave classes directly, and several FMUs in one process.
+
+References: the closed forms of ``plant.flow`` (3) and ``controller.solve`` (section III), an
+independent ``scipy.integrate.solve_ivp`` integration of (3), and the paper's diver example
+(case B, switch at 0.5939 s, T = 1.1878 s). Scenarios that load FMU binaries into one process run
+in a fresh interpreter (subprocess), so a crash there cannot take pytest down and no module
+imported by the tests leaks into them.
+"""
+from __future__ import annotations
+
+import ast
+import json
+import math
+import os
+import pickle
+import subprocess
+import sys
+import textwrap
+import time
+import xml.etree.ElementTree as ET
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+from fmpy import read_model_description
+from fmpy.validation import validate_fmu
+from scipy.integrate import solve_ivp
+
+from fmu_fixtures import ROOT, Slave, built_fmus, same, slave_classes  # noqa: F401  (fixture)
+
+import controller
+import plant
+
+PI = math.pi
+AcrobatController, AcrobatPlant = slave_classes()
+DIVER_T = controller.solve(controller.DIVER, 170.0, 5.0, (0.0, PI / 2), (0.0, 3.5 * PI)).T
+
+INTERFACE = {
+    "AcrobatController": {
+        "parameter": {"M", "L", "J_L", "m", "l", "J_l", "P0", "u_max", "psi_r", "theta_r", "feedback",
+                      "fold_margin", "target_modulo"},
+        "input": {"psi", "theta"},
+        "output": {"u", "phase", "t_arrival", "t_next_switch", "u_next", "x1", "x2", "switching_function", "k_shift"},
+    },
+    "AcrobatPlant": {
+        "parameter": {"M", "L", "J_L", "m", "l", "J_l", "P0", "psi0", "theta0", "apply_switch"},
+        "input": {"u", "t_switch", "u_after"},
+        "output": {"psi", "theta", "psi_dot", "theta_dot", "angular_momentum", "inertia", "x1", "x2",
+                   "cm_x", "cm_y", "body_end_x", "body_end_y", "leg_end_x", "leg_end_y"},
+    },
+}
+
+
+def _md_xml(fmu: Path) -> ET.Element:
+    with zipfile.ZipFile(fmu) as z:
+        return ET.fromstring(z.read("modelDescription.xml"))
+
+
+# ---------------------------------------------------------------------------------------------
+# build
+# ---------------------------------------------------------------------------------------------
+def test_build_writes_both_fmus_with_bundled_sources(built_fmus):
+    assert set(built_fmus) == {"AcrobatController", "AcrobatPlant"}
+    for name, path in built_fmus.items():
+        assert path.name == f"{name}.fmu" and path.is_file()
+        with zipfile.ZipFile(path) as z:
+            names = set(z.namelist())
+            script = {"AcrobatController": "acrobat_controller_fmu", "AcrobatPlant": "acrobat_plant_fmu"}[name]
+            assert z.read("resources/slavemodule.txt").decode() == script
+            assert f"resources/{script}.py" in names
+            assert "resources/acrobat_fmu_support.py" in names
+            assert f"binaries/linux64/{name}.so" in names
+            assert not [n for n in names if "__pycache__" in n or n.endswith(".pyc")]
+            # the bundled packages are byte-identical copies of the sources the tests use
+            for package in ("controller", "plant"):
+                sources = sorted(p for p in (ROOT / package).glob("*.py"))
+                assert sources
+                for src in sources:
+                    assert z.read(f"resources/acrobat_bundle/{package}/{src.name}") == src.read_bytes(), src
+            assert z.read("resources/acrobat_fmu_support.py") == (ROOT / "fmu_src/acrobat_fmu_support.py").read_bytes()
+            assert b"numpy" in z.read("resources/requirements.txt")
+
+
+def test_build_cli_is_quick_and_leaves_no_trace(tmp_path):
+    start = time.perf_counter()
+    done = subprocess.run([sys.executable, "-m", "build_scripts.build", "--out", str(tmp_path / "out")],
+                          cwd=ROOT, capture_output=True, text=True, timeout=120)
+    elapsed = time.perf_counter() - start
+    assert done.returncode == 0, done.stderr
+    assert "AcrobatController:" in done.stdout and "AcrobatPlant:" in done.stdout
+    assert (tmp_path / "out/AcrobatController.fmu").is_file() and (tmp_path / "out/AcrobatPlant.fmu").is_file()
+    assert elapsed < 60.0  # "a few seconds" on an idle machine; 2 shared cores here
+    # building in-process restores sys.path and drops the scripts' modules
+    from build_scripts.build import build_fmus
+
+    path_before, had = list(sys.path), set(sys.modules)
+    build_fmus(tmp_path / "again")
+    assert sys.path == path_before
+    assert not ({"acrobat_controller_fmu", "acrobat_plant_fmu", "acrobat_fmu_support"} & (set(sys.modules) - had))
+
+
+def test_fmus_are_stale(tmp_path, built_fmus):
+    from build_scripts.build import fmus_are_stale, source_files
+
+    assert fmus_are_stale(tmp_path / "nothing-here")
+    out = next(iter(built_fmus.values())).parent
+    assert not fmus_are_stale(out)
+    old = min(p.stat().st_mtime for p in source_files()) - 10.0
+    plant_fmu = out / "AcrobatPlant.fmu"
+    stat = plant_fmu.stat()
+    os.utime(plant_fmu, (old, old))
+    try:
+        assert fmus_are_stale(out)
+    finally:
+        os.utime(plant_fmu, (stat.st_atime, stat.st_mtime))
+    assert not fmus_are_stale(out)
+
+
+def test_bundle_dir_names_agree():
+    import acrobat_fmu_support
+    from build_scripts import build
+
+    assert build.BUNDLE_DIR == acrobat_fmu_support.BUNDLE_DIR
+    assert build.capability_flags() == acrobat_fmu_support.CAPABILITY_FLAGS
+
+
+# ---------------------------------------------------------------------------------------------
+# modelDescription
+# ---------------------------------------------------------------------------------------------
+@pytest.mark.parametrize("name", ["AcrobatController", "AcrobatPlant"])
+def test_fmpy_validate_reports_no_problems(built_fmus, name):
+    assert validate_fmu(str(built_fmus[name])) == []
+
+
+@pytest.mark.parametrize("name", ["AcrobatController", "AcrobatPlant"])
+def test_model_description(built_fmus, name):
+    fmu = built_fmus[name]
+    md = read_model_description(str(fmu), validate=True)
+    root = _md_xml(fmu)
+    by_causality: dict[str, set[str]] = {}
+    for v in md.modelVariables:
+        by_causality.setdefault(v.causality, set()).add(v.name)
+    for causality, names in INTERFACE[name].items():
+        assert names <= by_causality.get(causality, set()), (causality, names - by_causality.get(causality, set()))
+
+    units = {u.name for u in md.unitDefinitions}
+    for v in md.modelVariables:
+        assert v.description and len(v.description) > 10, v.name
+        if v.type == "Real":
+            assert v.unit in units, (v.name, v.unit)
+        elif v.causality != "parameter":
+            assert v.variability == "discrete", v.name  # Integer/Boolean outputs
+        else:
+            assert v.variability == "fixed", v.name
+    unit_nodes = {u.get("name"): u for u in root.find("UnitDefinitions")}
+    assert unit_nodes["rad/s"].find("BaseUnit").attrib == {"rad": "1", "s": "-1"}
+    assert unit_nodes["kg.m2/s"].find("BaseUnit").attrib == {"kg": "1", "m": "2", "s": "-1"}
+
+    # physics bounds
+    var = {v.name: v for v in md.modelVariables}
+    for positive in ("M", "L", "J_L", "m", "l", "J_l"):
+        assert float(var[positive].min) == 0.0
+    joint = "psi" if name == "AcrobatController" else "psi0"
+    assert float(var[joint].min) == -PI and float(var[joint].max) == PI
+    if name == "AcrobatController":
+        assert (int(var["phase"].min), int(var["phase"].max)) == (1, 4)
+        assert var["feedback"].type == "Boolean" and var["feedback"].start == "false"
+    # start values read back exactly (repr, not pythonfmu's 16 digits): pi/2 needs 17
+    theta_start = var["theta" if name == "AcrobatController" else "theta0"].start
+    assert float(theta_start) == PI / 2
+
+    # ModelStructure: every output, its dependencies, InitialUnknowns
+    outputs = {v.name for v in md.modelVariables if v.causality == "output"}
+    assert {u.variable.name for u in md.outputs} == outputs
+    assert {u.variable.name for u in md.initialUnknowns} == outputs
+    deps = {u.variable.name: {d.name for d in u.dependencies} for u in md.outputs}
+    if name == "AcrobatController":
+        assert all(d == {"psi", "theta"} for d in deps.values())  # direct feedthrough of the measured state
+    else:
+        assert deps["psi"] == deps["theta"] == deps["cm_x"] == set()  # state only: no algebraic loop
+        assert deps["psi_dot"] == deps["theta_dot"] == deps["angular_momentum"] == {"u"}
+
+    # experiment, log categories, capability flags
+    de = md.defaultExperiment
+    assert float(de.startTime) == 0.0 and float(de.stopTime) > DIVER_T and 0.0 < float(de.stepSize) <= 0.05
+    categories = {c.get("name") for c in root.find("LogCategories")}
+    assert {"logEvents", "logStatusWarning", "logStatusError"} <= categories
+    cs = root.find("CoSimulation").attrib
+    assert cs["needsExecutionTool"] == "true"  # needs Python 3.11 with numpy/scipy
+    assert cs["canHandleVariableCommunicationStepSize"] == "true"
+    assert cs["canGetAndSetFMUstate"] == "true" and cs["canSerializeFMUstate"] == "true"
+    assert cs["canBeInstantiatedOnlyOncePerProcess"] == "false"
+    assert cs["modelIdentifier"] == name
+
+
+# ---------------------------------------------------------------------------------------------
+# isolation of the bundled packages
+# ---------------------------------------------------------------------------------------------
+def test_bundled_packages_only_import_themselves_at_module_top():
+    """isolated_import relies on it: an import of controller/plant (or a relative one) inside a
+    function would run after sys.modules is restored and find someone else's package."""
+    for package in ("controller", "plant"):
+        for path in (ROOT / package).glob("*.py"):
+            tree = ast.parse(path.read_text())
+            top = set(map(id, tree.body))
+            for node in ast.walk(tree):
+                if isinstance(node, (ast.Import, ast.ImportFrom)) and id(node) not in top:
+                    names = [a.name for a in node.names] if isinstance(node, ast.Import) else [node.module or ""]
+                    relative = isinstance(node, ast.ImportFrom) and node.level > 0
+                    ours = [n for n in names if n.split(".")[0] in ("controller", "plant")]
+                    assert not relative and not ours, f"{path.name}:{node.lineno} imports {names} below module top"
+
+
+def test_slave_modules_are_isolated_from_the_host():
+    import acrobat_controller_fmu
+    import acrobat_plant_fmu
+
+    # the FMU scripts hold their own module objects, not the ones the host (these tests) imported
+    assert acrobat_plant_fmu._plant is not plant
+    assert acrobat_controller_fmu._controller is not controller
+    assert sys.modules["plant"] is plant and sys.modules["controller"] is controller
+    # and nothing of theirs is left in sys.modules
+    theirs = {id(m) for m in acrobat_plant_fmu._MODULES.values()}
+    assert not [n for n, m in sys.modules.items() if id(m) in theirs]
+
+
+# ---------------------------------------------------------------------------------------------
+# the slave classes, directly (no binary)
+# ---------------------------------------------------------------------------------------------
+BAD_PARAMETERS = [
+    (AcrobatController, "M", 0.0, "> 0"),
+    (AcrobatController, "J_l", -1.0, "> 0"),
+    (AcrobatController, "l", math.nan, "finite"),
+    (AcrobatController, "P0", 0.0, "nonzero"),
+    (AcrobatController, "P0", math.inf, "finite"),
+    (AcrobatController, "u_max", 0.0, "> 0"),
+    (AcrobatController, "u_max", -5.0, "> 0"),
+    (AcrobatController, "psi_r", 3.5, "[-pi, pi]"),
+    (AcrobatController, "theta_r", math.nan, "finite"),
+    (AcrobatController, "fold_margin", -0.1, "[0, pi)"),
+    (AcrobatPlant, "M", -30.0, "> 0"),
+    (AcrobatPlant, "J_L", 0.0, "> 0"),
+    (AcrobatPlant, "L", math.inf, "finite"),
+    (AcrobatPlant, "P0", 0.0, "!= 0"),
+    (AcrobatPlant, "psi0", -3.2, ">= -3.14159"),
+    (AcrobatPlant, "theta0", math.nan, "finite"),
+    (AcrobatPlant, "gravity", -9.81, ">= 0"),
+]
+
+
+@pytest.mark.parametrize("cls, name, value, allowed", BAD_PARAMETERS,
+                         ids=[f"{c.__name__}-{n}={v}" for c, n, v, _ in BAD_PARAMETERS])
+def test_bad_parameter_is_logged_and_refused_without_exception(cls, name, value, allowed, capsys):
+    s = Slave(cls, **{name: value})
+    s.init()  # returns normally: pythonfmu ignores the return value of exit_initialization_mode
+    errors = s.messages(status=3)
+    assert len(errors) == 1, [m.msg for m in s.fmu.log_queue]
+    msg = errors[0].msg
+    assert errors[0].category == "logStatusError"
+    assert f"`{name}`" in msg and repr(value) in msg and allowed in msg, msg
+    assert "\n" not in msg
+    assert msg in capsys.readouterr().err  # also on stderr: the C++ layer drops logs when loggingOn is off
+    assert s.step(0.0, 0.01) is False  # -> fmi2Discard, instance terminated
+    assert s.step(0.01, 0.01) is False
+    first_output = next(v.name for v in s.fmu.vars.values() if v.causality.name == "output")
+    value_out = s.get(first_output)
+    assert isinstance(value_out, float) and math.isnan(value_out)
+
+
+def test_bad_input_and_bad_step_are_refused_without_exception():
+    s = Slave(AcrobatPlant).init()
+    s.set(u=math.nan)
+    assert s.step(0.0, 0.01) is False
+    assert "`u` = nan" in s.messages(status=3)[0].msg
+    c = Slave(AcrobatController, psi=4.0).init()  # measured joint angle out of range: no plan exists
+    assert c.step(0.0, 0.01) is False
+    assert "`psi` = 4.0" in c.messages(status=3)[0].msg  # the FMU's name, not solve()'s `q0[0]`
+    p = Slave(AcrobatPlant).init()
+    assert p.step(0.0, -0.01) is False
+    assert "communicationStepSize = -0.01" in p.messages(status=3)[0].msg
+
+
+def test_importer_errors_do_not_raise():
+    s = Slave(AcrobatPlant).init()
+    n = len(s.fmu.vars)
+    assert math.isnan(s.fmu.get_real([n + 5])[0])  # unknown value reference
+    assert math.isnan(s.fmu.get_real([s.vr["apply_switch"]])[0])  # a Boolean read as Real: no exception either
+    s.fmu.set_real([s.vr["psi"]], [1.0])  # an output cannot be set: logged, ignored
+    assert s.get("psi") == 0.0
+    assert any("cannot be set" in m.msg for m in s.messages(status=3))
+    s.fmu.get_string([0])
+    s.fmu._set_fmu_state({"format": "something else"})  # not our state: refused, logged
+    assert s.step(0.0, 0.01) is False
+
+
+def _coupled_run(c: Slave, p: Slave, t0: float, h: float, n: int):
+    """n steps of a controller/plant loop (the controller reads the plant at the step start)."""
+    rows = []
+    for k in range(n):
+        t = t0 + k * h
+        psi, theta = p.get("psi", "theta")
+        c.set(psi=psi, theta=theta)
+        u, t_sw, u_next = c.get("u", "t_next_switch", "u_next")
+        p.set(u=u, t_switch=t_sw, u_after=u_next)
+        assert c.step(t, h) and p.step(t, h)
+        rows.append((c.all_values(), p.all_values()))
+    return rows
+
+
+@pytest.mark.parametrize("feedback", [False, True])
+def test_state_save_restore_and_serialization_replay_bit_identically(feedback):
+    c = Slave(AcrobatController, feedback=feedback).init()
+    p = Slave(AcrobatPlant, apply_switch=True).init()
+    h = 0.013
+    _coupled_run(c, p, 0.0, h, 30)  # on the first arc
+    assert c.get("phase") == 1
+    saved = c.fmu._get_fmu_state(), p.fmu._get_fmu_state()
+    blobs = [AcrobatController._fmu_state_to_bytes(saved[0]), AcrobatPlant._fmu_state_to_bytes(saved[1])]
+    reference = _coupled_run(c, p, 30 * h, h, 80)  # through the switch and the arrival
+    assert c.get("phase") == 4 and reference[0][0]["phase"] == 1
+
+    # in-memory restore
+    c.fmu._set_fmu_state(saved[0])
+    p.fmu._set_fmu_state(saved[1])
+    assert c.get("phase") == 1
+    replay = _coupled_run(c, p, 30 * h, h, 80)
+    assert all(same(a[k], b[k]) for ra, rb in zip(reference, replay) for a, b in zip(ra, rb) for k in a)
+
+    # serialized, into fresh instances (what a master does after a crash or on another machine)
+    c2, p2 = Slave(AcrobatController, name="c2"), Slave(AcrobatPlant, name="p2")
+    c2.fmu._set_fmu_state(AcrobatController._fmu_state_from_bytes(blobs[0]))
+    p2.fmu._set_fmu_state(AcrobatPlant._fmu_state_from_bytes(blobs[1]))
+    assert not c2.messages(status=3) and not p2.messages(status=3)
+    replay2 = _coupled_run(c2, p2, 30 * h, h, 80)
+    assert all(same(a[k], b[k]) for ra, rb in zip(reference, replay2) for a, b in zip(ra, rb) for k in a)
+    # the non-variable state survived too: phase memory, plan, time
+    assert c2.fmu._internal == c.fmu._internal and p2.fmu._internal == p.fmu._internal
+
+
+def test_serialized_state_is_plain_data_only():
+    s = Slave(AcrobatPlant).init()
+    blob = AcrobatPlant._fmu_state_to_bytes(s.fmu._get_fmu_state())
+    state = pickle.loads(blob)
+    assert set(state) == {"format", "model", "values", "internal", "error"}
+    assert state["internal"]["theta"] == PI / 2  # floats are kept bit-exactly
+
+    class Evil:
+        def __reduce__(self):
+            return (print, ("executed",))
+
+    restored = AcrobatPlant._fmu_state_from_bytes(pickle.dumps({"format": 1, "x": Evil()}))
+    assert "broken" in restored  # the restricted unpickler refused the callable
+    s.fmu._set_fmu_state(restored)
+    assert s.step(0.0, 0.1) is False and any("setFMUstate refused" in m.msg for m in s.messages(status=3))
+
+
+def test_controller_outputs_are_direct_feedthrough():
+    for feedback in (False, True):
+        c = Slave(AcrobatController, feedback=feedback).init()
+        sol = controller.solve(controller.DIVER, 170.0, 5.0, (0.0, PI / 2), (0.0, 3.5 * PI))
+        assert c.get("u") == -5.0 and c.get("t_arrival") == pytest.approx(sol.T, abs=1e-12)
+        # a new measurement is reflected at once, before any doStep: no one-step delay
+        q = (0.3, PI / 2 + 0.2)
+        c.set(psi=q[0], theta=q[1])
+        other = controller.solve(controller.DIVER, 170.0, 5.0, q, (0.0, 3.5 * PI))
+        assert c.get("t_arrival") == pytest.approx(other.T, abs=1e-12)
+        assert c.get("x1") == pytest.approx(0.3, abs=1e-15)
+    # in feedback mode also after the first step
+    c = Slave(AcrobatController, feedback=True).init()
+    assert c.step(0.0, 0.1)
+    law = controller.FeedbackLaw.for_solution(controller.solve(controller.DIVER, 170.0, 5.0, (0.0, PI / 2), (0.0, 3.5 * PI)))
+    q = (-0.5, 3.0)
+    c.set(psi=q[0], theta=q[1])
+    d = law.decide(q, controller.Phase.FIRST_ARC, -1)
+    assert (c.get("u"), c.get("phase")) == (d.u, int(d.phase))
+    assert c.get("t_next_switch") == pytest.approx(0.1 + d.time_to_switch, abs=1e-12)
+    assert c.get("switching_function") == d.switching_function
+
+
+def test_controller_schedule_follows_solve_and_holds_zero_after_arrival():
+    sol = controller.solve(controller.DIVER, 170.0, 5.0, (0.0, PI / 2), (0.0, 3.5 * PI))
+    c = Slave(AcrobatController).init()
+    h = 0.01
+    for k in range(150):
+        t = k * h
+        t_next, u_next = sol.next_switch(t)
+        assert c.get("u") == sol.control(t), t
+        assert c.get("phase") == int(sol.phase(t))
+        assert c.get("t_arrival") == sol.T
+        assert c.get("t_next_switch") == (sol.T if math.isinf(t_next) else t_next)
+        assert c.get("u_next") == u_next
+        assert c.step(t, h)
+    assert c.get("u") == 0.0 and c.get("phase") == 4
+    events = [m.msg for m in c.fmu.log_queue if m.category == "logEvents"]
+    assert any("FIRST_ARC -> SECOND_ARC" in e for e in events) and any("SECOND_ARC -> ARRIVED" in e for e in events)
+    assert any(repr(sol.switch_times[0]) in e for e in events)  # the exact switch time is logged
+
+
+def test_plant_steps_exactly_for_any_step_size():
+    body = controller.DIVER
+    for u in (3.0, -5.0, 1e-14, 0.0):
+        s = Slave(AcrobatPlant, psi0=-0.4).init()
+        s.set(u=u)
+        t = 0.0
+        sizes = [0.013, 0.5, 1e-6, 0.2, 0.0, 0.04]
+        for h in sizes * 3:
+            assert s.step(t, h)
+            t += h
+        exact = plant.flow((-0.4, PI / 2), u, t, body, 170.0)  # one flow over the whole time
+        psi, theta = s.get("psi", "theta")
+        assert abs(psi - exact[0]) < 1e-12 and abs(theta - exact[1]) < 1e-12, (u, psi - exact[0], theta - exact[1])
+        # independent reference: (3) integrated numerically
+        ref = solve_ivp(plant.rhs, (0.0, t), [-0.4, PI / 2], args=(u, body, 170.0), method="DOP853",
+                        rtol=1e-13, atol=1e-13)
+        assert abs(theta - ref.y[1, -1]) < 1e-9  # the integrator's accuracy, not the plant's
+        assert s.get("angular_momentum") == pytest.approx(170.0, rel=1e-13)
+
+
+def test_plant_applies_announced_switch_inside_its_step():
+    body = controller.DIVER
+    s = Slave(AcrobatPlant, apply_switch=True).init()
+    s.set(u=-5.0, t_switch=0.3, u_after=2.0)
+    assert s.step(0.1, 0.5)
+    q = plant.flow((0.0, PI / 2), -5.0, 0.2, body, 170.0)
+    q = plant.flow(q, 2.0, 0.3, body, 170.0)
+    assert s.get("psi") == pytest.approx(q[0], abs=1e-14) and s.get("theta") == pytest.approx(q[1], abs=1e-12)
+    assert any("announced switch applied" in m.msg for m in s.messages())
+    # a switch time outside the open step, or apply_switch off, changes nothing
+    off = Slave(AcrobatPlant).init()
+    off.set(u=-5.0, t_switch=0.3, u_after=2.0)
+    assert off.step(0.1, 0.5) and off.get("psi") == pytest.approx(-2.5, abs=1e-14)
+
+
+def test_coupled_slaves_with_announced_switch_are_grid_independent():
+    """Schedule controller + plant applying the announced switch: the posture at 1.5 s is the
+    exact optimum (arrival at psi_r = 0, then theta turning at P0/(M1 + A1)) on any grid."""
+    inertia = controller.DIVER.inertia
+    theta_end = 3.5 * PI + 170.0 / (inertia.M1 + inertia.A1) * (1.5 - DIVER_T)  # (3) with psi = 0, u = 0
+    for h, n in ((0.01, 150), (0.037, 41), (0.3, 5)):
+        c = Slave(AcrobatController).init()
+        p = Slave(AcrobatPlant, apply_switch=True).init()
+        _coupled_run(c, p, 0.0, h, n)
+        t_end = n * h
+        expect = theta_end + 170.0 / (inertia.M1 + inertia.A1) * (t_end - 1.5)
+        psi, theta = p.get("psi", "theta")
+        assert abs(psi) < 1e-12 and abs(theta - expect) < 1e-9, (h, psi, theta - expect)
+        assert c.get("phase") == 4
+
+
+# ---------------------------------------------------------------------------------------------
+# several FMUs in one process (fresh interpreter)
+# ---------------------------------------------------------------------------------------------
+THIRD_SCRIPT = '''
+from pythonfmu import Fmi2Slave, Fmi2Causality, Real
+import controller
+import plant
+
+
+class Model(Fmi2Slave):
+    """Another pythonfmu FMU whose script is model.py, with its own packages named controller and plant."""
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.y = 0.0
+        self.register_variable(Real("y", causality=Fmi2Causality.output))
+
+    def do_step(self, t, h):
+        self.y = controller.VALUE + plant.VALUE
+        return True
+'''
+
+SCENARIO = r'''
+import gc, json, math, sys
+from fmpy import read_model_description, extract
+from fmpy.fmi1 import FMICallException
+from fmpy.fmi2 import (FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE,
+                       fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE, calloc, free)
+
+LOG = []
+def _log(env, name, status, category, message):
+    LOG.append([name.decode(), status, (category or b"").decode(), message.decode()])
+CALLBACKS = fmi2CallbackFunctions()
+CALLBACKS.logger = fmi2CallbackLoggerTYPE(_log)
+CALLBACKS.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+CALLBACKS.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+
+def load(path, name, logging=True, **start):
+    md = read_model_description(path)
+    f = FMU2Slave(guid=md.guid, unzipDirectory=extract(path), modelIdentifier=md.coSimulation.modelIdentifier,
+                  instanceName=name)
+    f.instantiate(loggingOn=logging, callbacks=CALLBACKS)
+    vr = {v.name: (v.valueReference, v.type) for v in md.modelVariables}
+    for k, v in start.items():
+        ref, kind = vr[k]
+        {"Real": f.setReal, "Boolean": f.setBoolean, "Integer": f.setInteger}[kind]([ref], [v])
+    f.setupExperiment(startTime=0.0)
+    f.enterInitializationMode()
+    f.exitInitializationMode()
+    f.vr = {k: r for k, (r, _) in vr.items()}
+    f.resources = str(f.unzipDirectory) + "/resources"
+    return f
+
+def third(path, name):
+    f = load(path, name)
+    f.doStep(0.0, 0.1)
+    y = f.getReal([f.vr["y"]])[0]
+    f.terminate(); f.freeInstance()
+    return y
+
+def pair(paths, tag, h=0.01, n=150):
+    c = load(paths["AcrobatController"], "c" + tag)
+    p = load(paths["AcrobatPlant"], "p" + tag, apply_switch=True)
+    for k in range(n):
+        t = k * h
+        psi, theta = p.getReal([p.vr["psi"], p.vr["theta"]])
+        c.setReal([c.vr["psi"], c.vr["theta"]], [psi, theta])
+        u, ts, un = c.getReal([c.vr["u"], c.vr["t_next_switch"], c.vr["u_next"]])
+        p.setReal([p.vr["u"], p.vr["t_switch"], p.vr["u_after"]], [u, ts, un])
+        c.doStep(t, h); p.doStep(t, h)
+    out = {"psi": p.getReal([p.vr["psi"]])[0], "theta": p.getReal([p.vr["theta"]])[0],
+           "phase": c.getInteger([c.vr["phase"]])[0], "u": c.getReal([c.vr["u"]])[0],
+           "resources_on_path": [r for r in (c.resources, p.resources) if r in sys.path]}
+    for f in (c, p):
+        f.terminate(); f.freeInstance()
+    gc.collect()
+    return out
+
+def bad(path, name, logging=True, **start):
+    f = load(path, name, logging=logging, **start)  # instantiate .. exitInitializationMode: all fmi2OK
+    try:
+        f.doStep(0.0, 0.01)
+        status = 0
+    except FMICallException as e:
+        status = e.status
+    terminated = f.getBooleanStatus(3)  # fmi2Terminated
+    f.terminate(); f.freeInstance()
+    gc.collect()
+    return {"status": status, "terminated": terminated}
+'''
+
+
+def _run_scenario(tmp_path, body: str) -> dict:
+    script = tmp_path / "scenario.py"
+    script.write_text(SCENARIO + "\n" + textwrap.dedent(body))
+    env = dict(os.environ, PYTHONPATH="")  # nothing of the repo on sys.path: only what the FMUs bring
+    done = subprocess.run([sys.executable, str(script)], cwd=tmp_path, capture_output=True, text=True,
+                          timeout=300, env=env)
+    assert done.returncode == 0, f"scenario crashed (rc {done.returncode}):\n{done.stdout[-3000:]}\n{done.stderr[-3000:]}"
+    result = json.loads(done.stdout.strip().splitlines()[-1])
+    result["stderr"] = done.stderr
+    return result
+
+
+@pytest.fixture(scope="module")
+def third_fmu(tmp_path_factory) -> Path:
+    from pythonfmu.builder import FmuBuilder
+
+    src = tmp_path_factory.mktemp("third_src")
+    (src / "model.py").write_text(THIRD_SCRIPT)
+    for package, value in (("controller", 42.0), ("plant", 7.0)):
+        (src / package).mkdir()
+        (src / package / "__init__.py").write_text(f"VALUE = {value}\n")
+    path_before = list(sys.path)
+    try:
+        fmu = FmuBuilder.build_FMU(src / "model.py", dest=tmp_path_factory.mktemp("third") / "Model.fmu",
+                                   project_files=[src / "controller", src / "plant"])
+    finally:
+        sys.path[:] = path_before
+        sys.modules.pop("model", None)
+    return Path(fmu)
+
+
+@pytest.mark.parametrize("order", ["third-first", "acrobat-first"])
+def test_side_by_side_with_a_model_py_fmu(tmp_path, built_fmus, third_fmu, order):
+    inertia = controller.DIVER.inertia
+    theta_end = 3.5 * PI + 170.0 / (inertia.M1 + inertia.A1) * (1.5 - DIVER_T)
+    paths = {k: str(v) for k, v in built_fmus.items()}
+    body = f"""
+    paths = {paths!r}
+    third_path = {str(third_fmu)!r}
+    res = {{}}
+    if {order == "third-first"!r}:
+        res["third_before"] = third(third_path, "m1")
+    res["pair1"] = pair(paths, "1")
+    res["third_after"] = third(third_path, "m2")
+    res["pair2"] = pair(paths, "2", h=0.037, n=41)
+    res["controller_in_sys_modules"] = getattr(sys.modules.get("controller"), "VALUE", None)
+    res["bundled_left"] = [n for n, m in sys.modules.items()
+                           if "acrobat_bundle" in (getattr(m, "__file__", None) or "")]
+    print(json.dumps(res))
+    """
+    res = _run_scenario(tmp_path, body)
+    if order == "third-first":
+        assert res["third_before"] == 49.0
+    assert res["third_after"] == 49.0  # its own controller + plant, not ours
+    assert res["controller_in_sys_modules"] == 42.0  # the model.py FMU's package is still the one in sys.modules
+    assert res["bundled_left"] == []  # ours never stay in sys.modules
+    for key, t_end in (("pair1", 1.5), ("pair2", 41 * 0.037)):
+        r = res[key]
+        expect = theta_end + 170.0 / (inertia.M1 + inertia.A1) * (t_end - 1.5)
+        assert abs(r["psi"]) < 1e-12 and abs(r["theta"] - expect) < 1e-9, r
+        assert r["phase"] == 4 and r["u"] == 0.0
+        assert r["resources_on_path"] == []  # the per-instantiation sys.path entry was removed
+
+
+def test_bad_fmu_then_good_fmu_in_one_process(tmp_path, built_fmus):
+    paths = {k: str(v) for k, v in built_fmus.items()}
+    body = f"""
+    paths = {paths!r}
+    res = {{}}
+    res["bad_controller"] = bad(paths["AcrobatController"], "badc", u_max=0.0)
+    res["bad_plant"] = bad(paths["AcrobatPlant"], "badp", M=-1.0)
+    res["bad_quiet"] = bad(paths["AcrobatPlant"], "quiet", logging=False, psi0=4.0)
+    res["good"] = pair(paths, "g")
+    res["log"] = LOG
+    print(json.dumps(res))
+    """
+    res = _run_scenario(tmp_path, body)
+    for key in ("bad_controller", "bad_plant", "bad_quiet"):
+        assert res[key] == {"status": 2, "terminated": True}, key  # fmi2Discard, terminated
+    errors = [entry for entry in res["log"] if entry[1] == 3]
+    by_instance = {name: msg for name, _, _, msg in errors}
+    assert "`u_max` = 0.0" in by_instance["badc"] and "> 0" in by_instance["badc"]
+    assert "`M` = -1.0" in by_instance["badp"]
+    assert all(cat == "logStatusError" for _, _, cat, _ in errors)
+    assert "quiet" not in by_instance  # loggingOn=False: the C++ layer drops every message ...
+    assert "`psi0` = 4.0" in res["stderr"]  # ... so errors also go to stderr
+    assert not [e for e in res["log"] if e[1] == 4]  # never fmi2Fatal
+    good = res["good"]
+    assert abs(good["psi"]) < 1e-12 and good["phase"] == 4
