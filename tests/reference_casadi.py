@@ -95,7 +95,7 @@ class RefResult:
 # ----------------------------------------------------------------------------------------------
 # stage 1: free-control direct multiple shooting
 # ----------------------------------------------------------------------------------------------
-def _free_solve(f, q0, qT, u_max, T_guess, first_sign, N, n_sub):
+def _free_solve(f, q0, qT, u_max, T_guess, first_sign, N, n_sub, psi_max):
     """One direct multiple-shooting solve from a guess that first moves the leg by ``first_sign``."""
     opti = ca.Opti()
     X = opti.variable(2, N + 1)
@@ -114,14 +114,14 @@ def _free_solve(f, q0, qT, u_max, T_guess, first_sign, N, n_sub):
     opti.subject_to(X[:, 0] == ca.DM(q0))
     opti.subject_to(X[:, N] == ca.DM(qT))
     opti.subject_to(opti.bounded(-u_max, U, u_max))
-    opti.subject_to(opti.bounded(-PI, X[0, :], PI))
+    opti.subject_to(opti.bounded(-psi_max, X[0, :], psi_max))
     opti.subject_to(T >= 1e-3)
     opti.minimize(T)
 
     # Guess: psi goes towards the fold on the side ``first_sign`` (0.9 pi) and back to psi_r, theta
     # linearly; T from the crude estimate. Fixed, hence deterministic.
     tau = np.linspace(0.0, 1.0, N + 1)
-    peak = first_sign * 0.9 * PI
+    peak = first_sign * 0.9 * psi_max
     psi_g = np.where(tau < 0.5, q0[0] + (peak - q0[0]) * tau / 0.5, peak + (qT[0] - peak) * (tau - 0.5) / 0.5)
     theta_g = q0[1] + (qT[1] - q0[1]) * tau
     u_g = np.clip(np.diff(psi_g) * N / T_guess, -u_max, u_max)
@@ -136,7 +136,7 @@ def _free_solve(f, q0, qT, u_max, T_guess, first_sign, N, n_sub):
     return float(sol.value(T)), np.atleast_1d(sol.value(U)).ravel(), np.asarray(sol.value(X))
 
 
-def _read_structure(u, psi_nodes, u_max):
+def _read_structure(u, psi_nodes, u_max, psi_max):
     """The arc sequence from a piecewise-constant ``u``: runs of ``+``/``-``/``0`` (``0`` only at the fold).
 
     An interval is ``+`` if ``u > u_max/2``, ``-`` if ``u < -u_max/2``, ``0`` if ``|u| < u_max/10``
@@ -145,7 +145,7 @@ def _read_structure(u, psi_nodes, u_max):
     """
     labels = []
     for k, uk in enumerate(u):
-        at_fold = min(PI - abs(psi_nodes[k]), PI - abs(psi_nodes[k + 1])) < 1e-3
+        at_fold = min(psi_max - abs(psi_nodes[k]), psi_max - abs(psi_nodes[k + 1])) < 1e-3
         if uk > 0.5 * u_max:
             labels.append("+")
         elif uk < -0.5 * u_max:
@@ -185,7 +185,7 @@ def _phase_integrator(consts, P0, tol):
     return ca.integrator("phase", "cvodes", dae, 0.0, 1.0, {"abstol": tol, "reltol": tol})
 
 
-def _refine(flow, q0, qT, u_max, structure, d_guess):
+def _refine(flow, q0, qT, u_max, structure, d_guess, psi_max):
     """Minimise the sum of phase durations for the fixed arc sequence ``structure``."""
     n = len(structure)
     opti = ca.Opti()
@@ -193,7 +193,7 @@ def _refine(flow, q0, qT, u_max, structure, d_guess):
     x = ca.DM(q0)
     for i, s in enumerate(structure):
         x = flow(x0=x, p=ca.vertcat(D[i], _PHASE_U[s] * u_max))["xf"]
-        opti.subject_to(opti.bounded(-PI, x[0], PI))  # fold bound at each phase end
+        opti.subject_to(opti.bounded(-psi_max, x[0], psi_max))  # fold bound at each phase end
     opti.subject_to(x == ca.DM(qT))
     opti.subject_to(D >= 0)
     opti.minimize(ca.sum1(D))
@@ -244,8 +244,10 @@ def _label(structure, durations, T):
 
 # ----------------------------------------------------------------------------------------------
 def min_time(body_params, P0, u_max, q0, q_target, *, structure_hint=None, N=200, n_sub=2,
-             tol=1e-12) -> RefResult:
-    """Minimum time from ``q0`` to ``q_target`` for (3) with ``|u| <= u_max`` and ``|psi| <= pi``.
+             tol=1e-12, psi_max=PI) -> RefResult:
+    """Minimum time from ``q0`` to ``q_target`` for (3) with ``|u| <= u_max`` and ``|psi| <= psi_max``.
+
+    ``psi_max`` defaults to the fold ``pi``; a smaller one models a joint limit (Remark 1's ``pi - a``).
 
     ``q_target`` is taken literally (it already carries any ``2 k pi`` shift of ``theta_r``).
     With ``structure_hint`` (e.g. ``'-+'``) the free direct solve is skipped and only that arc
@@ -270,14 +272,14 @@ def min_time(body_params, P0, u_max, q0, q_target, *, structure_hint=None, N=200
     if structure_hint is None:
         best = None
         for first in (+1.0, -1.0):
-            r = _free_solve(f, q0, qT, u_max, T_guess, first, N, n_sub)
+            r = _free_solve(f, q0, qT, u_max, T_guess, first, N, n_sub, psi_max)
             if r is not None and (best is None or r[0] < best[0]):
                 best = r
         if best is None:
             return RefResult(float("nan"), u_free, t_grid, "", False, candidates={})
         T_free, u_free, X = best
         t_grid = np.linspace(0.0, T_free, N + 1)
-        structure_free = _read_structure(u_free, X[0], u_max)
+        structure_free = _read_structure(u_free, X[0], u_max, psi_max)
         # a single arc ('+', '-') has one duration for two terminal equations: it is refined as
         # the degenerate case of the two-arc structures, which all are tried anyway
         tries = [structure_free] if len(structure_free) > 1 else []
@@ -297,7 +299,7 @@ def min_time(body_params, P0, u_max, q0, q_target, *, structure_hint=None, N=200
             guess = _durations_guess(s, u_free, T_free, u_max)
         else:
             guess = [T_guess / len(s)] * len(s)
-        d = _refine(flow, q0, qT, u_max, s, guess)
+        d = _refine(flow, q0, qT, u_max, s, guess, psi_max)
         if d is None:
             candidates[s] = None
             continue

@@ -193,3 +193,30 @@ def test_shift_is_the_cheapest_feasible():
     assert T_k.converged and T_k1.converged
     assert T_k.T < T_k1.T - 0.1  # one more turn costs ~0.5 s
     assert sol.T == pytest.approx(T_k.T, rel=T_RTOL)
+
+
+#: Remark 1: a joint limit |psi| <= pi - a. The law with ``fold_margin = a`` rides u = 0 on
+#: psi = +-(pi - a); CasADi solves the joint-limited problem (bound pi - a instead of the fold).
+FOLD_CASES = [
+    # singular already without the limit; the limit moves the singular line
+    ("a=0.3 A-singular", 0.3, (0.5, PI / 2), (0.0, 11 * PI / 2), "+0-"),
+    ("a=0.3 B-singular", 0.3, (-0.5, PI / 2), (0.0, 11 * PI / 2), "-0+"),
+    # regular without the limit (switch at psi = 2.42 > pi - 1), singular with it
+    ("a=1 limit makes it singular", 1.0, (0.3, 0.0), (0.0, 6.0), "+0-"),
+    # the switch (psi = 0.95) stays inside the limit: the limit changes nothing
+    ("a=1 limit inactive", 1.0, (1.0, 0.0), (0.0, 2.0), "+-"),
+]
+
+
+@pytest.mark.parametrize("a, q0, q_r, structure", [c[1:] for c in FOLD_CASES], ids=[c[0] for c in FOLD_CASES])
+def test_remark1_law_is_optimal_under_the_joint_limit(a, q0, q_r, structure):
+    """Remark 1's law is time-optimal for the joint-limited problem (not only a heuristic)."""
+    sol = solve(DIVER, 170.0, 5.0, q0, q_r, fold_margin=a)
+    ref = min_time(DIVER, 170.0, 5.0, q0, sol.q_target, psi_max=PI - a)
+    assert ref.converged, ref.candidates
+    assert sol.T == pytest.approx(ref.T, rel=T_RTOL)
+    assert _closed_form_structure(sol) == ref.structure == ref.structure_free == structure
+    if "0" in structure:
+        assert abs(sol.switch_states[0][0]) == pytest.approx(PI - a, abs=1e-12)
+        # the limit costs time against the fold-limited optimum (Theorem 1 with a = 0)
+        assert sol.T > solve(DIVER, 170.0, 5.0, q0, q_r).T
