@@ -23,6 +23,8 @@ import numpy as np
 __all__ = ["Body", "Inertia", "ParameterError", "DIVER"]
 
 TWO_PI = 2.0 * math.pi
+#: Masses, lengths and inertias outside this range make (2) over- or underflow (SI units).
+BODY_RANGE = (1e-9, 1e9)
 
 
 class ParameterError(ValueError):
@@ -39,6 +41,9 @@ def _check_positive(name: str, value: object) -> float:
     v = float(value)
     if not math.isfinite(v) or v <= 0.0:
         raise ParameterError(name, value, "must be a finite number > 0")
+    if not BODY_RANGE[0] <= v <= BODY_RANGE[1]:
+        # outside this range (2) under- or overflows in double precision
+        raise ParameterError(name, value, f"must lie in [{BODY_RANGE[0]:g}, {BODY_RANGE[1]:g}] (SI units)")
     return v
 
 

@@ -21,6 +21,8 @@ from .body import Body, Inertia, ParameterError
 __all__ = ["Canonical", "check_problem"]
 
 PI = math.pi
+#: |P0| and u_max outside this range over- or underflow the closed form in double precision.
+MOTION_RANGE = (1e-9, 1e9)
 
 
 def _finite(name: str, value: object) -> float:
@@ -53,9 +55,13 @@ def check_problem(P0, u_max, q0, q_r, fold_margin=0.0):
     P0 = _finite("P0", P0)
     if P0 == 0.0:
         raise ParameterError("P0", P0, "must be nonzero (with P0 = 0, (1) is integrable and the posture is not controllable)")
+    if not MOTION_RANGE[0] <= abs(P0) <= MOTION_RANGE[1]:
+        raise ParameterError("P0", P0, f"|P0| must lie in [{MOTION_RANGE[0]:g}, {MOTION_RANGE[1]:g}] kg.m2/s (double precision range of (12)-(38))")
     u_max = _finite("u_max", u_max)
     if u_max <= 0.0:
         raise ParameterError("u_max", u_max, "must be > 0 (rad/s)")
+    if not MOTION_RANGE[0] <= u_max <= MOTION_RANGE[1]:
+        raise ParameterError("u_max", u_max, f"must lie in [{MOTION_RANGE[0]:g}, {MOTION_RANGE[1]:g}] rad/s")
     fold_margin = _finite("fold_margin", fold_margin)
     if not 0.0 <= fold_margin < PI:
         raise ParameterError("fold_margin", fold_margin, "must lie in [0, pi) (Remark 1: singular line at psi = +-(pi - fold_margin))")
