@@ -210,6 +210,9 @@ class AcrobatController(support.AcrobatSlave):
         return outputs, solution, int(phase), int(direction)
 
     def step(self, values, internal, t, h):
+        for name in ("psi", "theta"):
+            if not math.isfinite(values[name]):
+                raise _controller.ParameterError(name, values[name], "the measured posture must be finite (rad)")
         outputs, solution, phase, direction = self._evaluate(values, internal)
         new = dict(internal)
         if not internal["frozen"]:

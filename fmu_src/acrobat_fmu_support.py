@@ -308,7 +308,7 @@ class AcrobatSlave(Fmi2Slave):
                     self._ensure_derived()
                     self._outputs = dict(self.compute_outputs(self._values, self._internal))
             except Exception as exc:  # an output that cannot be computed is NaN, and reported once
-                self._report(Fmi2Status.warning, f"outputs not computable at t = {self._internal.get('t', _NAN)!r} s: {exc}")
+                self._report(Fmi2Status.warning, f"outputs not computable (NaN until the inputs change): {exc}")
                 self._outputs = {}
         return self._outputs
 
@@ -426,7 +426,9 @@ class AcrobatSlave(Fmi2Slave):
                            "both must be finite and the step >= 0 (s)")
                 return False
             self._ensure_derived()
-            internal = dict(self.step(self._values, self._internal, t, h))
+            at_t = dict(self._internal)
+            at_t["t"] = t  # the master's communication point is the time of the step
+            internal = dict(self.step(self._values, at_t, t, h))
             internal["t"] = t + h
             _plain(internal, "internal")
             self._internal = internal

@@ -74,7 +74,7 @@ class AcrobatPlant(support.AcrobatSlave):
     def initial_internal(self, values, start_time):
         params = _plant.check_parameters({name: values[name] for name in _PLANT_PARAMETERS})
         psi, theta = (float(x) for x in _plant.initial_state(params))
-        return {"psi": psi, "theta": theta}
+        return {"psi": psi, "theta": theta, "fold_warned": False}
 
     def compute_outputs(self, values, internal):
         params, body = self._derived
@@ -98,9 +98,10 @@ class AcrobatPlant(support.AcrobatSlave):
         elif h > 0.0:
             q = _plant.flow(q, u, h, body, params["P0"])
         psi, theta = float(q[0]), float(q[1])
-        if abs(psi) > math.pi + _FOLD_SLACK:
+        new = dict(internal)
+        if abs(psi) > math.pi + _FOLD_SLACK and not internal["fold_warned"]:
             self.warning(f"`psi` = {psi!r} rad at t = {t + h!r} s: left [-pi, pi], the joint passed the folded "
                          "posture (the leg went through the body); the dynamics go on but the motion is not physical")
-        new = dict(internal)
+            new["fold_warned"] = True
         new["psi"], new["theta"] = psi, theta
         return new

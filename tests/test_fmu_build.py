@@ -276,9 +276,24 @@ def test_bad_input_and_bad_step_are_refused_without_exception():
     c = Slave(AcrobatController, psi=4.0).init()  # measured joint angle out of range: no plan exists
     assert c.step(0.0, 0.01) is False
     assert "`psi` = 4.0" in c.messages(status=3)[0].msg  # the FMU's name, not solve()'s `q0[0]`
+    c = Slave(AcrobatController, feedback=True).init()
+    assert c.step(0.0, 0.01)
+    c.set(theta=math.nan)
+    assert c.step(0.01, 0.01) is False
+    assert "`theta` = nan" in c.messages(status=3)[0].msg
     p = Slave(AcrobatPlant).init()
     assert p.step(0.0, -0.01) is False
     assert "communicationStepSize = -0.01" in p.messages(status=3)[0].msg
+
+
+def test_plant_warns_once_when_the_joint_passes_the_folded_posture():
+    s = Slave(AcrobatPlant).init()
+    s.set(u=5.0)
+    for k in range(100):  # psi goes to 5 rad, past pi
+        assert s.step(k * 0.01, 0.01)  # a warning, not a refusal: the dynamics (3) are still defined
+    warnings = s.messages(status=1)
+    assert len(warnings) == 1 and warnings[0].category == "logStatusWarning"
+    assert "`psi`" in warnings[0].msg and "[-pi, pi]" in warnings[0].msg
 
 
 def test_importer_errors_do_not_raise():
