@@ -18,7 +18,9 @@ at the step start.
 from __future__ import annotations
 
 import ctypes
+import json
 import os
+import signal
 import shutil
 import subprocess
 import sys
@@ -46,6 +48,16 @@ __all__ = [
     "native_host_environment",
     "extract_fmu",
     "run_native_host",
+    "run_isolated",
+    "DIVER_PROBLEM",
+    "PAIR_CONNECTIONS",
+    "ANNOUNCED_CONNECTIONS",
+    "PAIR_OBSERVED",
+    "diver_solution",
+    "pair_models",
+    "pair_start_values",
+    "jacobi_schedule",
+    "late_switch_bound",
 ]
 
 Connection = tuple[str, str, str, str]  # (from_instance, output name, to_instance, input name)
@@ -516,3 +528,154 @@ def run_native_host(
     values = {f"{instance}.{name}": data[:, k + 1] for k, name in enumerate(header[1:])}
     tool = f"native C host (tests/native_host/fmi2_host.c, dlopen, h = {step:g} s)"
     return Trajectory(tool, data[:, 0], values, rate), done.stderr
+
+
+# ------------------------------------------------------------------------ isolated runs
+
+
+_RUNNERS = {"libcosim": run_libcosim, "libcosim_ssp": run_libcosim_ssp, "ecos": run_ecos}
+
+
+def run_isolated(runner: str, *, timeout: float = 120.0, **kwargs) -> Trajectory:
+    """Call ``run_libcosim`` / ``run_libcosim_ssp`` / ``run_ecos`` (by name) in a fresh Python process.
+
+    Each importer loads the FMUs' binaries, and with them pythonfmu's embedded interpreter, into
+    the calling process: a crash there (pythonfmu answers some faults with a segfault,
+    FMI-FIELD-NOTES) would take the whole test session down, and FMUs loaded by one run would stay
+    in ``sys.modules`` for the next. A child process per run turns a crash into a RuntimeError
+    naming the signal, and keeps runs independent. Arguments must be JSON-serializable (paths are
+    sent as strings); the child's stderr (FMU and importer logs) is returned in the error.
+    """
+    if runner not in _RUNNERS:
+        raise ValueError(f"`runner` = {runner!r}: allowed {', '.join(_RUNNERS)}")
+    import tempfile
+
+    with tempfile.TemporaryDirectory(prefix="importer_run_") as tmp:
+        result_file = Path(tmp) / "result.json"
+        spec = {"runner": runner, "kwargs": kwargs, "result": str(result_file)}
+        command = [sys.executable, str(Path(__file__).resolve()), "--child"]
+        done = subprocess.run(command, input=json.dumps(spec, default=os.fspath), capture_output=True, text=True,
+                              timeout=timeout, cwd=str(Path(__file__).resolve().parents[1]))
+        if done.returncode != 0:
+            how = (f"was killed by {signal.Signals(-done.returncode).name}" if done.returncode < 0
+                   else f"exited with {done.returncode}")
+            tail = "\n".join(done.stderr.strip().splitlines()[-15:])
+            raise RuntimeError(f"{runner} run in a child process {how}; its stderr ends with:\n{tail}")
+        data = json.loads(result_file.read_text())
+    return Trajectory(data["tool"], np.array(data["time"], dtype=float),
+                      {k: np.array(v, dtype=float) for k, v in data["values"].items()}, data["steps_per_second"])
+
+
+def _child() -> None:
+    """Entry of :func:`run_isolated`'s child: the spec (JSON) on stdin, the result to a JSON file."""
+    spec = json.loads(sys.stdin.read())
+    trajectory = _RUNNERS[spec["runner"]](**spec["kwargs"])
+    result = {"tool": trajectory.tool, "time": trajectory.time.tolist(),
+              "values": {k: np.asarray(v, dtype=float).tolist() for k, v in trajectory.values.items()},
+              "steps_per_second": trajectory.steps_per_second}
+    Path(spec["result"]).write_text(json.dumps(result))
+
+
+# ------------------------------------------------------------------------- the acrobat system
+
+
+#: The paper's diver example (III-B): body DIVER, P0 = 170 kg m^2/s, u_max = 5 rad/s,
+#: q0 = (0, pi/2), q_r = (0, 7 pi/2). Case B, one switch at 0.5939 s, T = 1.1878 s.
+DIVER_PROBLEM = {"P0": 170.0, "u_max": 5.0, "q0": (0.0, np.pi / 2), "q_r": (0.0, 3.5 * np.pi)}
+
+#: plant outputs -> controller inputs, controller command -> plant input (the feedback loop)
+PAIR_CONNECTIONS: list[Connection] = [
+    ("plant", "psi", "controller", "psi"),
+    ("plant", "theta", "controller", "theta"),
+    ("controller", "u", "plant", "u"),
+]
+#: the announced switch: the plant applies the controller's next change of u inside its own step
+ANNOUNCED_CONNECTIONS: list[Connection] = PAIR_CONNECTIONS + [
+    ("controller", "t_next_switch", "plant", "t_switch"),
+    ("controller", "u_next", "plant", "u_after"),
+]
+PAIR_OBSERVED = {"plant": ["psi", "theta", "angular_momentum"],
+                 "controller": ["u", "phase", "t_arrival", "t_next_switch", "u_next"]}
+
+
+def diver_solution():
+    """``controller.solve`` of :data:`DIVER_PROBLEM` (the closed form of section III)."""
+    from controller import DIVER, solve
+
+    p = DIVER_PROBLEM
+    return solve(DIVER, p["P0"], p["u_max"], p["q0"], p["q_r"])
+
+
+def pair_models(fmus: Mapping[str, Path]) -> dict[str, Path]:
+    """Instance names of the coupled system -> FMU files (from ``build_fmus``)."""
+    return {"plant": fmus["AcrobatPlant"], "controller": fmus["AcrobatController"]}
+
+
+def pair_start_values(*, feedback: bool, announced: bool) -> dict[str, dict[str, float | bool]]:
+    """Start values of the diver problem for both instances (the FMUs' defaults are the diver too;
+    they are set explicitly so that the test does not depend on them)."""
+    p = DIVER_PROBLEM
+    body = {"M": 30.0, "L": 0.75, "J_L": 5.0, "m": 25.0, "l": 0.8, "J_l": 4.5, "P0": p["P0"]}
+    plant = dict(body, psi0=p["q0"][0], theta0=p["q0"][1], apply_switch=announced)
+    controller = dict(body, u_max=p["u_max"], psi_r=p["q_r"][0], theta_r=p["q_r"][1], feedback=feedback)
+    return {"plant": plant, "controller": controller}
+
+
+def jacobi_schedule(h: float, n_steps: int, *, announced: bool) -> np.ndarray:
+    """Our own model of a fixed-step Jacobi master running the pair in schedule mode: ``q_k``, shape (2, n+1).
+
+    Step ``[t_k, t_k + h]`` (``t_k = k h``): the plant flows exactly (``plant.flow``) with the
+    command the controller output at ``t_k``, ``u_k = Solution.control(t_k)`` (the controller's
+    schedule is solved from the exact ``q0``, which reaches it in initialization). With
+    ``announced``, the plant also gets ``(t_switch, u_after) = Solution.next_switch(t_k)`` and
+    changes ``u`` at ``t_switch`` if it lies inside the step, which makes the scheme exact.
+    """
+    from controller import DIVER
+    from plant import flow
+
+    sol = diver_solution()
+    P0 = DIVER_PROBLEM["P0"]
+    q = np.empty((2, n_steps + 1))
+    q[:, 0] = DIVER_PROBLEM["q0"]
+    for k in range(n_steps):
+        t = k * h
+        u = sol.control(t)
+        t_switch, u_after = sol.next_switch(t)
+        if announced and t < t_switch < t + h:
+            mid = flow(q[:, k], u, t_switch - t, DIVER, P0)
+            q[:, k + 1] = flow(mid, u_after, (t + h) - t_switch, DIVER, P0)
+        else:
+            q[:, k + 1] = flow(q[:, k], u, h, DIVER, P0)
+    return q
+
+
+def late_switch_bound(h: float, t_end: float, samples: int = 41) -> tuple[float, float]:
+    """Worst terminal error ``(|d psi|, |d theta|)`` at ``t_end`` of the optimum played back on a grid of step ``h``.
+
+    A fixed-step master holds each command for a whole step, so the switch at ``t_s`` and the stop
+    at ``T`` take effect at the next grid point: late by some ``d_s, d_T`` in ``[0, h)``. The
+    trajectory with such late changes is the closed-form flow (3) of three constant-rate pieces
+    (``-u_max`` until ``t_s + d_s``, ``+u_max`` until ``T + d_T``, 0 after); this returns the largest
+    deviation of its end point from the optimum's over ``d_s, d_T`` on a ``samples x samples``
+    grid of ``[0, h]^2`` (the deviation is smooth and monotone in both: the corners dominate).
+    Any fixed-step playback at step ``h`` must stay within it.
+    """
+    from controller import DIVER
+    from plant import flow
+
+    sol = diver_solution()
+    P0 = DIVER_PROBLEM["P0"]
+    (t_s,), T = sol.switch_times, sol.T
+    u1, u2 = sol.arcs[0].u, sol.arcs[1].u
+    d = np.linspace(0.0, h, samples)
+    d_s, d_T = (a.ravel() for a in np.meshgrid(d, d))
+    q0 = np.broadcast_to(np.asarray(DIVER_PROBLEM["q0"], dtype=float)[:, None], (2, d_s.size))
+    q1 = flow(q0, u1, t_s + d_s, DIVER, P0)
+    q2 = flow(q1, u2, (T + d_T) - (t_s + d_s), DIVER, P0)
+    q3 = flow(q2, 0.0, t_end - (T + d_T), DIVER, P0)
+    exact = np.asarray(sol.state(t_end), dtype=float)
+    return float(np.abs(q3[0] - exact[0]).max()), float(np.abs(q3[1] - exact[1]).max())
+
+
+if __name__ == "__main__" and sys.argv[1:] == ["--child"]:
+    _child()
