@@ -282,8 +282,8 @@ class AcrobatSlave(Fmi2Slave):
             def setter(value, name=name, convert=convert):
                 self._values[name] = convert(value)
                 self._outputs = None
-                if self._internal.get("initialized") and self._specs[name].causality == "parameter":
-                    self._derived = None  # a (tunable) parameter changed after initialization
+                if self._specs[name].causality == "parameter":
+                    self._derived = None  # derived objects follow the parameters
 
         var = _PYTHONFMU_TYPES[type_](
             name,
@@ -304,13 +304,29 @@ class AcrobatSlave(Fmi2Slave):
             try:
                 if self._error is not None:
                     self._outputs = {}
-                else:
+                elif self._internal.get("initialized"):
                     self._ensure_derived()
                     self._outputs = dict(self.compute_outputs(self._values, self._internal))
+                else:
+                    self._outputs = self._initial_outputs()
             except Exception as exc:  # an output that cannot be computed is NaN, and reported once
                 self._report(Fmi2Status.warning, f"outputs not computable (NaN until the inputs change): {exc}")
                 self._outputs = {}
         return self._outputs
+
+    def _initial_outputs(self) -> dict[str, Any]:
+        """Outputs before exitInitializationMode (importers read the InitialUnknowns in initialization
+        mode): from the current parameters and inputs; NaN while the parameters are bad (the error is
+        reported once, at exitInitializationMode)."""
+        try:
+            self.check(self._values)
+        except ValueError:
+            return {}
+        start = float(self._internal.get("start_time", 0.0))
+        internal = {"start_time": start, "t": start, "initialized": False}
+        internal.update(self.initial_internal(self._values, start))
+        self._ensure_derived()
+        return dict(self.compute_outputs(self._values, internal))
 
     def _ensure_derived(self) -> None:
         if self._derived is None:

@@ -370,6 +370,25 @@ def test_serialized_state_is_plain_data_only():
     assert s.step(0.0, 0.1) is False and any("setFMUstate refused" in m.msg for m in s.messages(status=3))
 
 
+def test_outputs_are_readable_in_initialization_mode():
+    """Importers (libcosim) read the InitialUnknowns between enter- and exitInitializationMode."""
+    p = Slave(AcrobatPlant)
+    p.fmu.setup_experiment(0.0)
+    p.fmu.enter_initialization_mode()
+    p.set(psi0=0.5, u=1.0)
+    assert p.get("psi") == 0.5 and p.get("psi_dot") == 1.0 and p.get("angular_momentum") == pytest.approx(170.0)
+    c = Slave(AcrobatController)
+    c.fmu.setup_experiment(0.0)
+    c.fmu.enter_initialization_mode()
+    c.set(psi=0.5, theta=1.0)
+    sol = controller.solve(controller.DIVER, 170.0, 5.0, (0.5, 1.0), (0.0, 3.5 * PI))
+    assert c.get("u") == sol.control(0.0) and c.get("t_arrival") == sol.T
+    c.set(u_max=0.0)  # bad: NaN while in initialization mode, the error comes at exit
+    assert math.isnan(c.get("u")) and not c.messages(status=3)
+    c.fmu.exit_initialization_mode()
+    assert "`u_max` = 0.0" in c.messages(status=3)[0].msg
+
+
 def test_controller_outputs_are_direct_feedthrough():
     for feedback in (False, True):
         c = Slave(AcrobatController, feedback=feedback).init()
