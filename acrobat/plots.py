@@ -277,13 +277,15 @@ def _pi_ticks(axis, lo: float, hi: float, max_ticks: int = 9) -> None:
     axis.set_major_formatter(FuncFormatter(fmt))
 
 
-def _title(solution: Solution | None, what: str) -> str:
+def _title(solution: Solution | None, what: str, wrap: bool = False) -> str:
+    """``what: case X, T = ..., switch(es) at t = ...`` (``wrap``: case and times on a second line)."""
+    sep = "\n" if wrap else " "
     if solution is None:
         return what
     sw = ", ".join(f"{t:.4f}" for t in solution.switch_times)
     sw_txt = {0: "no switch", 1: f"switch at t = {sw} s"}.get(len(solution.switch_times), f"switches at t = {sw} s")
     shift = f", target \u03b8 shifted by {solution.k_shift}\u00b72\u03c0" if solution.k_shift else ""
-    return f"{what}: case {solution.case}, T = {solution.T:.4f} s, {sw_txt}{shift}"
+    return f"{what}:{sep}case {solution.case}, T = {solution.T:.4f} s, {sw_txt}{shift}"
 
 
 def _arc_steps(solution: Solution, t_last: float) -> tuple[np.ndarray, np.ndarray]:
@@ -385,7 +387,7 @@ def plot_time_responses(series: Mapping[str, Any], solution: Solution | None, pa
         ax_u.set_title("(c) control", loc="left")
         ax_u.legend(loc="upper right", ncols=2)
         ax_u.set_xlim(t[0], t[-1] + 0.02 * (t[-1] - t[0]))
-        fig.suptitle(_title(solution, "Time responses (Fig. 6)"))
+        fig.suptitle(_title(solution, "Time responses (Fig. 6)", wrap=True))
         return _save_png(fig, path, dpi, data)
 
 
@@ -498,7 +500,9 @@ def plot_phase_plane(series: Mapping[str, Any] | None, solution: Solution, path,
             ax2.set_xlabel(r"$x_1 = \psi - \psi_r$ (rad)")
             ax2.set_ylabel(r"$x_2$ (rad)")
             ax2.set_title("Optimal time from each state (white dashes: basic region)", loc="left")
-        fig.suptitle(_title(solution, "Phase plane") + f"; $\\psi_r$ = {c.psi_r:.4g} rad")
+        extra = f"; $\\psi_r$ = {c.psi_r:.4g} rad" + (f", Remark 1: a = {c.fold_margin:.4g} rad" if c.fold_margin else "")
+        fig.suptitle(_title(solution, "Phase plane") + extra if t_map
+                     else _title(solution, "Phase plane", wrap=True) + "\n" + extra[2:])
         return _save_png(fig, path, dpi, data)
 
 
@@ -548,7 +552,8 @@ def _draw_trajectories(ax, solution, rx1, rx2, sx1, sx2, light: bool = False) ->
         if not light:
             x_lo, x_hi = c_lo, c_hi
             right = xs[0] > 0.5 * (x_lo + x_hi)  # label towards the middle of the plane
-            dy = -6 if i % 2 == 0 else 6  # the singular arc climbs: first switch below, second above
+            others = [o[1] for j, o in enumerate(solution.switch_x) if j != i]
+            dy = 6 if others and xs[1] > others[0] else -6  # away from the other end of a singular arc
             ax.annotate(f"$t_{i + 1}$ = {ts:.4f} s\n$x$ = ({xs[0]:.4f}, {xs[1]:.4f})", (xs[0], xs[1]),
                         xytext=(-12 if right else 12, dy), textcoords="offset points", fontsize=7.5,
                         va="top" if dy < 0 else "bottom", ha="right" if right else "left",
@@ -587,7 +592,7 @@ def _check_count(name: str, value, low: int) -> int:
 
 
 def animate_diver(series: Mapping[str, Any], path, fps: float = 15.0, *, frames: int = 50,
-                  solution: Solution | None = None, dpi: int = 90, size: tuple[float, float] = (5.0, 7.0)) -> Picture:
+                  solution: Solution | None = None, dpi: int = 90, size: tuple[float, float] | None = None) -> Picture:
     """Fig. 7 as an animated GIF: the body and the leg as thick segments, the joint as a dot, the
     CM on its ballistic parabola (whole path thin, flown part solid), time, u and phase written.
 
@@ -608,6 +613,9 @@ def animate_diver(series: Mapping[str, Any], path, fps: float = 15.0, *, frames:
     xlo, xhi, ylo, yhi = _flight_limits(g)
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
+    if size is None:  # the axes fit the flight at equal aspect
+        aspect = (xhi - xlo) / (yhi - ylo)
+        size = (min(max(3.8, 5.6 * aspect), 10.0) + 1.0, 6.8)
     with _rc():
         fig = _figure(*size)
         ax = fig.subplots()
@@ -616,7 +624,7 @@ def animate_diver(series: Mapping[str, Any], path, fps: float = 15.0, *, frames:
         ax.set_ylim(ylo, yhi)
         ax.set_xlabel("horizontal position (m)")
         ax.set_ylabel("height (m)")
-        ax.set_title(_title(solution, "Flight (Fig. 7)").replace(": case", ":\ncase", 1), fontsize=9)
+        ax.set_title(_title(solution, "Flight (Fig. 7)", wrap=True), fontsize=9)
         ax.plot(g["cm_x"], g["cm_y"], color=_C["cm"], lw=0.8, ls=(0, (3, 3)), alpha=0.7, label="CM path (ballistic)")
         trail, = ax.plot([], [], color=_C["cm"], lw=1.4)
         body, = ax.plot([], [], color=_C["body"], lw=7, solid_capstyle="round", label="body")
@@ -666,7 +674,7 @@ def _posture(ax, g, i, dx=0.0, dy=0.0, *, alpha=1.0, lw=4.5, highlight=False, zo
             ax.plot([jx, ex], [jy, ey], color=_C["cm"], lw=lw + 3.0, solid_capstyle="round", zorder=zorder - 0.5)
     ax.plot([jx, bx], [jy, by], color=_C["body"], lw=lw, alpha=alpha, solid_capstyle="round", zorder=zorder)
     ax.plot([jx, lx], [jy, ly], color=_C["leg"], lw=lw, alpha=alpha, solid_capstyle="round", zorder=zorder)
-    ax.plot([jx], [jy], "o", color=_C["joint"], ms=lw * 0.95, alpha=max(alpha, 0.6), zorder=zorder + 0.5)
+    ax.plot([jx], [jy], "o", color=_C["joint"], ms=lw * 0.95, alpha=alpha, zorder=zorder + 0.5)
 
 
 def strobe_diver(series: Mapping[str, Any], path, *, count: int = 12, solution: Solution | None = None,
@@ -701,8 +709,12 @@ def strobe_diver(series: Mapping[str, Any], path, *, count: int = 12, solution: 
     ncols = min(choices, key=lambda k: ((-n_cells) % k, abs(k / math.ceil(n_cells / k) - 1.3)))
     nrows = math.ceil(n_cells / ncols)
     with _rc():
-        fig = _figure(11.0, 7.4)
-        ax, bx = fig.subplots(1, 2, width_ratios=[1.0, 1.75])
+        # size the figure to the two equal-aspect panels, so no band of white is left over
+        aspect_a = (xhi - xlo + 0.8) / (yhi - ylo)
+        aspect_b = ncols / nrows
+        h = min(6.2, (11.6 - 1.4) / (aspect_a + aspect_b))
+        fig = _figure(h * (aspect_a + aspect_b) + 1.4, h + 1.5)
+        ax, bx = fig.subplots(1, 2, width_ratios=[aspect_a, aspect_b])
         # (a) flight
         ax.set_aspect("equal")
         ax.plot(g["cm_x"], g["cm_y"], color=_C["cm"], lw=0.9, ls=(0, (3, 3)), zorder=1)
@@ -751,6 +763,6 @@ def strobe_diver(series: Mapping[str, Any], path, *, count: int = 12, solution: 
         if special:
             handles.append(Line2D([], [], color=_C["cm"], lw=7.0, label="at a switching instant"))
         fig.legend(handles=handles, loc="outside lower center", ncols=len(handles), fontsize=8)
-        fig.suptitle(_title(solution, "Postures in flight (Fig. 7)"))
+        fig.suptitle(_title(solution, "Postures in flight (Fig. 7)", wrap=h * (aspect_a + aspect_b) < 8.0))
         return _save_png(fig, path, dpi, {"cm_path": (g["cm_x"], g["cm_y"]),
                                           "instants": (t[chosen], np.arange(1, len(chosen) + 1, dtype=float))})
