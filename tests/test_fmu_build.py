@@ -663,3 +663,53 @@ def test_bad_fmu_then_good_fmu_in_one_process(tmp_path, built_fmus):
     assert not [e for e in res["log"] if e[1] == 4]  # never fmi2Fatal
     good = res["good"]
     assert abs(good["psi"]) < 1e-12 and good["phase"] == 4
+
+
+def test_rollback_through_the_binary_is_bit_identical(tmp_path, built_fmus):
+    """fmi2GetFMUstate/SetFMUstate and the serialized round trip through pythonfmu's C++ layer."""
+    paths = {k: str(v) for k, v in built_fmus.items()}
+    body = f"""
+    paths = {paths!r}
+    c = load(paths["AcrobatController"], "c", feedback=True)
+    p = load(paths["AcrobatPlant"], "p", apply_switch=True)
+    def run(t0, n, h=0.013):
+        rows = []
+        for k in range(n):
+            t = t0 + k * h
+            psi, theta = p.getReal([p.vr["psi"], p.vr["theta"]])
+            c.setReal([c.vr["psi"], c.vr["theta"]], [psi, theta])
+            u, ts, un = c.getReal([c.vr["u"], c.vr["t_next_switch"], c.vr["u_next"]])
+            p.setReal([p.vr["u"], p.vr["t_switch"], p.vr["u_after"]], [u, ts, un])
+            c.doStep(t, h); p.doStep(t, h)
+            rows.append([psi, theta, u, ts, un, c.getInteger([c.vr["phase"]])[0]])
+        return rows
+    run(0.0, 30)
+    states = [c.getFMUstate(), p.getFMUstate()]
+    blobs = [c.serializeFMUstate(states[0]), p.serializeFMUstate(states[1])]
+    reference = run(30 * 0.013, 80)
+    c.setFMUstate(states[0]); p.setFMUstate(states[1])
+    memory = run(30 * 0.013, 80)
+    c.setFMUstate(c.deSerializeFMUstate(blobs[0])); p.setFMUstate(p.deSerializeFMUstate(blobs[1]))
+    serialized = run(30 * 0.013, 80)
+    c.freeFMUstate(states[0]); p.freeFMUstate(states[1])
+    print(json.dumps({{"reference": [list(map(repr, r)) for r in reference],
+                      "memory": [list(map(repr, r)) for r in memory],
+                      "serialized": [list(map(repr, r)) for r in serialized],
+                      "fatal": [e for e in LOG if e[1] == 4]}}))
+    """
+    res = _run_scenario(tmp_path, body)
+    assert res["reference"][0][5] == "1" and res["reference"][-1][5] == "4"  # through the switch to arrival
+    assert res["memory"] == res["reference"]  # repr of every float: bit-identical
+    assert res["serialized"] == res["reference"]
+    assert res["fatal"] == []
+
+
+def test_target_modulo_and_fold_margin_reach_the_fmu():
+    q0, theta_r = (0.0, PI / 2), 3.5 * PI + 6 * PI
+    for kwargs in ({"target_modulo": True}, {"fold_margin": 0.4}, {"target_modulo": True, "fold_margin": 0.4}):
+        c = Slave(AcrobatController, theta_r=theta_r, **kwargs).init()
+        sol = controller.solve(controller.DIVER, 170.0, 5.0, q0, (0.0, theta_r),
+                               target="modulo" if kwargs.get("target_modulo") else "nearest",
+                               fold_margin=kwargs.get("fold_margin", 0.0))
+        assert c.get("k_shift") == sol.k_shift and c.get("t_arrival") == sol.T, kwargs
+    assert Slave(AcrobatController, theta_r=theta_r, target_modulo=True).init().get("k_shift") != 0
