@@ -241,7 +241,9 @@ def solve(body: Body, P0: float, u_max: float, q0, q_r, *, target: str = "neares
     ``target="nearest"`` keeps ``theta_r`` if it is reachable and otherwise shifts it by ``2 k pi``
     with the smallest ``|k|`` in the direction of rotation; ``target="modulo"`` treats ``theta_r``
     modulo ``2 pi`` and picks the ``k`` of least ``T``. ``fold_margin = a > 0`` applies Remark 1
-    (singular line at ``psi = +-(pi - a)``, suboptimal). Raises :class:`ParameterError` on bad input.
+    (singular line at ``psi = +-(pi - a)``): slower than the unlimited optimum, as the paper says,
+    but the CasADi check (tests/test_optimality_casadi.py) finds it time-optimal for a joint limited
+    to ``|psi| <= pi - a``. Raises :class:`ParameterError` on bad input.
     """
     if not isinstance(body, Body):
         raise ParameterError("body", body, "must be a controller.Body")
