@@ -536,7 +536,7 @@ def run_native_host(
 _RUNNERS = {"libcosim": run_libcosim, "libcosim_ssp": run_libcosim_ssp, "ecos": run_ecos}
 
 
-def run_isolated(runner: str, *, timeout: float = 120.0, **kwargs) -> Trajectory:
+def run_isolated(runner: str, *, timeout: float = 120.0, repeat: int = 1, **kwargs) -> Trajectory:
     """Call ``run_libcosim`` / ``run_libcosim_ssp`` / ``run_ecos`` (by name) in a fresh Python process.
 
     Each importer loads the FMUs' binaries, and with them pythonfmu's embedded interpreter, into
@@ -545,6 +545,8 @@ def run_isolated(runner: str, *, timeout: float = 120.0, **kwargs) -> Trajectory
     in ``sys.modules`` for the next. A child process per run turns a crash into a RuntimeError
     naming the signal, and keeps runs independent. Arguments must be JSON-serializable (paths are
     sent as strings); the child's stderr (FMU and importer logs) is returned in the error.
+    ``repeat`` > 1 runs the same system that many times one after the other in the one child (a
+    host that simulates twice in one process) and returns the last run.
     """
     if runner not in _RUNNERS:
         raise ValueError(f"`runner` = {runner!r}: allowed {', '.join(_RUNNERS)}")
@@ -552,7 +554,7 @@ def run_isolated(runner: str, *, timeout: float = 120.0, **kwargs) -> Trajectory
 
     with tempfile.TemporaryDirectory(prefix="importer_run_") as tmp:
         result_file = Path(tmp) / "result.json"
-        spec = {"runner": runner, "kwargs": kwargs, "result": str(result_file)}
+        spec = {"runner": runner, "kwargs": kwargs, "result": str(result_file), "repeat": int(repeat)}
         command = [sys.executable, str(Path(__file__).resolve()), "--child"]
         done = subprocess.run(command, input=json.dumps(spec, default=os.fspath), capture_output=True, text=True,
                               timeout=timeout, cwd=str(Path(__file__).resolve().parents[1]))
@@ -569,7 +571,8 @@ def run_isolated(runner: str, *, timeout: float = 120.0, **kwargs) -> Trajectory
 def _child() -> None:
     """Entry of :func:`run_isolated`'s child: the spec (JSON) on stdin, the result to a JSON file."""
     spec = json.loads(sys.stdin.read())
-    trajectory = _RUNNERS[spec["runner"]](**spec["kwargs"])
+    for _ in range(spec["repeat"]):
+        trajectory = _RUNNERS[spec["runner"]](**spec["kwargs"])
     result = {"tool": trajectory.tool, "time": trajectory.time.tolist(),
               "values": {k: np.asarray(v, dtype=float).tolist() for k, v in trajectory.values.items()},
               "steps_per_second": trajectory.steps_per_second}

@@ -1,0 +1,237 @@
+"""System tests: our FMUs in other tools (libcosim, ecos) and in a native C host, against the closed form.
+
+Reference: the paper's diver example (III-B), solved in closed form by ``controller.solve``
+(case B, switch at 0.5939 s, arrival T = 1.1878 s) and the plant's exact flow ``plant.flow`` of (3).
+
+Both libcosim and ecos are fixed-step Jacobi masters (measured, see ``importer_helpers``): every
+link is a zero-order hold of the sender's output at the step start. Played back on such a grid the
+schedule switches at the next grid point after ``t_s`` and stops at the next one after ``T``, so
+the coupled result is O(h) off the closed form; ``importer_helpers.jacobi_schedule`` is our own
+model of that scheme and ``late_switch_bound`` the worst case over grid alignments. With the
+announced switch (plant inputs ``t_switch``/``u_after``, parameter ``apply_switch``) the plant
+changes ``u`` inside its own step and the coupled result is exact on any grid.
+
+Every importer run happens in a child process (``run_isolated``): a crash inside an FMU binary
+fails the test instead of killing the session. Nothing here skips: a missing tool fails.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from importer_helpers import (
+    ANNOUNCED_CONNECTIONS,
+    DIVER_PROBLEM,
+    PAIR_CONNECTIONS,
+    PAIR_OBSERVED,
+    compile_native_host,
+    diver_solution,
+    extract_fmu,
+    fmu_info,
+    jacobi_schedule,
+    late_switch_bound,
+    native_host_environment,
+    pair_models,
+    pair_start_values,
+    run_isolated,
+    run_native_host,
+)
+
+T_END = 1.5  # s: past the arrival T = 1.1878 s, so the hold after arrival is checked too
+ROUNDING = 1e-11  # rad: 150 exact flow steps, each exact to ~1e-15 relative on |theta| < 13 rad
+EXACT = 1e-9  # rad: the brief's "grid-free" accuracy for the announced switch (measured ~1e-14)
+
+
+@pytest.fixture(scope="module")
+def fmus(tmp_path_factory):
+    """Both FMUs, freshly built from the sources (build_scripts.build.build_fmus)."""
+    from build_scripts.build import build_fmus
+
+    built = build_fmus(tmp_path_factory.mktemp("fmus"))
+    assert set(built) == {"AcrobatController", "AcrobatPlant"}, built
+    return built
+
+
+@pytest.fixture(scope="module")
+def solution():
+    return diver_solution()
+
+
+def _run_pair(tool, fmus, step, *, feedback, announced, t_end=T_END):
+    n_steps = round(t_end / step)
+    assert abs(n_steps * step - t_end) < 1e-12, "choose steps that divide t_end"
+    trajectory = run_isolated(
+        tool,
+        models=pair_models(fmus),
+        connections=ANNOUNCED_CONNECTIONS if announced else PAIR_CONNECTIONS,
+        start_values=pair_start_values(feedback=feedback, announced=announced),
+        step=step,
+        n_steps=n_steps,
+        observe=PAIR_OBSERVED,
+    )
+    print(f"ran in {trajectory.tool}: {n_steps} steps, {trajectory.steps_per_second:.0f} steps/s")
+    assert np.allclose(trajectory.time, np.arange(n_steps + 1) * step, rtol=0, atol=1e-9)
+    return trajectory
+
+
+def _state(trajectory):
+    return np.array([trajectory["plant.psi"], trajectory["plant.theta"]])
+
+
+# ------------------------------------------------------------------------ fixed-step masters
+
+
+@pytest.mark.parametrize("tool", ["libcosim", "ecos"])
+def test_pair_schedule_on_fixed_step_grid_is_late_by_at_most_one_step(tool, fmus, solution):
+    """Schedule mode, h = 10 ms, plain loop (psi, theta -> controller, u -> plant).
+
+    The tool must reproduce our model of a Jacobi master to rounding, and its terminal error
+    against the closed form must be nonzero (the grid matters: the switch at 0.5939 s takes effect
+    at 0.60 s, the stop at 1.1878 s at 1.19 s) and within the one-step-late bound.
+    """
+    h = 0.01
+    trajectory = _run_pair(tool, fmus, h, feedback=False, announced=False)
+    q = _state(trajectory)
+    model = jacobi_schedule(h, len(trajectory.time) - 1, announced=False)
+    assert np.abs(q - model).max() < ROUNDING, f"{tool} differs from a Jacobi fixed-step master by {np.abs(q - model).max():.3g}"
+
+    exact = np.asarray(solution.state(T_END), dtype=float)
+    error = np.abs(q[:, -1] - exact)
+    bound_psi, bound_theta = late_switch_bound(h, T_END)  # 0.1 rad, 0.32 rad at h = 10 ms
+    print(f"{tool}: terminal error psi {error[0]:.4g} rad (bound {bound_psi:.3g}), theta {error[1]:.4g} rad "
+          f"(bound {bound_theta:.3g})")
+    assert error[0] <= bound_psi and error[1] <= bound_theta
+    # the grid alignment of this problem: switch late by 6.12 ms, stop late by 2.24 ms, so
+    # d psi = -2 u_max 6.12 ms + u_max 2.24 ms = -0.05 rad exactly (the flow is exact otherwise)
+    assert q[0, -1] - exact[0] == pytest.approx(-0.05, abs=1e-12)
+
+    # the command the tool passed on is the schedule sampled at the step starts, and u = 0 is held
+    # after the arrival (phase 4)
+    t = trajectory.time
+    expected_u = np.array([solution.control(tk) for tk in t])
+    assert np.array_equal(trajectory["controller.u"], expected_u)
+    assert np.array_equal(trajectory["controller.phase"][t > solution.T], np.full((t > solution.T).sum(), 4.0))
+    # the plant's own check: the angular momentum (1) stays P0 through every step
+    assert np.abs(trajectory["plant.angular_momentum"] - DIVER_PROBLEM["P0"]).max() < 1e-10
+
+
+@pytest.mark.parametrize("tool", ["libcosim", "ecos"])
+@pytest.mark.parametrize("step", [0.01, 0.025, 0.0375])
+def test_pair_announced_switch_is_exact_on_any_grid(tool, step, fmus, solution):
+    """Schedule mode with t_next_switch -> t_switch and u_next -> u_after connected and the plant's
+    ``apply_switch`` on: the plant changes u at the announced instant inside its step, so the coupled
+    trajectory equals the closed form at every communication point, whatever the grid."""
+    trajectory = _run_pair(tool, fmus, step, feedback=False, announced=True)
+    q = _state(trajectory)
+    exact = np.asarray(solution.state(trajectory.time), dtype=float)
+    error = np.abs(q - exact).max(axis=1)
+    print(f"{tool}, h = {step}: max error psi {error[0]:.3g}, theta {error[1]:.3g} rad")
+    assert error.max() < EXACT
+    assert np.abs(q - jacobi_schedule(step, len(trajectory.time) - 1, announced=True)).max() < ROUNDING
+
+
+@pytest.mark.parametrize("tool", ["libcosim", "ecos"])
+def test_pair_feedback_on_fixed_step_grid_arrives_within_a_few_steps(tool, fmus, solution):
+    """State-feedback mode (``feedback = true``), h = 10 ms, plain loop.
+
+    A Jacobi master gives the controller the plant's state of the previous step, so each decision
+    of the law (switch, arrival) comes up to two steps late (one for the grid, one for the
+    measurement delay). Checked: the law still reaches the target posture, psi is settled within
+    two steps of joint motion (2 u_max h), the arrival is reported within 6 h of T (each late switch
+    costs up to 2 h of extra travel back: 2 x 2 h, plus 2 h to notice the arrival), and afterwards
+    u = 0 is held.
+    """
+    h, u_max = 0.01, DIVER_PROBLEM["u_max"]
+    trajectory = _run_pair(tool, fmus, h, feedback=True, announced=False)
+    q = _state(trajectory)
+    t_arrival = trajectory["controller.t_arrival"][-1]
+    print(f"{tool}: arrival reported at {t_arrival:.4f} s (closed form {solution.T:.4f} s), "
+          f"final psi {q[0, -1]:.4g} rad")
+    assert solution.T <= t_arrival <= solution.T + 6 * h
+    assert trajectory["controller.phase"][-1] == 4 and trajectory["controller.u"][-1] == 0.0
+    assert abs(q[0, -1] - DIVER_PROBLEM["q_r"][0]) <= 2 * u_max * h + 1e-12
+    # after the reported arrival the plant coasts with u = 0: psi constant
+    settled = trajectory.time >= t_arrival + h
+    assert np.ptp(q[0, settled]) < 1e-12
+
+
+# ------------------------------------------------------------------------------- native host
+
+
+def test_native_c_host_runs_the_plant_with_constant_u(fmus, tmp_path):
+    """tests/native_host/fmi2_host.c (gcc, -ldl; no Python in the host) runs AcrobatPlant.fmu.
+
+    Constant u = 2 rad/s from psi0 = 0.3 rad, theta0 = 1.0 rad, 200 steps of 10 ms: psi = psi0 + u t
+    (to rounding: 200 additions of u h), theta = plant.flow (exact flow of (3)), angular momentum
+    = P0. psi passes pi at t = 1.42 s, so the plant's fold warning must reach the host's logger.
+    """
+    from controller import DIVER
+    from plant import flow
+
+    host = compile_native_host(tmp_path)
+    extracted = extract_fmu(fmus["AcrobatPlant"], tmp_path / "plant")
+    environment = native_host_environment()
+    print("ran in native C host with environment", environment)
+    psi0, theta0, u, h, n = 0.3, 1.0, 2.0, 0.01, 200
+    trajectory, log = run_native_host(
+        host, extracted, h, n,
+        start_values={"psi0": psi0, "theta0": theta0},
+        inputs={"u": u},
+        outputs=["psi", "theta", "psi_dot", "angular_momentum"],
+        instance="plant",
+        env=environment,
+    )
+    print(trajectory.tool, f"{trajectory.steps_per_second:.0f} steps/s")
+    t = trajectory.time
+    assert np.array_equal(t, np.arange(n + 1) * h)
+    assert np.abs(trajectory["plant.psi"] - (psi0 + u * t)).max() < 1e-13
+    exact_theta = flow((psi0, theta0), u, t, DIVER, DIVER_PROBLEM["P0"])[1]
+    assert np.abs(trajectory["plant.theta"] - exact_theta).max() < 1e-12
+    assert np.all(trajectory["plant.psi_dot"] == u)
+    assert np.abs(trajectory["plant.angular_momentum"] - DIVER_PROBLEM["P0"]).max() < 1e-10
+    # the logger callback: the FMU's warning reached stderr through fmi2CallbackFunctions.logger
+    assert "fmi2Warning" in log and "left [-pi, pi]" in log, log
+
+
+def test_native_c_host_needs_the_documented_environment(fmus, tmp_path):
+    """Without LD_PRELOAD of libpython the FMU binary cannot be loaded: the host says so in one line."""
+    host = compile_native_host(tmp_path)
+    extracted = extract_fmu(fmus["AcrobatPlant"], tmp_path / "plant")
+    environment = native_host_environment()
+    del environment["LD_PRELOAD"]
+    with pytest.raises(RuntimeError) as failure:
+        run_native_host(host, extracted, 0.01, 1, outputs=["psi"], env=environment)
+    assert "cannot load" in str(failure.value) and "undefined symbol" in str(failure.value)
+
+
+def test_native_host_value_references_come_from_the_model_description(fmus):
+    """The value references passed to the host are the modelDescription's, by name."""
+    info = fmu_info(fmus["AcrobatPlant"])
+    names = {"u", "psi", "theta", "psi0", "theta0", "angular_momentum"}
+    assert names <= set(info.variables)
+    vrs = [info.variable(n).value_reference for n in names]
+    assert len(set(vrs)) == len(vrs)
+    assert info.variable("u").causality == "input" and info.variable("psi").causality == "output"
+    assert math.isclose(float(info.variable("theta0").start), DIVER_PROBLEM["q0"][1], rel_tol=1e-15)
+
+
+# ------------------------------------------------------------------------- one host, two runs
+
+
+@pytest.mark.parametrize("tool", ["libcosim", "ecos"])
+def test_pair_runs_twice_in_one_process(tool, fmus):
+    """A host that simulates the pair twice in one process (a notebook, a parameter study) gets the
+    same result both times. libcosim and ecos unpack each FMU afresh per execution and delete the
+    folder afterwards, while pythonfmu's interpreter keeps the first run's modules."""
+    kwargs = dict(
+        models=pair_models(fmus), connections=PAIR_CONNECTIONS,
+        start_values=pair_start_values(feedback=False, announced=False),
+        step=0.05, n_steps=30, observe={"plant": ["psi", "theta"]},
+    )
+    first = run_isolated(tool, **kwargs)
+    second = run_isolated(tool, repeat=2, **kwargs)
+    print(f"ran twice in one process in {second.tool}")
+    assert np.array_equal(first["plant.psi"], second["plant.psi"])
+    assert np.array_equal(first["plant.theta"], second["plant.theta"])
