@@ -30,13 +30,34 @@ def built_fmus(tmp_path_factory) -> dict[str, Path]:
     return dict(_BUILT)
 
 
-def slave_classes():
-    """``(AcrobatController, AcrobatPlant)`` imported from fmu_src/ as top-level modules (as the builder does)."""
-    if str(FMU_SRC) not in sys.path:
+_SLAVE_MODULES: dict = {}
+_SCRIPT_NAMES = ("acrobat_fmu_support", "acrobat_controller_fmu", "acrobat_plant_fmu")
+
+
+def slave_modules() -> dict:
+    """The helper and the two slave scripts, imported from fmu_src/ as top-level modules (as the
+    builder does), then taken out of ``sys.modules`` and ``sys.path`` again: an FMU binary loaded
+    later in this process (another test module's importer tests) must import its own copy from
+    its ``resources/``, not find these."""
+    if not _SLAVE_MODULES:
+        path_before = list(sys.path)
+        had = {n: sys.modules[n] for n in _SCRIPT_NAMES if n in sys.modules}
         sys.path.insert(0, str(FMU_SRC))
-    controller_mod = importlib.import_module("acrobat_controller_fmu")
-    plant_mod = importlib.import_module("acrobat_plant_fmu")
-    return controller_mod.AcrobatController, plant_mod.AcrobatPlant
+        try:
+            for name in _SCRIPT_NAMES:
+                _SLAVE_MODULES[name] = importlib.import_module(name)
+        finally:
+            sys.path[:] = path_before
+            for name in _SCRIPT_NAMES:
+                sys.modules.pop(name, None)
+            sys.modules.update(had)
+    return _SLAVE_MODULES
+
+
+def slave_classes():
+    """``(AcrobatController, AcrobatPlant)``: the pythonfmu slave classes, to create with no binary."""
+    mods = slave_modules()
+    return mods["acrobat_controller_fmu"].AcrobatController, mods["acrobat_plant_fmu"].AcrobatPlant
 
 
 class Slave:

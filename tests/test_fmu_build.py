@@ -27,7 +27,7 @@ from fmpy import read_model_description
 from fmpy.validation import validate_fmu
 from scipy.integrate import solve_ivp
 
-from fmu_fixtures import ROOT, Slave, built_fmus, same, slave_classes  # noqa: F401  (fixture)
+from fmu_fixtures import ROOT, Slave, built_fmus, same, slave_classes, slave_modules  # noqa: F401  (fixture)
 
 import controller
 import plant
@@ -118,8 +118,9 @@ def test_fmus_are_stale(tmp_path, built_fmus):
 
 
 def test_bundle_dir_names_agree():
-    import acrobat_fmu_support
     from build_scripts import build
+
+    acrobat_fmu_support = slave_modules()["acrobat_fmu_support"]
 
     assert build.BUNDLE_DIR == acrobat_fmu_support.BUNDLE_DIR
     assert build.capability_flags() == acrobat_fmu_support.CAPABILITY_FLAGS
@@ -213,13 +214,14 @@ def test_bundled_packages_only_import_themselves_at_module_top():
 
 
 def test_slave_modules_are_isolated_from_the_host():
-    import acrobat_controller_fmu
-    import acrobat_plant_fmu
+    acrobat_controller_fmu = slave_modules()["acrobat_controller_fmu"]
+    acrobat_plant_fmu = slave_modules()["acrobat_plant_fmu"]
 
     # the FMU scripts hold their own module objects, not the ones the host (these tests) imported
     assert acrobat_plant_fmu._plant is not plant
     assert acrobat_controller_fmu._controller is not controller
     assert sys.modules["plant"] is plant and sys.modules["controller"] is controller
+    assert "acrobat_plant_fmu" not in sys.modules and "acrobat_fmu_support" not in sys.modules
     # and nothing of theirs is left in sys.modules
     theirs = {id(m) for m in acrobat_plant_fmu._MODULES.values()}
     assert not [n for n, m in sys.modules.items() if id(m) in theirs]
