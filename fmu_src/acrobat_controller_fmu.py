@@ -161,6 +161,7 @@ class AcrobatController(support.AcrobatSlave):
             "phase": int(Phase.FIRST_ARC),  # the feedback law's memory, committed at each doStep
             "direction": 0,
             "arrived_time": math.nan,
+            "predicted_arrival": math.inf,  # feedback: t_arrival predicted at the last doStep
             "last_phase": 0,  # for logEvents
         }
 
@@ -191,8 +192,11 @@ class AcrobatController(support.AcrobatSlave):
             phase, u, u_next, direction = decision.phase, decision.u, decision.u_next, decision.direction
             if phase == Phase.ARRIVED:
                 arrived = internal["arrived_time"]
-                t_arrival = t if (phase_in != Phase.ARRIVED or math.isnan(arrived)) else arrived
-                t_next = t_arrival
+                if phase_in != Phase.ARRIVED or math.isnan(arrived):
+                    # seen at this communication point; the arrival itself was predicted on the last arc
+                    predicted = internal["predicted_arrival"]
+                    arrived = predicted if predicted <= t else t
+                t_arrival = t_next = arrived
             else:
                 t_arrival = t + decision.time_to_arrival
                 t_next = t + decision.time_to_switch
@@ -228,6 +232,8 @@ class AcrobatController(support.AcrobatSlave):
             new["phase"], new["direction"] = phase, direction
         if phase == int(Phase.ARRIVED) and math.isnan(internal["arrived_time"]):
             new["arrived_time"] = outputs["t_arrival"]
+        elif phase != int(Phase.ARRIVED):
+            new["predicted_arrival"] = outputs["t_arrival"]
         if phase != internal["last_phase"]:
             if internal["last_phase"]:
                 self.event(

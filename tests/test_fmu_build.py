@@ -482,6 +482,18 @@ def test_coupled_slaves_with_announced_switch_are_grid_independent():
         psi, theta = p.get("psi", "theta")
         assert abs(psi) < 1e-12 and abs(theta - expect) < 1e-9, (h, psi, theta - expect)
         assert c.get("phase") == 4
+        assert c.get("t_arrival") == pytest.approx(DIVER_T, abs=1e-12)  # the instant, not the next grid point
+
+
+def test_feedback_controller_reports_the_arrival_instant():
+    c = Slave(AcrobatController, feedback=True).init()
+    p = Slave(AcrobatPlant, apply_switch=True).init()
+    _coupled_run(c, p, 0.0, 0.037, 41)
+    assert c.get("phase") == 4 and c.get("u") == 0.0
+    # predicted on the last arc from the measured state (feedback law), so rounding-close to T
+    assert c.get("t_arrival") == pytest.approx(DIVER_T, abs=1e-9)
+    assert c.get("t_next_switch") == c.get("t_arrival") and c.get("u_next") == 0.0
+    assert abs(p.get("psi")) < 1e-9
 
 
 # ---------------------------------------------------------------------------------------------
