@@ -42,8 +42,12 @@ class Unit:
     not even freed (pythonfmu can crash the host on a free after Fatal, FMI-FIELD-NOTES).
     """
 
-    def __init__(self, name: str, fmu_path: Path, log_lines: int = 50):
+    def __init__(self, name: str, fmu_path: Path, log_lines: int = 50, router: dict | None = None):
         self.name = name
+        # pythonfmu 0.7.0 sends every instance's messages through the logger callback of the
+        # instance created last (measured), so messages are routed by their instanceName argument.
+        self.router = router if router is not None else {}
+        self.router[name] = self
         self.path = Path(fmu_path)
         if not self.path.is_file():
             raise ConfigurationError(f"{name}.fmu_path", str(self.path), "no such file")
@@ -224,7 +228,8 @@ class Unit:
         msg = message.decode("utf-8", "replace") if message else ""
         label = STATUS[status] if 0 <= status < len(STATUS) else str(status)
         line = f"[{label}][{cat or '-'}] {msg}"
-        self.log.append(line)
-        self.logger.log(_LEVEL[status] if 0 <= status < len(_LEVEL) else logging.ERROR,
+        target = self.router.get(inst, self)
+        target.log.append(line)
+        target.logger.log(_LEVEL[status] if 0 <= status < len(_LEVEL) else logging.ERROR,
                         "%s [%s] %s", inst, cat or "-", msg,
                         extra={"fmu_instance": inst, "fmi_category": cat, "fmi_status": label})

@@ -31,7 +31,8 @@ State saving policy (``state_saving``)
     event, plus a checkpoint every ``checkpoint_interval`` steps. If a crossing comes without a
     snapshot at the step start, the master restores the last checkpoint and replays the logged
     steps (deterministic, so bit-identical) up to the step start. Both policies give the same
-    result; 'predict' saves the state-saving cost on most steps.
+    result; 'predict' saves the state-saving cost on most steps. 'checkpoint': checkpoints only
+    (every crossing is found by restore + replay; for switching functions that extrapolate badly).
 
 Failures
     fmi2Discard: roll back and retry with half the step, down to ``min_step``, then
@@ -62,7 +63,8 @@ def simulate(system: System, *, stop_time: float, step_size: float, start_time: 
              event_tolerance: float = 1e-12, min_step: float | None = None,
              state_saving: str = "predict", checkpoint_interval: int = 100,
              respect_terminated: bool = False, max_wall_time: float | None = None,
-             progress: ProgressCallback | None = None, log_lines: int = 50) -> Result:
+             progress: ProgressCallback | None = None, log_lines: int = 50,
+             skip_unchanged_inputs: bool = True) -> Result:
     """Run ``system`` from ``start_time`` to ``stop_time`` and return a :class:`Result`.
 
     ``step_size``: the communication grid step h, also the longest step taken. ``output_interval``:
@@ -76,13 +78,17 @@ def simulate(system: System, *, stop_time: float, step_size: float, start_time: 
     FMI 2.0 reading; pythonfmu sets it on every Discard, so the default retries). ``max_wall_time``:
     seconds of wall clock after which the run stops with :class:`MasterError` (checked between
     steps). ``progress(t, stop_time)``: called about every 1 % of simulated time.
+    ``skip_unchanged_inputs``: no fmi2Set call for inputs whose values equal the ones set last (an
+    input keeps its value, FMI 2.0 section 4.2.1); set False for FMUs whose setters do more than
+    store the value. After every rollback all inputs are set again.
     """
     return Master(system, stop_time=stop_time, step_size=step_size, start_time=start_time,
                   output_interval=output_interval, record=record, events=events,
                   time_event_outputs=time_event_outputs, state_event_outputs=state_event_outputs,
                   event_tolerance=event_tolerance, min_step=min_step, state_saving=state_saving,
                   checkpoint_interval=checkpoint_interval, respect_terminated=respect_terminated,
-                  max_wall_time=max_wall_time, progress=progress, log_lines=log_lines).run()
+                  max_wall_time=max_wall_time, progress=progress, log_lines=log_lines,
+                  skip_unchanged_inputs=skip_unchanged_inputs).run()
 
 
 def _number(field: str, value, *, positive=False, allow_none=False):
@@ -115,7 +121,8 @@ class Master:
                  event_tolerance: float = 1e-12, min_step: float | None = None,
                  state_saving: str = "predict", checkpoint_interval: int = 100,
                  respect_terminated: bool = False, max_wall_time: float | None = None,
-                 progress: ProgressCallback | None = None, log_lines: int = 50):
+                 progress: ProgressCallback | None = None, log_lines: int = 50,
+                 skip_unchanged_inputs: bool = True):
         if not isinstance(system, System):
             raise ConfigurationError("system", type(system).__name__, "must be a cosim.System")
         self.system = system
@@ -135,8 +142,8 @@ class Master:
         self.events_on = bool(events)
         self.tol = _number("event_tolerance", event_tolerance, positive=True)
         self.min_step = self.h / 2.0 ** 20 if min_step is None else _number("min_step", min_step, positive=True)
-        if state_saving not in ("predict", "always"):
-            raise ConfigurationError("state_saving", state_saving, "must be 'predict' or 'always'")
+        if state_saving not in ("predict", "always", "checkpoint"):
+            raise ConfigurationError("state_saving", state_saving, "must be 'predict', 'always' or 'checkpoint'")
         self.state_saving = state_saving
         if isinstance(checkpoint_interval, bool) or not isinstance(checkpoint_interval, int) or checkpoint_interval < 1:
             raise ConfigurationError("checkpoint_interval", checkpoint_interval, "must be an int >= 1")
@@ -146,9 +153,11 @@ class Master:
         if progress is not None and not callable(progress):
             raise ConfigurationError("progress", progress, "must be callable(t, stop_time)")
         self.progress = progress
+        self.skip_unchanged_inputs = bool(skip_unchanged_inputs)
         self._ran = False
 
-        self.units = [Unit(c.name, c.fmu_path, log_lines) for c in system.components]
+        router: dict = {}
+        self.units = [Unit(c.name, c.fmu_path, log_lines, router) for c in system.components]
         self.by_name = {u.name: u for u in self.units}
         for c in system.components:
             for p in c.parameters:
@@ -279,29 +288,76 @@ class Master:
         self.te_slots = [slot[(c, v)] + (c, v) for c, v in self.time_event_vars]
         self.se_slots = [slot[(c, v)] + (c, v, d) for c, v, d in self.state_event_vars]
 
-    def _exchange(self, ops):
-        for is_set, fn, c, vr, n, buf, copies, u in ops:
-            if is_set:
-                for i, sbuf, si in copies:
-                    buf[i] = sbuf[si]
-                st = fn(c, vr, n, buf)
-            else:
-                st = fn(c, vr, n, buf)
-            if st > 1:
+    def _codegen(self):
+        """Straight-line Python for the per-step work (no loops, no tuple unpacking): the exchange
+        plan, the left-value capture, the record row, the switching-function read and the step of
+        every FMU, each a generated function over prebuilt ctypes objects."""
+        env = {"FmuCallFailed": FmuCallFailed}
+
+        def fail_fn(u):
+            def fail(name, st):
                 u.status = max(u.status, st)
-                raise FmuCallFailed(u, fn.__name__, st)
+                raise FmuCallFailed(u, name, st)
+            return fail
+
+        skip = self.skip_unchanged_inputs
+
+        def exchange_src(fname, ops):
+            lines = [f"def {fname}():", "    global FORCE"]
+            for k, (is_set, fn, c, vr, n, buf, copies, u) in enumerate(ops):
+                key = f"{fname}_{k}"
+                env.update({f"f_{key}": fn, f"c_{key}": c, f"v_{key}": vr, f"b_{key}": buf, f"x_{key}": fail_fn(u)})
+                ind = "    "
+                if is_set:
+                    if skip:  # the set buffer still holds the values set last time
+                        cond = " or ".join(f"b_{key}[{i}] != s_{key}_{i}[{si}]" for i, _sb, si in copies)
+                        lines.append(f"    if FORCE or {cond}:")
+                        ind = "        "
+                    for i, sbuf, si in copies:
+                        env[f"s_{key}_{i}"] = sbuf
+                        lines.append(f"{ind}b_{key}[{i}] = s_{key}_{i}[{si}]")
+                lines.append(f"{ind}st = f_{key}(c_{key}, v_{key}, {n}, b_{key})")
+                lines.append(f"{ind}if st > 1: x_{key}({fn.__name__!r}, st)")
+            if fname == "xplan":
+                lines.append("    FORCE = False")
+            lines.append("    return None")
+            return "\n".join(lines)
+
+        env["FORCE"] = True
+
+        src = [exchange_src("xplan", self.plan), exchange_src("xgets", self.gets_only),
+               exchange_src("xextra", self.extra_gets)]
+        cols = []
+        for j, (b, i) in enumerate(self.record_slots):
+            env[f"r_{j}"] = b
+            cols.append(f"r_{j}[{i}]")
+        src.append("def row(t):\n" + ("    xextra()\n" if self.extra_gets else "") +
+                   f"    return [t, {', '.join(cols)}]")
+        svals = []
+        for j, (b, i, *_rest) in enumerate(self.se_slots):
+            env[f"z_{j}"] = b
+            svals.append(f"z_{j}[{i}]")
+        src.append(f"def read_s():\n    return [{', '.join(svals)}]")
+        lines = ["def step_all(t, h):"]
+        for k, u in enumerate(self.units):
+            env.update({f"d_{k}": u.do_step_fn, f"dc_{k}": u.component, f"dx_{k}": fail_fn(u)})
+            lines.append(f"    st = d_{k}(dc_{k}, t, h, {self._no_set_prior})")
+            lines.append(f"    if st > 1: dx_{k}('fmi2DoStep', st)")
+        src.append("\n".join(lines))
+        exec(compile("\n\n".join(src) + "\n", "<cosim-generated>", "exec"), env)
+        self._env = env  # env["FORCE"] = True makes the next exchange set every input (after a rollback)
+        self._xplan, self._xgets, self._row_fn = env["xplan"], env["xgets"], env["row"]
+        self._read_s, self._step_all = env["read_s"], env["step_all"]
 
     def _row(self, t):
-        if self.extra_gets:
-            self._exchange(self.extra_gets)
-        return [t] + [b[i] for b, i in self.record_slots]
+        return self._row_fn(t)
 
     def _left_row(self, t):
-        self._exchange(self.gets_only)
-        return self._row(t)
+        self._xgets()
+        return self._row_fn(t)
 
     def _s_values(self):
-        return [b[i] for b, i, *_ in self.se_slots]
+        return self._read_s()
 
     # -- state snapshots ------------------------------------------------------------------------
     def _snapshot(self, t):
@@ -312,6 +368,7 @@ class Master:
         self.result.state_saves += 1
 
     def _rollback_to_snapshot(self):
+        self._env["FORCE"] = True  # the restored FMUs hold the inputs of the snapshot, not the last ones set
         for k, u in enumerate(self.units):
             u.restore_state(self._snap[k])
         self.result.rollbacks += 1
@@ -326,18 +383,11 @@ class Master:
         self._rollback_to_snapshot()
         for tt, hh in self._replay:
             self._step_all(tt, hh)
-            self._exchange(self.plan)
+            self._xplan()
             self.result.replayed_steps += 1
         self._snapshot(t)
 
     # -- stepping ---------------------------------------------------------------------------------
-    def _step_all(self, t, h):
-        nsp = self._no_set_prior
-        for u in self.units:
-            st = u.do_step_fn(u.component, t, h, nsp)
-            if st > 1:
-                raise FmuCallFailed(u, "fmi2DoStep", st)
-
     def _locate(self, t_a, t_b, sa, sb):
         """Bracket the first sign change in (t_a, t_b] (Illinois regula falsi, bisection safeguard).
 
@@ -368,7 +418,7 @@ class Master:
             h = exact_step(t_a, c)
             self._step_all(t_a, h)
             c = t_a + h
-            self._exchange(self.plan)
+            self._xplan()
             fc = self._s_values()
             if any(_crossed(fa[i], fc[i], d) for i, d in enumerate(dirs)):
                 b, fb = c, fc
@@ -387,7 +437,7 @@ class Master:
         self._step_all(t_a, h)
         b = t_a + h
         left = self._left_row(b)
-        self._exchange(self.plan)
+        self._xplan()
         fb = self._s_values()
         crossed = [i for i, d in enumerate(dirs) if _crossed(sa[i], fb[i], d)]
         return b, h, left, fb, crossed
@@ -411,12 +461,13 @@ class Master:
                 for u, c in zip(self.units, self.system.components):
                     u.instantiate(self.t0, self.t_stop, dict(c.parameters))
                 self._compile()
+                self._codegen()
                 for u in self.units:
                     u.enter_initialization()
-                self._exchange(self.plan)
+                self._xplan()
                 for u in self.units:
                     u.exit_initialization()
-                self._exchange(self.plan)
+                self._xplan()
                 self.rows.append(self._row(t))
                 self._loop(wall0)
             except FmuCallFailed as e:
@@ -457,36 +508,35 @@ class Master:
         res = self.result
         rows = self.rows
         t0, h_grid, N, t_stop, tol = self.t0, self.h, self.n_steps, self.t_stop, self.tol
-        plan = self.plan
-        exchange = self._exchange
-        step_all = self._step_all
+        xplan, row_fn, read_s, step_all = self._xplan, self._row_fn, self._read_s, self._step_all
         se = self.se_slots
         te = self.te_slots
         dirs = [d for *_, d in se]
+        ns = range(len(se))
         time_events = self.time_events_on
         locate = self.locate_on
         watch_s = bool(se)
         always = self.state_saving == "always"
+        predict = locate and self.state_saving == "predict"
         snap_needed = locate or (self.events_on and self.discard_retry)
         record_every = self.record_every
-        record_slots = self.record_slots
-        extra = bool(self.extra_gets)
         deadline = None if self.max_wall_time is None else wall0 + self.max_wall_time
         progress = self.progress
         next_progress = t0
         dprog = (t_stop - t0) / 100.0
         K = self.checkpoint_interval
-        units = self.units
-        nsp = self._no_set_prior
         replay = None
+        best = math.inf
 
         t = t0
         n = 0
-        s_cur = self._s_values() if watch_s else None
+        s_cur = read_s()
         s_prev = None
         h_prev = h_grid
+        crossed = ()
         if snap_needed:
             self._snapshot(t)
+            replay = self._replay
         iteration = 0
         while n < N:
             self._t = t
@@ -508,24 +558,31 @@ class Master:
                         t_end = best
                     elif best > t_grid + tol:
                         ev = None
-            # state saving before the step
+            # state saving before the step (see the module docstring)
             if snap_needed:
-                if always:
+                if always or len(replay) >= K:
                     self._snapshot(t)
-                elif locate and _predicts(s_cur, s_prev, (t_end - t) / h_prev, dirs):
-                    self._snapshot(t)
-                elif len(self._replay) >= K:
-                    self._snapshot(t)
-                replay = self._replay
-            # the step (the fast path inlines _step_all; discards go through _advance_after_discard)
+                    replay = self._replay
+                elif predict:
+                    if s_prev is None:
+                        hit = True
+                    else:
+                        hit = False
+                        r2 = 2.0 * (t_end - t) / h_prev
+                        for k in ns:
+                            a = s_cur[k]
+                            p = a + r2 * (a - s_prev[k])
+                            if a == 0.0 or (a > 0.0) != (p > 0.0):
+                                hit = True
+                                break
+                    if hit:
+                        self._snapshot(t)
+                        replay = self._replay
             h = t_end - t
             if t + h != t_end:
                 h = exact_step(t, t_end)
             try:
-                for u in units:
-                    st = u.do_step_fn(u.component, t, h, nsp)
-                    if st > 1:
-                        raise FmuCallFailed(u, "fmi2DoStep", st)
+                step_all(t, h)
                 reached = t + h
             except FmuCallFailed as e:
                 if e.status != 2 or not snap_needed:
@@ -537,31 +594,34 @@ class Master:
                 replay = self._replay
             res.steps += 1
             left = self._left_row(reached) if ev is not None else None
-            exchange(plan)
-            event_rows = None
+            xplan()
+            event_rows = False
             if watch_s:
-                s_new = [b[i] for b, i, *_ in se]
-                crossed = [k for k in range(len(dirs)) if _crossed(s_cur[k], s_new[k], dirs[k])]
+                s_new = read_s()
+                crossed = ()
+                for k in ns:
+                    a, b_ = s_cur[k], s_new[k]
+                    if (a > 0.0 and b_ <= 0.0) or (a < 0.0 and b_ >= 0.0):  # then check the direction
+                        crossed = [k for k in ns if _crossed(s_cur[k], s_new[k], dirs[k])]
+                        break
                 if crossed:
+                    kind = "state" if locate else "step-end"
                     if locate:
                         reached, h, left, s_new, crossed = self._locate(t, reached, s_cur, s_new)
                         replay = self._replay
                         ev = None
-                        event_rows = []
-                        for k in crossed:
-                            b, i, c, v, d = se[k]
-                            res.events.append(Event(reached, "state", c, v, s_cur[k], s_new[k]))
-                    else:
-                        for k in crossed:
-                            b, i, c, v, d = se[k]
-                            res.events.append(Event(reached, "step-end", c, v, s_cur[k], s_new[k]))
-                s_prev = s_cur if not crossed else None
+                        event_rows = True
+                    for k in crossed:
+                        _b, _i, c, v, _d = se[k]
+                        res.events.append(Event(reached, kind, c, v, s_cur[k], s_new[k]))
+                    s_prev = None
+                else:
+                    s_prev = s_cur
                 s_cur = s_new
             if ev is not None:
                 c, v = ev
                 b, i = next((b, i) for b, i, cc, vv in te if cc == c and vv == v)
-                res.events.append(Event(reached, "time", c, v, left[1 + self.record_names.index(f"{c}.{v}")]
-                                        if f"{c}.{v}" in self.record_names else math.nan, b[i]))
+                res.events.append(Event(reached, "time", c, v, best, b[i]))
                 event_rows = True
                 s_prev = None
             if replay is not None:
@@ -570,15 +630,12 @@ class Master:
             t = reached
             if t == t_grid:
                 n += 1
-            if event_rows is not None:
+            if event_rows:
                 rows.append(left)
-                rows.append(self._row(t))
+                rows.append(row_fn(t))
             elif t == t_grid and (n % record_every == 0 or n == N):
-                if extra:
-                    rows.append(self._row(t))
-                else:
-                    rows.append([t] + [b[i] for b, i in record_slots])
-            if progress is not None and t >= next_progress:
+                rows.append(row_fn(t))
+            if progress is not None and (t >= next_progress or n == N):
                 progress(t, t_stop)
                 next_progress = t + dprog
         self._t = t
@@ -617,16 +674,4 @@ def _crossed(sa: float, sb: float, direction: int) -> bool:
         return sb <= 0.0 and direction <= 0
     if sa < 0.0:
         return sb >= 0.0 and direction >= 0
-    return False
-
-
-def _predicts(s_cur, s_prev, ratio, dirs) -> bool:
-    """Linear extrapolation over twice the coming step predicts a sign change (or no history)."""
-    if s_prev is None:
-        return True
-    for k in range(len(s_cur)):
-        s = s_cur[k]
-        pred = s + 2.0 * ratio * (s - s_prev[k])
-        if _crossed(s, pred, dirs[k]) or s == 0.0:
-            return True
     return False

@@ -1,0 +1,350 @@
+"""The generic co-simulation master (``cosim``) on small pythonfmu test FMUs built into tmp_path.
+
+Test FMUs (tests/fmus/, one unique script and class name each, FMI-FIELD-NOTES: shared
+``sys.modules``): an exact integrator y' = gain*u, a relay with hysteresis and a switching
+function, a schedule announcing two time events, a static gain (feedthrough by default) and a
+clock that discards or raises at t_fail. Reference values are closed-form solutions of these
+systems (piecewise linear in t), so each tolerance is rounding only unless stated.
+"""
+from __future__ import annotations
+
+import json
+import logging
+import subprocess
+import sys
+import textwrap
+import time
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from cosim import (AlgebraicLoopError, Component, ConfigurationError, Connection, MasterError, System, read_ssp,
+                   simulate, write_ssp)
+from cosim.master import exact_step
+from cosim.ssp import fmpy_parameter_set
+
+ROOT = Path(__file__).resolve().parents[1]
+FMU_SRC = Path(__file__).resolve().parent / "fmus"
+SCRIPTS = {"integrator": "cosim_test_integrator.py", "relay": "cosim_test_relay.py",
+           "schedule": "cosim_test_schedule.py", "gain": "cosim_test_gain.py", "faulty": "cosim_test_faulty.py"}
+
+# relay loop: y(0) = 0, u = +1 until y = HI, then -1 until y = LO, ...: a triangle wave
+HI, LO = 0.7531, -0.2
+T1 = HI
+T2 = T1 + (HI - LO)
+T3 = T2 + (HI - LO)
+
+
+@pytest.fixture(scope="session")
+def fmus(tmp_path_factory) -> dict[str, Path]:
+    """Build the test FMUs once per session (pythonfmu's builder; state handling declared)."""
+    from pythonfmu.builder import FmuBuilder
+
+    dest = tmp_path_factory.mktemp("cosim_fmus")
+    built = {}
+    for key, script in SCRIPTS.items():
+        built[key] = FmuBuilder.build_FMU(FMU_SRC / script, dest=dest, project_files=[FMU_SRC / "cosim_testkit.py"],
+                                          needsExecutionTool="true", canGetAndSetFMUstate="true",
+                                          canSerializeFMUstate="true", canHandleVariableCommunicationStepSize="true")
+    return built
+
+
+def relay_system(fmus, continuous=1.0, y0=0.0):
+    return System([Component("plant", fmus["integrator"], {"y0": y0}),
+                   Component("ctrl", fmus["relay"], {"hi": HI, "lo": LO, "continuous": continuous})],
+                  [Connection("plant", "y", "ctrl", "y"), Connection("ctrl", "u", "plant", "u")], name="relay_loop")
+
+
+def triangle(t):
+    """Exact y(t) of the relay loop (three switches before t = 3)."""
+    t = np.asarray(t, dtype=float)
+    return np.select([t <= T1, t <= T2, t <= T3], [t, HI - (t - T1), LO + (t - T2)], HI - (t - T3))
+
+
+STATE = {"ctrl": ["switching_function"]}
+
+
+# ------------------------------------------------------------------------------------ state events
+@pytest.mark.parametrize("continuous", [1.0, 0.0])
+def test_state_events_located_to_tolerance(fmus, continuous):
+    r = simulate(relay_system(fmus, continuous), stop_time=3.0, step_size=0.01, state_event_outputs=STATE)
+    ev = [e for e in r.events if e.kind == "state"]
+    assert [e.component + "." + e.variable for e in ev] == ["ctrl.switching_function"] * 3
+    for e, exact in zip(ev, (T1, T2, T3)):
+        # right end of a bracket of width <= 1e-12 s around the root: at or after it (1e-13 s for the
+        # rounding of y = t in the integrator), within 1e-10 s (the brief's bound)
+        assert -1e-13 <= e.time - exact <= 1e-10
+        assert np.sign(e.left) != np.sign(e.right)
+    assert r.n_events == 3 and r.success
+    # y follows the exact triangle wave on the whole grid (the integrator is exact for piecewise
+    # constant u); each switch late by <= 1e-12 s (the bracket) shifts y by <= 2e-12: 3 switches
+    s = r.samples
+    np.testing.assert_allclose(s["plant.y"], triangle(s["time"]), rtol=0, atol=3 * 2e-12 + 1e-13)
+
+
+def test_event_rows_left_then_right(fmus):
+    r = simulate(relay_system(fmus), stop_time=3.0, step_size=0.01, state_event_outputs=STATE)
+    s = r.samples
+    t_first = [e.time for e in r.events if e.kind == "state"][0]
+    rows = np.flatnonzero(s["time"] == t_first)
+    assert len(rows) == 2 and rows[1] == rows[0] + 1
+    left, right = s[rows[0]], s[rows[1]]
+    assert (left["ctrl.u"], right["ctrl.u"]) == (1.0, -1.0)    # the command switches at the event
+    assert left["plant.y"] == right["plant.y"]                  # the state is continuous
+    assert (left["ctrl.switches"], right["ctrl.switches"]) == (0.0, 1.0)
+    assert np.all(np.diff(s["time"]) >= 0)                      # time never goes back
+    grid = s["time"][np.isin(s["time"], [e.time for e in r.events], invert=True)]
+    np.testing.assert_array_equal(grid, np.arange(301) * 0.01)  # t0 + n*h, not a running sum
+
+
+def test_rollback_and_replay_are_bit_identical(fmus):
+    """'always' saves before every step, 'predict' only when a crossing is predicted, 'checkpoint'
+    restores a checkpoint and replays the steps up to the crossing: the same bits in every case."""
+    system = relay_system(fmus)
+    runs = {p: simulate(system, stop_time=3.0, step_size=0.01, state_event_outputs=STATE, state_saving=p,
+                        checkpoint_interval=37) for p in ("always", "predict", "checkpoint")}
+    ref = runs["always"]
+    for policy, r in runs.items():
+        assert r.samples.dtype == ref.samples.dtype
+        for name in ref.samples.dtype.names:
+            np.testing.assert_array_equal(r.samples[name], ref.samples[name], err_msg=f"{policy}: {name}")
+        assert [(e.time, e.kind) for e in r.events] == [(e.time, e.kind) for e in ref.events]
+    assert runs["checkpoint"].replayed_steps > 0          # the replay path really ran
+    assert runs["predict"].state_saves < runs["always"].state_saves / 5
+
+
+def test_fixed_step_baseline_differs_by_order_h(fmus):
+    h = 0.01
+    exact = simulate(relay_system(fmus), stop_time=3.0, step_size=h, state_event_outputs=STATE)
+    fixed = simulate(relay_system(fmus), stop_time=3.0, step_size=h, events=False, state_event_outputs=STATE)
+    assert fixed.rollbacks == 0 and len(fixed.samples) == 301
+    assert [e.kind for e in fixed.events] == ["step-end"] * 3
+    # fixed step sees y >= HI first at t = 0.76: u switches 0.0069 s late, so y is low by 2*0.0069 afterwards
+    grid = np.isin(exact.samples["time"], [e.time for e in exact.events], invert=True)
+    diff = (fixed.samples["plant.y"] - exact.samples["plant.y"][grid])[fixed.samples["time"] <= 1.7]
+    late = 0.76 - T1  # up to t = 1.7, before the next switch of either run
+    assert abs(np.max(np.abs(diff)) - 2 * late) < 1e-12 and 2 * late < 2 * h
+
+
+# ------------------------------------------------------------------------------------ time events
+def schedule_system(fmus, t_on=0.3217, t_off=0.6789):
+    return System([Component("src", fmus["schedule"], {"t_on": t_on, "t_off": t_off}),
+                   Component("plant", fmus["integrator"])], [Connection("src", "v", "plant", "u")])
+
+
+def test_time_events_hit_exactly(fmus):
+    t_on, t_off = 0.3217, 0.6789
+    r = simulate(schedule_system(fmus, t_on, t_off), stop_time=1.0, step_size=0.01,
+                 time_event_outputs={"src": ["t_next_on", "t_next_off"]})
+    ev = [e for e in r.events if e.kind == "time"]
+    # the schedule compares t == t_on exactly: it switches there only if the step ends there bit for bit
+    assert [(e.time, e.variable) for e in ev] == [(t_on, "t_next_on"), (t_off, "t_next_off")]
+    s = r.samples
+    assert np.count_nonzero(s["time"] == t_on) == 2 and np.count_nonzero(s["time"] == t_off) == 2
+    assert abs(s["plant.y"][-1] - (t_off - t_on)) < 1e-14      # the exact integral of v
+    fixed = simulate(schedule_system(fmus, t_on, t_off), stop_time=1.0, step_size=0.01, events=False)
+    # fixed step: v = 1 on the steps ending in [0.33, 0.68): 35 steps of 0.01
+    assert abs(fixed.samples["plant.y"][-1] - 0.35) < 1e-14
+    assert 0 < abs(fixed.samples["plant.y"][-1] - s["plant.y"][-1]) <= 0.01
+
+
+def test_exact_step_reaches_the_target_bit_for_bit():
+    for t, t_end in [(0.001, 0.5), (0.1, 0.3217), (0.7, 0.7000000000001), (12345.678, 12345.6781), (0.0, 1e-300)]:
+        h = exact_step(t, t_end)
+        assert h > 0 and t + h == t_end
+
+
+# ------------------------------------------------------------------------------------ coupling order
+def test_feedthrough_order_uses_the_state_at_the_step_start(fmus):
+    """y' = u, u = -k y through a feedthrough gain: with outputs propagated in feedthrough order the
+    plant steps with u = -k y(t_n), so y(t_n) = y0 (1 - k h)^n exactly (a one-step delay would give
+    y(t_1) = y0 with u(0) = 0)."""
+    k, h, y0 = 2.0, 0.01, 1.0
+    system = System([Component("plant", fmus["integrator"], {"y0": y0}), Component("gain", fmus["gain"], {"k": -k})],
+                    [Connection("plant", "y", "gain", "u"), Connection("gain", "y", "plant", "u")])
+    r = simulate(system, stop_time=1.0, step_size=h)
+    n = np.arange(len(r.samples))
+    np.testing.assert_allclose(r.samples["plant.y"], y0 * (1 - k * h) ** n, rtol=1e-12)
+    np.testing.assert_allclose(r.samples["gain.y"], -k * r.samples["plant.y"], rtol=1e-15)
+
+
+def test_algebraic_loop_is_an_error_naming_it(fmus):
+    system = System([Component("g1", fmus["gain"]), Component("g2", fmus["gain"])],
+                    [Connection("g1", "y", "g2", "u"), Connection("g2", "y", "g1", "u")])
+    with pytest.raises(AlgebraicLoopError) as info:
+        simulate(system, stop_time=1.0, step_size=0.1)
+    assert set(info.value.loop) == {"g1.y", "g2.u", "g2.y", "g1.u"}
+    assert "algebraic loop" in str(info.value) and "g1.y" in str(info.value)
+
+
+# ------------------------------------------------------------------------------------ failures
+def faulty_system(fmus, **params):
+    return System([Component("f", fmus["faulty"], {"t_fail": 0.5, "mode": 1.0, **params})])
+
+
+def test_discard_is_retried_with_shorter_steps(fmus, caplog):
+    """pythonfmu turns a False from do_step into fmi2Discard with fmi2Terminated = true; after
+    fmi2SetFMUstate the instance does step again (measured), so the master retries."""
+    with caplog.at_level(logging.WARNING, logger="cosim.fmu.f"):
+        r = simulate(faulty_system(fmus, h_ok=0.003), stop_time=0.6, step_size=0.01)
+    assert r.success and r.samples["f.y"][-1] == 0.6
+    discards = [e for e in r.events if e.kind == "discard"]
+    assert discards and discards[0].time == 0.5 and discards[0].right == discards[0].left / 2
+    assert r.rollbacks >= len(discards)
+    np.testing.assert_array_equal(r.samples["time"], np.arange(61) * 0.01)  # retries leave the grid intact
+    fmu_records = [rec for rec in caplog.records if rec.name == "cosim.fmu.f" and hasattr(rec, "fmi_category")]
+    assert fmu_records and fmu_records[0].fmi_category == "logStatusDiscard" and fmu_records[0].fmu_instance == "f"
+    assert "cannot step past t_fail" in fmu_records[0].getMessage()
+
+
+def test_discard_below_min_step_stops_with_partial_result(fmus):
+    with pytest.raises(MasterError) as info:
+        simulate(faulty_system(fmus, h_ok=0.003), stop_time=0.6, step_size=0.01, min_step=0.004)
+    e = info.value
+    assert (e.status, e.component, e.function, e.time) == ("discard", "f", "fmi2DoStep", 0.5)
+    assert any("cannot step past t_fail = 0.5" in line for line in e.log)
+    assert "min_step" in str(e) and "`f`" in str(e)
+    assert e.result.samples["time"][-1] == 0.5 and len(e.result.samples) == 51
+    with pytest.raises(MasterError) as info:
+        simulate(faulty_system(fmus, h_ok=0.003), stop_time=0.6, step_size=0.01, respect_terminated=True)
+    assert info.value.status == "terminated" and info.value.time == 0.5
+
+
+def test_fatal_stops_at_once_and_the_host_survives(fmus, tmp_path):
+    """In a child process: after a pythonfmu Fatal a later call can crash the host (FMI-FIELD-NOTES);
+    the master must not call the failed instance again and must exit cleanly."""
+    script = textwrap.dedent(f"""
+        import json, sys
+        sys.path.insert(0, {str(ROOT)!r})
+        from cosim import System, Component, Connection, simulate, MasterError
+        system = System([Component("clock", {str(fmus["faulty"])!r}, {{"t_fail": 0.5, "mode": 2.0}}),
+                         Component("plant", {str(fmus["integrator"])!r}, {{"y0": 1.0}})],
+                        [Connection("clock", "y", "plant", "u")])
+        try:
+            simulate(system, stop_time=1.0, step_size=0.1)
+        except MasterError as e:
+            e.result.write_csv({str(tmp_path / "partial.csv")!r})
+            print(json.dumps(dict(message=str(e), status=e.status, component=e.component, function=e.function,
+                                  time=e.time, log=list(e.log))))
+    """)
+    proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    out = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert (out["status"], out["component"], out["function"], out["time"]) == ("fatal", "clock", "fmi2DoStep", 0.5)
+    assert any("about to raise" in line for line in out["log"])
+    assert "fmi2Fatal" in out["message"] and "t = 0.5" in out["message"]
+    from fmpy.util import read_csv
+    partial = read_csv(tmp_path / "partial.csv")
+    np.testing.assert_allclose(partial["time"], np.arange(6) * 0.1, rtol=0, atol=1e-15)
+    # plant.y = 1 + int_0^t clock.y(step start) dt: the rows computed before the failure are kept
+    assert partial["plant.y"][-1] == pytest.approx(1 + 0.1 * (0.1 + 0.2 + 0.3 + 0.4), abs=1e-14)
+
+
+def test_wall_clock_budget_ends_the_run(fmus):
+    with pytest.raises(MasterError) as info:
+        simulate(relay_system(fmus), stop_time=1e4, step_size=1e-3, max_wall_time=0.05)
+    e = info.value
+    assert e.status == "timeout" and "max_wall_time" in str(e)
+    assert 0 < e.result.samples["time"][-1] < 1e4 and e.result.wall_time_s < 5.0
+
+
+# ------------------------------------------------------------------------------------ results
+def test_progress_output_interval_and_csv(fmus, tmp_path):
+    seen = []
+    r = simulate(relay_system(fmus), stop_time=3.0, step_size=0.01, output_interval=0.1, state_event_outputs=STATE,
+                 progress=lambda t, stop: seen.append((t, stop)), record=["plant.y", "ctrl.u", "plant.y0"])
+    assert r.columns == ("plant.y", "ctrl.u", "plant.y0")
+    assert seen and seen[-1] == (3.0, 3.0) and all(b[0] > a[0] for a, b in zip(seen, seen[1:]))
+    assert 20 <= len(seen) <= 101
+    grid = r.samples["time"][np.isin(r.samples["time"], [e.time for e in r.events], invert=True)]
+    np.testing.assert_allclose(grid, np.arange(31) * 0.1, rtol=0, atol=1e-15)
+    assert len(r.samples) == 31 + 2 * 3 and np.all(r.samples["plant.y0"] == 0.0)
+    from fmpy.util import read_csv
+    back = read_csv(r.write_csv(tmp_path / "out.csv"))
+    assert back.dtype.names == r.samples.dtype.names
+    for name in back.dtype.names:
+        np.testing.assert_array_equal(back[name], r.samples[name])   # repr floats: exact round trip
+    lines = r.write_events_csv(tmp_path / "events.csv").read_text().splitlines()
+    assert lines[0].startswith('"time","kind"') and len(lines) == 4
+
+
+def test_configuration_errors_name_the_field(fmus):
+    good = relay_system(fmus)
+    cases = [
+        (dict(step_size=0.0), "`step_size`"),
+        (dict(output_interval=0.015), "`output_interval`"),
+        (dict(record=["plant.nope"]), "plant.nope"),
+        (dict(time_event_outputs={"nobody": "t"}), "`time_event_outputs`"),
+        (dict(state_event_outputs={"ctrl": {"switching_function": 2}}), "direction"),
+        (dict(state_saving="sometimes"), "`state_saving`"),
+    ]
+    for kwargs, text in cases:
+        opts = dict(stop_time=1.0, step_size=0.01) | kwargs
+        with pytest.raises(ConfigurationError, match=text.replace("`", "`").replace(".", r"\.")):
+            simulate(good, **opts)
+    with pytest.raises(ConfigurationError, match="plant.nope"):
+        simulate(System([Component("plant", fmus["integrator"])], [Connection("plant", "nope", "plant", "u")]),
+                 stop_time=1.0, step_size=0.1)
+    with pytest.raises(ConfigurationError, match="no such variable"):
+        simulate(System([Component("plant", fmus["integrator"], {"y00": 1.0})]), stop_time=1.0, step_size=0.1)
+    with pytest.raises(ConfigurationError, match="one source per input"):
+        System([Component("a", fmus["integrator"]), Component("b", fmus["integrator"])],
+               [Connection("a", "y", "b", "u"), Connection("b", "y", "b", "u")])
+    with pytest.raises(TypeError):
+        simulate(good, stop_time=1.0, step_size=0.01, no_such_option=1)
+
+
+# ------------------------------------------------------------------------------------ SSP
+def test_ssp_round_trip_and_outside_importers(fmus, tmp_path):
+    """write_ssp -> fmpy's schema-validating SSD reader, read_ssp, libcosim and fmpy.ssp all run it
+    with its ParameterBindings. Schedule (t_on 0.3, t_off 0.7 on the 0.01 grid) into an integrator
+    with y0 = 0.5, gain = 2: y(1) = 0.5 + 2*(0.7 - 0.3) = 1.3 for every master (the one-step delay of
+    the Jacobi masters shifts the pulse but not its integral)."""
+    from fmpy.ssp.simulation import simulate_ssp
+    from fmpy.ssp.ssd import read_ssd
+
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    from importer_helpers import run_libcosim_ssp
+
+    system = System([Component("src", fmus["schedule"], {"t_on": 0.3, "t_off": 0.7}),
+                     Component("plant", fmus["integrator"], {"y0": 0.5, "gain": 2.0})],
+                    [Connection("src", "v", "plant", "u")], name="pulse")
+    path = write_ssp(system, tmp_path / "pulse.ssp", start_time=0.0, stop_time=1.0)
+    ssd = read_ssd(str(path), validate=True)
+    assert ssd.system.connectors == [] and [c.name for c in ssd.system.elements] == ["src", "plant"]
+    assert sorted(zipfile.ZipFile(path).namelist()) == sorted(
+        ["SystemStructure.ssd", "resources/CosimTestSchedule.fmu", "resources/CosimTestIntegrator.fmu"])
+
+    back = read_ssp(path, extract_to=tmp_path / "x")
+    assert [c.name for c in back.components] == ["src", "plant"]
+    assert [dict(c.parameters) for c in back.components] == [dict(c.parameters) for c in system.components]
+    assert back.connections == system.connections and back.name == "pulse"
+
+    ours = simulate(back, stop_time=1.0, step_size=0.01, time_event_outputs={"src": ["t_next_on", "t_next_off"]})
+    assert abs(ours.samples["plant.y"][-1] - 1.3) < 1e-12
+    libcosim = run_libcosim_ssp(path, 0.01, 100, {"plant": ["y"]}, {"src": fmus["schedule"], "plant": fmus["integrator"]})
+    assert abs(libcosim["plant.y"][-1] - 1.3) < 1e-12
+    fm = simulate_ssp(str(path), stop_time=1.0, step_size=0.01, parameter_set=fmpy_parameter_set(system))
+    assert abs(fm["plant.y"][-1] - 1.3) < 1e-12
+
+
+# ------------------------------------------------------------------------------------ speed
+def test_step_rate_of_the_coupled_pair_is_half_of_simulate_fmu_or_better(fmus):
+    """Target of the issue: the coupled plant + controller at 1 ms steps, state events on, at least
+    half of fmpy.simulate_fmu's rate for ONE pythonfmu FMU. Best of 3 on a shared machine."""
+    from fmpy import simulate_fmu
+
+    n, h = 10000, 1e-3
+    fmpy_rate, ours = 0.0, 0.0
+    quiet = relay_system(fmus).with_parameters("ctrl", hi=1e9, lo=-1e9)  # no switch: the plain step cost
+    for _ in range(3):
+        t = time.perf_counter()
+        simulate_fmu(str(fmus["integrator"]), stop_time=n * h, output_interval=h, validate=False)
+        fmpy_rate = max(fmpy_rate, n / (time.perf_counter() - t))
+        r = simulate(quiet, stop_time=n * h, step_size=h, state_event_outputs=STATE)
+        ours = max(ours, r.steps / r.wall_time_s)
+    print(f"\nsimulate_fmu (1 FMU): {fmpy_rate:.0f} steps/s; cosim pair with state events: {ours:.0f} steps/s")
+    assert r.steps == n
+    assert ours >= 0.5 * fmpy_rate
