@@ -385,7 +385,7 @@ def plot_time_responses(series: Mapping[str, Any], solution: Solution | None, pa
         ax_u.set_ylabel("$u$ (rad/s)")
         ax_u.set_xlabel("time $t$ (s)")
         ax_u.set_title("(c) control", loc="left")
-        ax_u.legend(loc="upper right", ncols=2)
+        ax_u.legend(loc="lower right", bbox_to_anchor=(1.0, 1.0), ncols=2, frameon=False, borderaxespad=0.1)
         ax_u.set_xlim(t[0], t[-1] + 0.02 * (t[-1] - t[0]))
         fig.suptitle(_title(solution, "Time responses (Fig. 6)", wrap=True))
         return _save_png(fig, path, dpi, data)
