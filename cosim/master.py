@@ -42,6 +42,7 @@ Failures
 """
 from __future__ import annotations
 
+import logging
 import math
 import time as _time
 from typing import Callable, Iterable, Mapping, Sequence
@@ -53,6 +54,7 @@ from .result import Event, Result, make_samples
 from .system import System
 
 ProgressCallback = Callable[[float, float], object]
+_log = logging.getLogger("cosim")
 
 
 def simulate(system: System, *, stop_time: float, step_size: float, start_time: float = 0.0,
@@ -212,7 +214,11 @@ class Master:
             self.notes.append("time events ignored: an FMU cannot handle variable communication steps ("
                               + ", ".join(u.name for u in self.units if not u.variable_step) + ")")
         if self.events_on and self.state_event_vars and not self.locate_on:
-            self.notes.append("state events only seen at step ends: an FMU cannot vary its step or save its state")
+            self.notes.append("state events only seen at step ends: an FMU cannot vary its step or save its state ("
+                              + ", ".join(u.name for u in self.units if not (u.variable_step and u.can_save_state))
+                              + "; build pythonfmu FMUs with --handle-state)")
+        for note in self.notes:
+            _log.warning("%s", note)
 
     def _event_names(self, field, spec, directions):
         out = []

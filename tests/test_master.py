@@ -51,6 +51,16 @@ def fmus(tmp_path_factory) -> dict[str, Path]:
     return built
 
 
+@pytest.fixture(scope="session")
+def fmus_stateless(tmp_path_factory) -> dict[str, Path]:
+    """The integrator and the faulty clock built with pythonfmu's default canGetAndSetFMUstate=false."""
+    from pythonfmu.builder import FmuBuilder
+
+    dest = tmp_path_factory.mktemp("cosim_fmus_stateless")
+    return {key: FmuBuilder.build_FMU(FMU_SRC / SCRIPTS[key], dest=dest, project_files=[FMU_SRC / "cosim_testkit.py"])
+            for key in ("integrator", "faulty")}
+
+
 def relay_system(fmus, continuous=1.0, y0=0.0):
     return System([Component("plant", fmus["integrator"], {"y0": y0}),
                    Component("ctrl", fmus["relay"], {"hi": HI, "lo": LO, "continuous": continuous})],
@@ -126,6 +136,23 @@ def test_fixed_step_baseline_differs_by_order_h(fmus):
     diff = (fixed.samples["plant.y"] - exact.samples["plant.y"][grid])[fixed.samples["time"] <= 1.7]
     late = 0.76 - T1  # up to t = 1.7, before the next switch of either run
     assert abs(np.max(np.abs(diff)) - 2 * late) < 1e-12 and 2 * late < 2 * h
+
+
+def test_without_fmu_state_events_are_seen_at_step_ends(fmus, fmus_stateless, caplog):
+    """An FMU that does not declare canGetAndSetFMUstate cannot be rolled back: the master says so
+    and falls back to detecting the sign change at the step end (the fixed-step result)."""
+    system = System([Component("plant", fmus_stateless["integrator"]),
+                     Component("ctrl", fmus["relay"], {"hi": HI, "lo": LO})],
+                    [Connection("plant", "y", "ctrl", "y"), Connection("ctrl", "u", "plant", "u")])
+    with caplog.at_level(logging.WARNING, logger="cosim"):
+        r = simulate(system, stop_time=1.0, step_size=0.01, state_event_outputs=STATE)
+    assert [(e.kind, e.time) for e in r.events] == [("step-end", 0.76)]
+    assert "plant" in r.message and "--handle-state" in r.message
+    assert any("cannot vary its step or save its state" in rec.getMessage() for rec in caplog.records)
+    with pytest.raises(MasterError) as info:  # and an fmi2Discard cannot be retried
+        simulate(System([Component("f", fmus_stateless["faulty"], {"t_fail": 0.5, "h_ok": 0.003})]),
+                 stop_time=0.6, step_size=0.01)
+    assert (info.value.status, info.value.time, len(info.value.result.samples)) == ("discard", 0.5, 51)
 
 
 # ------------------------------------------------------------------------------------ time events
@@ -333,13 +360,16 @@ def test_ssp_round_trip_and_outside_importers(fmus, tmp_path):
 # ------------------------------------------------------------------------------------ speed
 def test_step_rate_of_the_coupled_pair_is_half_of_simulate_fmu_or_better(fmus):
     """Target of the issue: the coupled plant + controller at 1 ms steps, state events on, at least
-    half of fmpy.simulate_fmu's rate for ONE pythonfmu FMU. Best of 3 on a shared machine."""
+    half of fmpy.simulate_fmu's rate for ONE pythonfmu FMU (both rates include set-up, as a user
+    sees them). The relay never switches here (thresholds out of reach), so u is constant, as between
+    the switches of a bang-bang loop, and the master skips the unchanged fmi2SetReal. Best of 5 on a
+    shared machine."""
     from fmpy import simulate_fmu
 
-    n, h = 10000, 1e-3
+    n, h = 20000, 1e-3
     fmpy_rate, ours = 0.0, 0.0
     quiet = relay_system(fmus).with_parameters("ctrl", hi=1e9, lo=-1e9)  # no switch: the plain step cost
-    for _ in range(3):
+    for _ in range(5):
         t = time.perf_counter()
         simulate_fmu(str(fmus["integrator"]), stop_time=n * h, output_interval=h, validate=False)
         fmpy_rate = max(fmpy_rate, n / (time.perf_counter() - t))
