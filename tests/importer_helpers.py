@@ -43,6 +43,8 @@ __all__ = [
     "run_libcosim",
     "run_libcosim_ssp",
     "run_ecos",
+    "run_ecos_ssp",
+    "ssp_parameter_set_names",
     "NATIVE_HOST_SOURCE",
     "compile_native_host",
     "native_host_environment",
@@ -445,6 +447,58 @@ def run_ecos(
     return Trajectory(tool, times, values, n_steps / seconds if seconds > 0 else float("inf"))
 
 
+def run_ecos_ssp(
+    ssp: str | os.PathLike,
+    step: float,
+    n_steps: int,
+    observe: Mapping[str, Sequence[str]],
+    parameter_set: str | None = None,
+) -> Trajectory:
+    """Run an SSP system file in ecos (fixed step ``step`` s), applying the named ``parameter_set`` at init.
+
+    ecos collects the SSP's ParameterBindings into parameter sets by their ``ssv:ParameterSet``
+    name and applies exactly one named set at ``init`` (none when ``parameter_set`` is None).
+    Values are read after each step through a listener; time is ``k h``.
+    """
+    from ecospy.EcosSimulation import EcosSimulation, SimulationListener
+    from ecospy.lib import EcosLib
+
+    EcosLib.set_log_level("warn")
+    identifiers = [(f"{instance}::{name}", f"{instance}.{name}") for instance, names in observe.items() for name in names]
+    rows: list[list[float]] = []
+    with EcosSimulation(ssp_path=os.fspath(Path(ssp).resolve()), step_size=step) as sim:
+
+        def read() -> list[float]:
+            return [float(sim.get_real(ident)) for ident, _ in identifiers]
+
+        class Recorder(SimulationListener):
+            def post(self, info):
+                rows.append(read())
+
+        if not sim.init(parameter_set=parameter_set):
+            raise _ecos_error(f"initialization with the parameter set {parameter_set!r} of {Path(ssp).name}")
+        rows.append(read())
+        sim.add_listener("recorder", Recorder())
+        started = time.perf_counter()
+        sim.step(n_steps)
+        seconds = time.perf_counter() - started
+        sim.terminate()
+    data = np.array(rows, dtype=float).reshape(len(rows), len(identifiers))
+    if len(data) != n_steps + 1:
+        raise RuntimeError(f"ecos recorded {len(data)} rows for {n_steps} steps; expected {n_steps + 1}")
+    tool = f"ecos (ecospy {_version('ecospy')}, SSP {Path(ssp).name}, parameter set {parameter_set!r}, h = {step:g} s)"
+    return Trajectory(tool, np.arange(n_steps + 1) * step, {key: data[:, k] for k, (_, key) in enumerate(identifiers)},
+                      n_steps / seconds if seconds > 0 else float("inf"))
+
+
+def ssp_parameter_set_names(ssp: str | os.PathLike) -> list[str]:
+    """The distinct ``ssv:ParameterSet`` names of an SSP archive's SystemStructure.ssd, in order."""
+    with zipfile.ZipFile(ssp) as archive:
+        root = ElementTree.fromstring(archive.read("SystemStructure.ssd"))
+    names = [e.get("name") for e in root.iter("{http://ssp-standard.org/SSP1/SystemStructureParameterValues}ParameterSet")]
+    return list(dict.fromkeys(names))
+
+
 # ------------------------------------------------------------------------------------ native host
 
 
@@ -533,11 +587,11 @@ def run_native_host(
 # ------------------------------------------------------------------------ isolated runs
 
 
-_RUNNERS = {"libcosim": run_libcosim, "libcosim_ssp": run_libcosim_ssp, "ecos": run_ecos}
+_RUNNERS = {"libcosim": run_libcosim, "libcosim_ssp": run_libcosim_ssp, "ecos": run_ecos, "ecos_ssp": run_ecos_ssp}
 
 
 def run_isolated(runner: str, *, timeout: float = 120.0, repeat: int = 1, **kwargs) -> Trajectory:
-    """Call ``run_libcosim`` / ``run_libcosim_ssp`` / ``run_ecos`` (by name) in a fresh Python process.
+    """Call ``run_libcosim``, ``run_libcosim_ssp``, ``run_ecos`` or ``run_ecos_ssp`` (by name) in a fresh Python process.
 
     Each importer loads the FMUs' binaries, and with them pythonfmu's embedded interpreter, into
     the calling process: a crash there (pythonfmu answers some faults with a segfault,
@@ -601,12 +655,12 @@ PAIR_OBSERVED = {"plant": ["psi", "theta", "angular_momentum"],
                  "controller": ["u", "phase", "t_arrival", "t_next_switch", "u_next"]}
 
 
-def diver_solution():
-    """``controller.solve`` of :data:`DIVER_PROBLEM` (the closed form of section III)."""
+def diver_solution(P0: float | None = None):
+    """``controller.solve`` of :data:`DIVER_PROBLEM` (the closed form of section III), optionally with another ``P0``."""
     from controller import DIVER, solve
 
     p = DIVER_PROBLEM
-    return solve(DIVER, p["P0"], p["u_max"], p["q0"], p["q_r"])
+    return solve(DIVER, p["P0"] if P0 is None else float(P0), p["u_max"], p["q0"], p["q_r"])
 
 
 def pair_models(fmus: Mapping[str, Path]) -> dict[str, Path]:
@@ -614,30 +668,33 @@ def pair_models(fmus: Mapping[str, Path]) -> dict[str, Path]:
     return {"plant": fmus["AcrobatPlant"], "controller": fmus["AcrobatController"]}
 
 
-def pair_start_values(*, feedback: bool, announced: bool) -> dict[str, dict[str, float | bool]]:
+def pair_start_values(*, feedback: bool, announced: bool, P0: float | None = None) -> dict[str, dict[str, float | bool]]:
     """Start values of the diver problem for both instances (the FMUs' defaults are the diver too;
-    they are set explicitly so that the test does not depend on them)."""
+    they are set explicitly so that the test does not depend on them). ``P0`` overrides the
+    angular momentum in both (a value the FMUs' defaults do not have)."""
     p = DIVER_PROBLEM
-    body = {"M": 30.0, "L": 0.75, "J_L": 5.0, "m": 25.0, "l": 0.8, "J_l": 4.5, "P0": p["P0"]}
+    body = {"M": 30.0, "L": 0.75, "J_L": 5.0, "m": 25.0, "l": 0.8, "J_l": 4.5, "P0": p["P0"] if P0 is None else float(P0)}
     plant = dict(body, psi0=p["q0"][0], theta0=p["q0"][1], apply_switch=announced)
     controller = dict(body, u_max=p["u_max"], psi_r=p["q_r"][0], theta_r=p["q_r"][1], feedback=feedback)
     return {"plant": plant, "controller": controller}
 
 
-def jacobi_schedule(h: float, n_steps: int, *, announced: bool) -> np.ndarray:
+def jacobi_schedule(h: float, n_steps: int, *, announced: bool, P0: float | None = None) -> np.ndarray:
     """Our own model of a fixed-step Jacobi master running the pair in schedule mode: ``q_k``, shape (2, n+1).
 
     Step ``[t_k, t_k + h]`` (``t_k = k h``): the plant flows exactly (``plant.flow``) with the
     command the controller output at ``t_k``, ``u_k = Solution.control(t_k)`` (the controller's
     schedule is solved from the exact ``q0``, which reaches it in initialization). With
     ``announced``, the plant also gets ``(t_switch, u_after) = Solution.next_switch(t_k)`` and
-    changes ``u`` at ``t_switch`` if it lies inside the step, which makes the scheme exact.
+    changes ``u`` at ``t_switch`` if it lies inside the step (one switch per step, like the plant),
+    which makes the scheme exact unless two switches fall into one step. ``P0`` as in
+    :func:`diver_solution`.
     """
     from controller import DIVER
     from plant import flow
 
-    sol = diver_solution()
-    P0 = DIVER_PROBLEM["P0"]
+    sol = diver_solution(P0)
+    P0 = DIVER_PROBLEM["P0"] if P0 is None else float(P0)
     q = np.empty((2, n_steps + 1))
     q[:, 0] = DIVER_PROBLEM["q0"]
     for k in range(n_steps):

@@ -37,6 +37,7 @@ from importer_helpers import (
     pair_start_values,
     run_isolated,
     run_native_host,
+    ssp_parameter_set_names,
 )
 
 T_END = 1.5  # s: past the arrival T = 1.1878 s, so the hold after arrival is checked too
@@ -133,6 +134,36 @@ def test_pair_announced_switch_is_exact_on_any_grid(tool, step, fmus, solution):
 
 
 @pytest.mark.parametrize("tool", ["libcosim", "ecos"])
+@pytest.mark.parametrize(
+    "P0, step",
+    [
+        pytest.param(140.0, 0.025, id="singular-45ms-step-25ms"),  # switches 0.6283, 0.6733 s: different steps
+        pytest.param(150.0, 0.025, id="singular-2ms-step-25ms"),  # switches 0.6283, 0.6305 s: both in [0.625, 0.65]
+    ],
+)
+def test_pair_announced_switch_is_exact_with_a_singular_arc(tool, P0, step, fmus):
+    """Case B-singular (P0 = 140 and 150 kg m^2/s for the diver): first arc to the folded posture
+    psi = -pi, a singular arc (u = 0), then the second arc. With the announced switch the coupled
+    result must be the closed form on the grid also when the singular arc is shorter than a step,
+    i.e. when two changes of u fall into one communication step."""
+    solution = diver_solution(P0)
+    assert solution.case == "B-singular" and len(solution.switch_times) == 2
+    n_steps = round(T_END / step)
+    trajectory = run_isolated(
+        tool, models=pair_models(fmus), connections=ANNOUNCED_CONNECTIONS,
+        start_values=pair_start_values(feedback=False, announced=True, P0=P0),
+        step=step, n_steps=n_steps, observe=PAIR_OBSERVED,
+    )
+    print(f"ran in {trajectory.tool}: P0 = {P0}, switches at {solution.switch_times}")
+    error = np.abs(_state(trajectory) - np.asarray(solution.state(trajectory.time), dtype=float)).max(axis=1)
+    print(f"max error psi {error[0]:.3g}, theta {error[1]:.3g} rad")
+    assert error.max() < EXACT, (
+        f"P0 = {P0}: error {error.max():.3g} rad; the plant applies one announced switch per step, "
+        f"the switches at {solution.switch_times} s"
+    )
+
+
+@pytest.mark.parametrize("tool", ["libcosim", "ecos"])
 def test_pair_feedback_on_fixed_step_grid_arrives_within_a_few_steps(tool, fmus, solution):
     """State-feedback mode (``feedback = true``), h = 10 ms, plain loop.
 
@@ -155,6 +186,59 @@ def test_pair_feedback_on_fixed_step_grid_arrives_within_a_few_steps(tool, fmus,
     # after the reported arrival the plant coasts with u = 0: psi constant
     settled = trajectory.time >= t_arrival + h
     assert np.ptp(q[0, settled]) < 1e-12
+
+
+# ------------------------------------------------------------------------------------- SSP
+
+SSP_P0 = 180.0  # kg m^2/s: not the FMUs' default (170), so a binding that is not applied shows; case B
+
+
+@pytest.fixture(scope="module")
+def pair_ssp(fmus, tmp_path_factory):
+    """The pair as a flat SSP 1.0 archive written by the project's writer (cosim.write_ssp):
+    announced-switch wiring, parameters (P0 = 150 in both, apply_switch = true) as ParameterBindings."""
+    from cosim import write_ssp
+    from cosim.system import Component, Connection, System
+
+    values = pair_start_values(feedback=False, announced=True, P0=SSP_P0)
+    models = pair_models(fmus)
+    system = System(
+        components=tuple(Component(name, path, values[name]) for name, path in models.items()),
+        connections=tuple(Connection(*c) for c in ANNOUNCED_CONNECTIONS),
+        name="acrobat_pair",
+    )
+    return write_ssp(system, tmp_path_factory.mktemp("ssp") / "acrobat_pair.ssp", start_time=0.0, stop_time=T_END)
+
+
+def _check_ssp_run(trajectory):
+    from controller import DIVER, solve
+
+    p = DIVER_PROBLEM
+    reference = solve(DIVER, SSP_P0, p["u_max"], p["q0"], p["q_r"])
+    error = np.abs(_state(trajectory) - np.asarray(reference.state(trajectory.time), dtype=float)).max()
+    print(f"ran in {trajectory.tool}: max error {error:.3g} rad against the closed form for P0 = {SSP_P0}")
+    # exact only if every binding was applied: P0 in both and apply_switch in the plant
+    assert error < EXACT
+
+
+def test_libcosim_runs_the_pair_from_the_ssp_file(pair_ssp, fmus):
+    """libcosim loads the .ssp archive (cosim_ssp_fixed_step_execution_create), applies the
+    ParameterBindings and wires the connections: the result is exact on a 25 ms grid."""
+    trajectory = run_isolated("libcosim_ssp", ssp=pair_ssp, step=0.025, n_steps=60,
+                              observe={"plant": ["psi", "theta"]}, fmus=pair_models(fmus))
+    _check_ssp_run(trajectory)
+
+
+def test_ecos_runs_the_pair_from_the_ssp_file(pair_ssp):
+    """ecos loads the .ssp archive too, but applies exactly one *named* parameter set at init
+    (it groups ParameterBindings by their ssv:ParameterSet name): every component's binding must
+    carry the same set name for ecos to apply them all."""
+    names = ssp_parameter_set_names(pair_ssp)
+    assert len(names) == 1, (f"the SSP's ParameterSets are named {names}: ecos applies one named set at init, "
+                             "so all components' bindings must share one ParameterSet name")
+    trajectory = run_isolated("ecos_ssp", ssp=pair_ssp, step=0.025, n_steps=60,
+                              observe={"plant": ["psi", "theta"]}, parameter_set=names[0])
+    _check_ssp_run(trajectory)
 
 
 # ------------------------------------------------------------------------------- native host
