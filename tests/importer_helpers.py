@@ -202,7 +202,8 @@ def _libcosim_samples(observer, slave: int, vr: int, variable_type: str, count: 
     from libcosimpy.CosimObserver import CosimObserver
 
     c_type = {"Real": ctypes.c_double, "Integer": ctypes.c_int, "Boolean": ctypes.c_int}[variable_type]
-    funcname = "cosim_observer_slave_get_real_samples" if variable_type == "Real" else "cosim_observer_slave_get_integer_samples"
+    kind = "real" if variable_type == "Real" else "integer"
+    funcname = f"cosim_observer_slave_get_{kind}_samples"
     get_samples = wrap_function(
         lib=libcosimc(),
         funcname=funcname,
@@ -495,7 +496,8 @@ def ssp_parameter_set_names(ssp: str | os.PathLike) -> list[str]:
     """The distinct ``ssv:ParameterSet`` names of an SSP archive's SystemStructure.ssd, in order."""
     with zipfile.ZipFile(ssp) as archive:
         root = ElementTree.fromstring(archive.read("SystemStructure.ssd"))
-    names = [e.get("name") for e in root.iter("{http://ssp-standard.org/SSP1/SystemStructureParameterValues}ParameterSet")]
+    ssv = "{http://ssp-standard.org/SSP1/SystemStructureParameterValues}"
+    names = [e.get("name") for e in root.iter(f"{ssv}ParameterSet")]
     return list(dict.fromkeys(names))
 
 
@@ -561,7 +563,8 @@ def run_native_host(
     with the host's stderr when it exits non-zero.
     """
     info = fmu_info(extracted)
-    command = [os.fspath(host), os.fspath(Path(extracted).resolve()), info.model_identifier, info.guid, repr(float(step)), str(n_steps)]
+    command = [os.fspath(host), os.fspath(Path(extracted).resolve()), info.model_identifier, info.guid,
+               repr(float(step)), str(n_steps)]
     for name, value in start_values.items():
         command += ["-s", f"{info.variable(name).value_reference}={float(value)!r}"]
     for name, value in inputs.items():
@@ -668,12 +671,13 @@ def pair_models(fmus: Mapping[str, Path]) -> dict[str, Path]:
     return {"plant": fmus["AcrobatPlant"], "controller": fmus["AcrobatController"]}
 
 
-def pair_start_values(*, feedback: bool, announced: bool, P0: float | None = None) -> dict[str, dict[str, float | bool]]:
+def pair_start_values(*, feedback: bool, announced: bool, P0: float | None = None) -> dict[str, dict[str, object]]:
     """Start values of the diver problem for both instances (the FMUs' defaults are the diver too;
     they are set explicitly so that the test does not depend on them). ``P0`` overrides the
     angular momentum in both (a value the FMUs' defaults do not have)."""
     p = DIVER_PROBLEM
-    body = {"M": 30.0, "L": 0.75, "J_L": 5.0, "m": 25.0, "l": 0.8, "J_l": 4.5, "P0": p["P0"] if P0 is None else float(P0)}
+    P0 = p["P0"] if P0 is None else float(P0)
+    body = {"M": 30.0, "L": 0.75, "J_L": 5.0, "m": 25.0, "l": 0.8, "J_l": 4.5, "P0": P0}
     plant = dict(body, psi0=p["q0"][0], theta0=p["q0"][1], apply_switch=announced)
     controller = dict(body, u_max=p["u_max"], psi_r=p["q_r"][0], theta_r=p["q_r"][1], feedback=feedback)
     return {"plant": plant, "controller": controller}

@@ -96,7 +96,8 @@ def test_pair_schedule_on_fixed_step_grid_is_late_by_at_most_one_step(tool, fmus
     trajectory = _run_pair(tool, fmus, h, feedback=False, announced=False)
     q = _state(trajectory)
     model = jacobi_schedule(h, len(trajectory.time) - 1, announced=False)
-    assert np.abs(q - model).max() < ROUNDING, f"{tool} differs from a Jacobi fixed-step master by {np.abs(q - model).max():.3g}"
+    deviation = np.abs(q - model).max()
+    assert deviation < ROUNDING, f"{tool} differs from a Jacobi fixed-step master by {deviation:.3g} rad"
 
     exact = np.asarray(solution.state(T_END), dtype=float)
     error = np.abs(q[:, -1] - exact)
