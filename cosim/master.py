@@ -617,6 +617,9 @@ class Master:
                         replay = self._replay
                         ev = None
                         event_rows = True
+                        for k in crossed:  # exactly 0 at the right end: it has the new sign there
+                            if s_new[k] == 0.0:
+                                s_new[k] = -math.copysign(5e-324, s_cur[k])
                     for k in crossed:
                         _b, _i, c, v, _d = se[k]
                         res.events.append(Event(reached, kind, c, v, s_cur[k], s_new[k]))

@@ -109,6 +109,35 @@ def test_event_rows_left_then_right(fmus):
     np.testing.assert_array_equal(grid, np.arange(301) * 0.01)  # t0 + n*h, not a running sum
 
 
+@pytest.mark.parametrize("hi, lo, h", [
+    (0.5, 0.495, 0.01),            # the second crossing comes half a step after the first
+    (0.76, 0.0, 0.01),             # the first crossing is on a grid point (up to the rounding of y)
+    (0.123456789, -0.987654321, 0.05),
+    (2.0 ** -20, -(2.0 ** -21), 1e-3),  # crossings much shorter than a step apart
+])
+def test_state_events_close_together_or_on_the_grid(fmus, hi, lo, h):
+    system = relay_system(fmus).with_parameters("ctrl", hi=hi, lo=lo)
+    exact = [hi, hi + (hi - lo), hi + 2 * (hi - lo)]
+    r = simulate(system, stop_time=exact[-1] + 0.5 * (hi - lo), step_size=h, state_event_outputs=STATE)
+    times = [e.time for e in r.events if e.kind == "state"]
+    assert len(times) == 3
+    for got, want in zip(times, exact):
+        assert -1e-13 <= got - want <= 1e-10
+    assert np.all(np.diff(r.samples["time"]) >= 0)
+
+
+def test_direction_selects_falling_crossings(fmus):
+    """direction -1: only + -> - crossings are located (the relay's up -> down switches); the
+    down -> up switch then happens unseen at the next grid point, 0.0069 s late."""
+    r = simulate(relay_system(fmus), stop_time=3.0, step_size=0.01,
+                 state_event_outputs={"ctrl": {"switching_function": -1}})
+    ev = [e for e in r.events if e.kind == "state"]
+    assert len(ev) == 2 and all(e.left > 0 >= e.right for e in ev)
+    assert abs(ev[0].time - T1) <= 1e-10
+    late = 1.71 - T2                       # the unseen switch at the grid point after T2
+    assert abs(ev[1].time - (T3 + 2 * late)) <= 1e-10
+
+
 def test_rollback_and_replay_are_bit_identical(fmus):
     """'always' saves before every step, 'predict' only when a crossing is predicted, 'checkpoint'
     restores a checkpoint and replays the steps up to the crossing: the same bits in every case."""
