@@ -59,6 +59,7 @@ __all__ = [
     "pair_models",
     "pair_start_values",
     "jacobi_schedule",
+    "jacobi_feedback",
     "late_switch_bound",
 ]
 
@@ -710,6 +711,36 @@ def jacobi_schedule(h: float, n_steps: int, *, announced: bool, P0: float | None
             q[:, k + 1] = flow(mid, u_after, (t + h) - t_switch, DIVER, P0)
         else:
             q[:, k + 1] = flow(q[:, k], u, h, DIVER, P0)
+    return q
+
+
+def jacobi_feedback(h: float, n_steps: int) -> np.ndarray:
+    """Our own model of a fixed-step Jacobi master running the pair in feedback mode: ``q_k``, shape (2, n+1).
+
+    The controller's outputs are read right after its own step, before the plant's new state has
+    reached its inputs, so the command for ``[t_k, t_k + h]`` is the feedback law's decision
+    (``controller.FeedbackLaw.decide``, with the law's memory committed at every step) on the
+    state of the step before: ``u_0 = u_1 = decide(q_0)``, ``u_{k+1} = decide(q_k)`` (one step of
+    measurement delay). The plant flows exactly (``plant.flow``). (ecos's own ``get_real`` of the
+    command after a step shows the decision on the newer state: it re-evaluates the feedthrough
+    after the transfer; the trajectory is the same.)
+    """
+    from controller import DIVER, FeedbackLaw, Phase
+    from plant import flow
+
+    sol = diver_solution()
+    law = FeedbackLaw.for_solution(sol)
+    P0 = DIVER_PROBLEM["P0"]
+    q = np.empty((2, n_steps + 1))
+    q[:, 0] = DIVER_PROBLEM["q0"]
+    decision = law.decide(q[:, 0], Phase.FIRST_ARC, 0)
+    memory = (decision.phase, decision.direction)
+    commands = [decision.u, decision.u]
+    for k in range(n_steps):
+        q[:, k + 1] = flow(q[:, k], commands[k], h, DIVER, P0)
+        decision = law.decide(q[:, k + 1], *memory)  # read after step k + 1: the command for step k + 2
+        memory = (decision.phase, decision.direction)
+        commands.append(decision.u)
     return q
 
 

@@ -30,6 +30,7 @@ from importer_helpers import (
     diver_solution,
     extract_fmu,
     fmu_info,
+    jacobi_feedback,
     jacobi_schedule,
     late_switch_bound,
     native_host_environment,
@@ -170,7 +171,8 @@ def test_pair_feedback_on_fixed_step_grid_arrives_within_a_few_steps(tool, fmus,
 
     A Jacobi master gives the controller the plant's state of the previous step, so each decision
     of the law (switch, arrival) comes up to two steps late (one for the grid, one for the
-    measurement delay). Checked: the law still reaches the target posture, psi is settled within
+    measurement delay). Checked: the tool reproduces our model of exactly that scheme
+    (``jacobi_feedback``) to rounding; the law still reaches the target posture, psi is settled within
     two steps of joint motion (2 u_max h), the arrival is reported within 6 h of T (each late switch
     costs up to 2 h of extra travel back: 2 x 2 h, plus 2 h to notice the arrival), and afterwards
     u = 0 is held.
@@ -178,6 +180,8 @@ def test_pair_feedback_on_fixed_step_grid_arrives_within_a_few_steps(tool, fmus,
     h, u_max = 0.01, DIVER_PROBLEM["u_max"]
     trajectory = _run_pair(tool, fmus, h, feedback=True, announced=False)
     q = _state(trajectory)
+    deviation = np.abs(q - jacobi_feedback(h, len(trajectory.time) - 1)).max()
+    assert deviation < ROUNDING, f"{tool} differs from a Jacobi master with a one-step delay by {deviation:.3g} rad"
     t_arrival = trajectory["controller.t_arrival"][-1]
     print(f"{tool}: arrival reported at {t_arrival:.4f} s (closed form {solution.T:.4f} s), "
           f"final psi {q[0, -1]:.4g} rad")
