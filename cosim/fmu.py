@@ -11,6 +11,7 @@ from __future__ import annotations
 import collections
 import logging
 import math
+import shutil
 from ctypes import byref, c_double, c_int, c_uint
 from pathlib import Path
 from typing import Iterable
@@ -42,7 +43,8 @@ class Unit:
     not even freed (pythonfmu can crash the host on a free after Fatal, FMI-FIELD-NOTES).
     """
 
-    def __init__(self, name: str, fmu_path: Path, log_lines: int = 50, router: dict | None = None):
+    def __init__(self, name: str, fmu_path: Path, log_lines: int = 50, router: dict | None = None,
+                 validate: bool = True):
         self.name = name
         # pythonfmu 0.7.0 sends every instance's messages through the logger callback of the
         # instance created last (measured), so messages are routed by their instanceName argument.
@@ -51,7 +53,15 @@ class Unit:
         self.path = Path(fmu_path)
         if not self.path.is_file():
             raise ConfigurationError(f"{name}.fmu_path", str(self.path), "no such file")
-        md = read_model_description(str(self.path), validate=True)
+        from fmpy.model_description import ValidationError
+        try:
+            md = read_model_description(str(self.path), validate=validate)
+        except ValidationError as e:
+            raise ConfigurationError(f"{name}.fmu_path", str(self.path),
+                                     "modelDescription.xml fails fmpy's validation (pass validate=False to run it "
+                                     "anyway): " + "; ".join(str(p) for p in e.problems)) from None
+        except Exception as e:
+            raise ConfigurationError(f"{name}.fmu_path", str(self.path), f"not a readable FMU: {e}") from None
         if md.fmiVersion != "2.0" or md.coSimulation is None:
             raise ConfigurationError(f"{name}.fmu_path", str(self.path),
                                      f"needs an FMI 2.0 co-simulation FMU (found fmiVersion {md.fmiVersion}, "
@@ -182,6 +192,7 @@ class Unit:
             self.slave.freeInstance()
         except Exception as e:  # pragma: no cover
             self.log.append(f"[fmi2FreeInstance] {e}")
+        shutil.rmtree(self.unzipdir, ignore_errors=True)  # as fmpy.simulate_fmu does
 
     # -- prebuilt fast calls -------------------------------------------------------------------
     def getter(self, kind: str, vrs: Iterable[int]):

@@ -16,9 +16,19 @@ Time events
     master ends a step exactly there (``t + h == t_event`` in floating point) when every FMU can
     handle variable communication steps.
 
+Event rows
+    At an event instant the result gets two rows with the same time: the left row holds the values
+    right after the step that reaches the instant, before the exchange there (continuous outputs
+    exact, a feedthrough command still the old one), the right row the values after the exchange.
+    FMI 2.0 co-simulation has no event mode, so an output that an FMU switches inside its own
+    doStep shows its new value in both rows.
+
 State events
-    Outputs named in ``state_event_outputs`` are switching functions. A sign change between two
-    communication points (values after the exchange) makes the master roll every FMU back with
+    Outputs named in ``state_event_outputs`` are switching functions. Contract: read after the
+    exchange at each communication point, continuous in time between events, and changing sign at
+    the event; a component may redefine its function at its event as long as the new one has the
+    sign the old one reached (or select one direction with ``{output: -1 or +1}``). A sign change
+    between two communication points makes the master roll every FMU back with
     fmi2SetFMUstate and bracket the crossing with the Illinois variant of regula falsi (bisection
     safeguard) until the bracket is narrower than ``event_tolerance``; it then steps to the right
     end of the bracket, so after the event the function has changed sign. Every trial is one step
@@ -33,6 +43,15 @@ State saving policy (``state_saving``)
     steps (deterministic, so bit-identical) up to the step start. Both policies give the same
     result; 'predict' saves the state-saving cost on most steps. 'checkpoint': checkpoints only
     (every crossing is found by restore + replay; for switching functions that extrapolate badly).
+    Measured with two pythonfmu FMUs at 1 ms steps (bench/bench_master.py): 'predict' about 99k
+    steps/s, 'always' about 67k (a get+free of a pythonfmu state is about 2.5 us per FMU, a JSON
+    dump of its variables, plus the extra call overhead), fixed step about 110k.
+
+Speed
+    The per-step work (exchange, step, record row, switching-function read) is generated as
+    straight-line Python over prebuilt ctypes arrays and fmpy's loaded C functions (no per-step
+    allocation in fmpy's wrappers). Inputs whose value did not change are not set again
+    (``skip_unchanged_inputs``; after every rollback all are set).
 
 Failures
     fmi2Discard: roll back and retry with half the step, down to ``min_step``, then
@@ -66,7 +85,7 @@ def simulate(system: System, *, stop_time: float, step_size: float, start_time: 
              state_saving: str = "predict", checkpoint_interval: int = 100,
              respect_terminated: bool = False, max_wall_time: float | None = None,
              progress: ProgressCallback | None = None, log_lines: int = 50,
-             skip_unchanged_inputs: bool = True) -> Result:
+             skip_unchanged_inputs: bool = True, validate: bool = True) -> Result:
     """Run ``system`` from ``start_time`` to ``stop_time`` and return a :class:`Result`.
 
     ``step_size``: the communication grid step h, also the longest step taken. ``output_interval``:
@@ -82,7 +101,8 @@ def simulate(system: System, *, stop_time: float, step_size: float, start_time: 
     steps). ``progress(t, stop_time)``: called about every 1 % of simulated time.
     ``skip_unchanged_inputs``: no fmi2Set call for inputs whose values equal the ones set last (an
     input keeps its value, FMI 2.0 section 4.2.1); set False for FMUs whose setters do more than
-    store the value. After every rollback all inputs are set again.
+    store the value. After every rollback all inputs are set again. ``validate``: check each
+    modelDescription.xml with fmpy's validator first (a failure is a ConfigurationError).
     """
     return Master(system, stop_time=stop_time, step_size=step_size, start_time=start_time,
                   output_interval=output_interval, record=record, events=events,
@@ -90,7 +110,7 @@ def simulate(system: System, *, stop_time: float, step_size: float, start_time: 
                   event_tolerance=event_tolerance, min_step=min_step, state_saving=state_saving,
                   checkpoint_interval=checkpoint_interval, respect_terminated=respect_terminated,
                   max_wall_time=max_wall_time, progress=progress, log_lines=log_lines,
-                  skip_unchanged_inputs=skip_unchanged_inputs).run()
+                  skip_unchanged_inputs=skip_unchanged_inputs, validate=validate).run()
 
 
 def _number(field: str, value, *, positive=False, allow_none=False):
@@ -124,7 +144,7 @@ class Master:
                  state_saving: str = "predict", checkpoint_interval: int = 100,
                  respect_terminated: bool = False, max_wall_time: float | None = None,
                  progress: ProgressCallback | None = None, log_lines: int = 50,
-                 skip_unchanged_inputs: bool = True):
+                 skip_unchanged_inputs: bool = True, validate: bool = True):
         if not isinstance(system, System):
             raise ConfigurationError("system", type(system).__name__, "must be a cosim.System")
         self.system = system
@@ -159,7 +179,7 @@ class Master:
         self._ran = False
 
         router: dict = {}
-        self.units = [Unit(c.name, c.fmu_path, log_lines, router) for c in system.components]
+        self.units = [Unit(c.name, c.fmu_path, log_lines, router, validate) for c in system.components]
         self.by_name = {u.name: u for u in self.units}
         for c in system.components:
             for p in c.parameters:
