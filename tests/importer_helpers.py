@@ -373,6 +373,14 @@ def _ecos_error(what: str) -> RuntimeError:
     return RuntimeError(f"ecos: {what} failed: {EcosLib.get_last_error()}")
 
 
+def _import_ecospy() -> None:
+    """Import ecospy, turning a missing system library into one actionable line."""
+    try:
+        import ecospy.lib  # noqa: F401  (loads libecosc.so, which links libtbb.so.12)
+    except OSError as error:
+        raise RuntimeError(f"ecospy cannot load its library ({error}); on Debian: apt-get install -y libtbb12") from None
+
+
 def run_ecos(
     models: Mapping[str, str | os.PathLike],
     connections: Sequence[Connection],
@@ -389,6 +397,7 @@ def run_ecos(
     point only): the stepping rate is then ecos's own, without a Python callback per step.
     Needs Debian's ``libtbb12`` (ecospy's library links it).
     """
+    _import_ecospy()
     from ecospy.EcosSimulation import EcosSimulation, SimulationListener
     from ecospy.EcosSimulationStructure import EcosSimulationStructure
     from ecospy.lib import EcosLib
@@ -462,6 +471,7 @@ def run_ecos_ssp(
     name and applies exactly one named set at ``init`` (none when ``parameter_set`` is None).
     Values are read after each step through a listener; time is ``k h``.
     """
+    _import_ecospy()
     from ecospy.EcosSimulation import EcosSimulation, SimulationListener
     from ecospy.lib import EcosLib
 
