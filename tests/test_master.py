@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import logging
+import re
 import subprocess
 import sys
 import textwrap
@@ -338,7 +339,7 @@ def test_configuration_errors_name_the_field(fmus):
     ]
     for kwargs, text in cases:
         opts = dict(stop_time=1.0, step_size=0.01) | kwargs
-        with pytest.raises(ConfigurationError, match=text.replace("`", "`").replace(".", r"\.")):
+        with pytest.raises(ConfigurationError, match=re.escape(text)):
             simulate(good, **opts)
     with pytest.raises(ConfigurationError, match="plant.nope"):
         simulate(System([Component("plant", fmus["integrator"])], [Connection("plant", "nope", "plant", "u")]),
