@@ -4,7 +4,7 @@
 
 Prints (1) the terminal error against the closed form (paper's diver example, III-B; t_end = 1.5 s)
 of the coupled pair under libcosim's fixed step of 10 ms, schedule and feedback mode, without and
-with the announced-switch inputs; (2) step rates (communication steps per second of the coupled
+with the announced-switch inputs, and the plain loop's error for h = 20 ... 2.5 ms; (2) step rates (communication steps per second of the coupled
 pair, wall clock of the stepping alone, nothing recorded per step) for libcosim and ecos, and of
 the plant alone in the native C host (tests/native_host/fmi2_host.c).
 
@@ -57,6 +57,24 @@ def terminal_errors(fmus, step: float = 0.01) -> list[tuple[str, float, float]]:
     return rows
 
 
+def error_vs_step(fmus, steps=(0.02, 0.01, 0.005, 0.0025)) -> list[tuple[float, float, float]]:
+    """``(h, |d psi| + |d theta| schedule, same feedback)`` at T_END, plain loop in libcosim: O(h)."""
+    exact = np.asarray(diver_solution().state(T_END), dtype=float)
+    rows = []
+    for h in steps:
+        errors = []
+        for feedback in (False, True):
+            trajectory = run_isolated(
+                "libcosim", models=pair_models(fmus), connections=PAIR_CONNECTIONS,
+                start_values=pair_start_values(feedback=feedback, announced=False),
+                step=h, n_steps=round(T_END / h), observe={"plant": ["psi", "theta"]},
+            )
+            q = np.array([trajectory["plant.psi"][-1], trajectory["plant.theta"][-1]])
+            errors.append(float(np.abs(q - exact).sum()))
+        rows.append((h, *errors))
+    return rows
+
+
 def step_rates(fmus, n_steps: int, step: float = 1e-3) -> list[tuple[str, float]]:
     """Steps/s of the coupled pair (schedule mode, announced switch) in libcosim and ecos."""
     common = dict(models=pair_models(fmus), connections=ANNOUNCED_CONNECTIONS,
@@ -91,6 +109,9 @@ def main(argv: list[str] | None = None) -> int:
         print("terminal error at t = 1.5 s against the closed form, libcosim fixed step h = 10 ms:")
         for label, e_psi, e_theta in terminal_errors(fmus):
             print(f"  {label:34s} |d psi| = {e_psi:.3e} rad   |d theta| = {e_theta:.3e} rad")
+        print("terminal |d psi| + |d theta| (rad) against h, libcosim, plain loop (one-step-late decisions: O(h)):")
+        for h, e_schedule, e_feedback in error_vs_step(fmus):
+            print(f"  h = {h * 1e3:5.2f} ms   schedule {e_schedule:.3e}   feedback {e_feedback:.3e}")
         print(f"step rates ({args.steps} steps of 1 ms, nothing recorded per step):")
         for tool, rate in step_rates(fmus, args.steps):
             print(f"  {rate:10.0f} steps/s  {tool}")

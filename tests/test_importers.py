@@ -43,7 +43,7 @@ from importer_helpers import (
 
 T_END = 1.5  # s: past the arrival T = 1.1878 s, so the hold after arrival is checked too
 ROUNDING = 1e-11  # rad: 150 exact flow steps, each exact to ~1e-15 relative on |theta| < 13 rad
-EXACT = 1e-9  # rad: the brief's "grid-free" accuracy for the announced switch (measured ~1e-14)
+EXACT = 1e-9  # rad: "does not depend on the grid" for the announced switch (measured: 2e-14)
 
 
 @pytest.fixture(scope="module")
