@@ -370,10 +370,13 @@ class Master:
             lines.append(f"    st = d_{k}(dc_{k}, t, h, {self._no_set_prior})")
             lines.append(f"    if st > 1: dx_{k}('fmi2DoStep', st)")
         src.append("\n".join(lines))
+        # advance(t, h): step_all then xplan, inlined into one function (one Python call per step)
+        xplan_body = src[0].split("\n")[2:]  # without the def line and the global statement
+        src.append("def advance(t, h):\n    global FORCE\n" + "\n".join(lines[1:]) + "\n" + "\n".join(xplan_body))
         exec(compile("\n\n".join(src) + "\n", "<cosim-generated>", "exec"), env)
         self._env = env  # env["FORCE"] = True makes the next exchange set every input (after a rollback)
         self._xplan, self._xgets, self._row_fn = env["xplan"], env["xgets"], env["row"]
-        self._read_s, self._step_all = env["read_s"], env["step_all"]
+        self._read_s, self._step_all, self._advance = env["read_s"], env["step_all"], env["advance"]
 
     def _row(self, t):
         return self._row_fn(t)
@@ -535,6 +538,7 @@ class Master:
         rows = self.rows
         t0, h_grid, N, t_stop, tol = self.t0, self.h, self.n_steps, self.t_stop, self.tol
         xplan, row_fn, read_s, step_all = self._xplan, self._row_fn, self._read_s, self._step_all
+        advance = self._advance
         se = self.se_slots
         te = self.te_slots
         dirs = [d for *_, d in se]
@@ -564,110 +568,119 @@ class Master:
             self._snapshot(t)
             replay = self._replay
         iteration = 0
-        while n < N:
-            self._t = t
-            iteration += 1
-            if deadline is not None and (iteration & 63) == 0 and _time.perf_counter() > deadline:
-                raise MasterError(f"wall-clock budget max_wall_time = {self.max_wall_time} s used up at t = {t!r} s "
-                                  f"of {t_stop!r} s", status="timeout", time=t)
-            t_grid = t0 + (n + 1) * h_grid if n + 1 < N else t_stop
-            t_end = t_grid
-            ev = None
-            if time_events:
-                best = math.inf
-                for b, i, c, v in te:
-                    x = b[i]
-                    if t + tol < x < best:
-                        best, ev = x, (c, v)
-                if ev is not None:
-                    if best < t_grid - tol:
-                        t_end = best
-                    elif best > t_grid + tol:
-                        ev = None
-            # state saving before the step (see the module docstring)
-            if snap_needed:
-                if always or len(replay) >= K:
-                    self._snapshot(t)
-                    replay = self._replay
-                elif predict:
-                    if s_prev is None:
-                        hit = True
-                    else:
-                        hit = False
-                        r2 = 2.0 * (t_end - t) / h_prev
-                        for k in ns:
-                            a = s_cur[k]
-                            p = a + r2 * (a - s_prev[k])
-                            if a == 0.0 or (a > 0.0) != (p > 0.0):
-                                hit = True
-                                break
-                    if hit:
+        steps = res.steps
+        try:
+            while n < N:
+                iteration += 1
+                if deadline is not None and (iteration & 63) == 0 and _time.perf_counter() > deadline:
+                    raise MasterError(f"wall-clock budget max_wall_time = {self.max_wall_time} s used up at t = {t!r} s "
+                                      f"of {t_stop!r} s", status="timeout", time=t)
+                t_grid = t0 + (n + 1) * h_grid if n + 1 < N else t_stop
+                t_end = t_grid
+                ev = None
+                if time_events:
+                    best = math.inf
+                    for b, i, c, v in te:
+                        x = b[i]
+                        if t + tol < x < best:
+                            best, ev = x, (c, v)
+                    if ev is not None:
+                        if best < t_grid - tol:
+                            t_end = best
+                        elif best > t_grid + tol:
+                            ev = None
+                # state saving before the step (see the module docstring)
+                if snap_needed:
+                    if always or len(replay) >= K:
                         self._snapshot(t)
                         replay = self._replay
-            h = t_end - t
-            if t + h != t_end:
-                h = exact_step(t, t_end)
-            try:
-                step_all(t, h)
-                reached = t + h
-            except FmuCallFailed as e:
-                if e.status != 2 or not snap_needed:
-                    raise
-                self._ensure_snapshot_at(t)
-                reached, h = self._advance_after_discard(t, h, e)
-                if reached != t_end:
-                    ev = None
-                replay = self._replay
-            res.steps += 1
-            left = self._left_row(reached) if ev is not None else None
-            xplan()
-            event_rows = False
-            if watch_s:
-                s_new = read_s()
-                crossed = ()
-                for k in ns:
-                    a, b_ = s_cur[k], s_new[k]
-                    if (a > 0.0 and b_ <= 0.0) or (a < 0.0 and b_ >= 0.0):  # then check the direction
-                        crossed = [k for k in ns if _crossed(s_cur[k], s_new[k], dirs[k])]
-                        break
-                if crossed:
-                    kind = "state" if locate else "step-end"
-                    if locate:
-                        reached, h, left, s_new, crossed = self._locate(t, reached, s_cur, s_new)
-                        replay = self._replay
+                    elif predict:
+                        if s_prev is None:
+                            hit = True
+                        else:
+                            hit = False
+                            r2 = 2.0 * (t_end - t) / h_prev
+                            for k in ns:
+                                a = s_cur[k]
+                                p = a + r2 * (a - s_prev[k])
+                                if a == 0.0 or (a > 0.0) != (p > 0.0):
+                                    hit = True
+                                    break
+                        if hit:
+                            self._snapshot(t)
+                            replay = self._replay
+                h = t_end - t
+                if t + h != t_end:
+                    h = exact_step(t, t_end)
+                try:
+                    if ev is None:
+                        advance(t, h)  # step every FMU, then exchange
+                        left = None
+                    else:
+                        step_all(t, h)
+                        left = self._left_row(t + h)
+                        xplan()
+                    reached = t + h
+                except FmuCallFailed as e:
+                    if e.status != 2 or e.function != "fmi2DoStep" or not snap_needed:
+                        raise
+                    self._ensure_snapshot_at(t)
+                    reached, h = self._advance_after_discard(t, h, e)
+                    if reached != t_end:
                         ev = None
-                        event_rows = True
-                        for k in crossed:  # exactly 0 at the right end: it has the new sign there
-                            if s_new[k] == 0.0:
-                                s_new[k] = -math.copysign(5e-324, s_cur[k])
-                    for k in crossed:
-                        _b, _i, c, v, _d = se[k]
-                        res.events.append(Event(reached, kind, c, v, s_cur[k], s_new[k]))
+                    replay = self._replay
+                    left = self._left_row(reached) if ev is not None else None
+                    xplan()
+                steps += 1
+                event_rows = False
+                if watch_s:
+                    s_new = read_s()
+                    crossed = ()
+                    for k in ns:
+                        a, b_ = s_cur[k], s_new[k]
+                        if (a > 0.0 and b_ <= 0.0) or (a < 0.0 and b_ >= 0.0):  # then check the direction
+                            crossed = [k for k in ns if _crossed(s_cur[k], s_new[k], dirs[k])]
+                            break
+                    if crossed:
+                        kind = "state" if locate else "step-end"
+                        if locate:
+                            reached, h, left, s_new, crossed = self._locate(t, reached, s_cur, s_new)
+                            replay = self._replay
+                            ev = None
+                            event_rows = True
+                            for k in crossed:  # exactly 0 at the right end: it has the new sign there
+                                if s_new[k] == 0.0:
+                                    s_new[k] = -math.copysign(5e-324, s_cur[k])
+                        for k in crossed:
+                            _b, _i, c, v, _d = se[k]
+                            res.events.append(Event(reached, kind, c, v, s_cur[k], s_new[k]))
+                        s_prev = None
+                    else:
+                        s_prev = s_cur
+                    s_cur = s_new
+                if ev is not None:
+                    c, v = ev
+                    b, i = next((b, i) for b, i, cc, vv in te if cc == c and vv == v)
+                    res.events.append(Event(reached, "time", c, v, best, b[i]))
+                    event_rows = True
                     s_prev = None
-                else:
-                    s_prev = s_cur
-                s_cur = s_new
-            if ev is not None:
-                c, v = ev
-                b, i = next((b, i) for b, i, cc, vv in te if cc == c and vv == v)
-                res.events.append(Event(reached, "time", c, v, best, b[i]))
-                event_rows = True
-                s_prev = None
-            if replay is not None:
-                replay.append((t, h))
-            h_prev = h
-            t = reached
-            if t == t_grid:
-                n += 1
-            if event_rows:
-                rows.append(left)
-                rows.append(row_fn(t))
-            elif t == t_grid and (n % record_every == 0 or n == N):
-                rows.append(row_fn(t))
-            if progress is not None and (t >= next_progress or n == N):
-                progress(t, t_stop)
-                next_progress = t + dprog
-        self._t = t
+                if replay is not None:
+                    replay.append((t, h))
+                h_prev = h
+                t = reached
+                if t == t_grid:
+                    n += 1
+                if event_rows:
+                    rows.append(left)
+                    rows.append(row_fn(t))
+                elif t == t_grid and (n % record_every == 0 or n == N):
+                    rows.append(row_fn(t))
+                if progress is not None and (t >= next_progress or n == N):
+                    progress(t, t_stop)
+                    next_progress = t + dprog
+        finally:
+            self._t = t
+            res.steps = steps
 
     def _advance_after_discard(self, t, h, err):
         u = err.unit

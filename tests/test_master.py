@@ -201,6 +201,10 @@ def test_time_events_hit_exactly(fmus):
     s = r.samples
     assert np.count_nonzero(s["time"] == t_on) == 2 and np.count_nonzero(s["time"] == t_off) == 2
     assert abs(s["plant.y"][-1] - (t_off - t_on)) < 1e-14      # the exact integral of v
+    # Integer and Boolean outputs are recorded too (as floats)
+    np.testing.assert_array_equal(s["src.level"], s["src.v"])
+    np.testing.assert_array_equal(s["src.on"], s["src.v"])
+    assert s["src.v"][np.flatnonzero(s["time"] == t_on)[1] + 1] == 1.0
     fixed = simulate(schedule_system(fmus, t_on, t_off), stop_time=1.0, step_size=0.01, events=False)
     # fixed step: v = 1 on the steps ending in [0.33, 0.68): 35 steps of 0.01
     assert abs(fixed.samples["plant.y"][-1] - 0.35) < 1e-14
@@ -244,15 +248,19 @@ def faulty_system(fmus, **params):
 def test_discard_is_retried_with_shorter_steps(fmus, caplog):
     """pythonfmu turns a False from do_step into fmi2Discard with fmi2Terminated = true; after
     fmi2SetFMUstate the instance does step again (measured), so the master retries."""
-    with caplog.at_level(logging.WARNING, logger="cosim.fmu.f"):
-        r = simulate(faulty_system(fmus, h_ok=0.003), stop_time=0.6, step_size=0.01)
+    # a second FMU created after `f`: pythonfmu 0.7.0 sends f's messages through the logger callback
+    # of the instance created last; the master routes them by instance name to 'cosim.fmu.f'
+    system = System(faulty_system(fmus, h_ok=0.003).components + (Component("plant", fmus["integrator"]),))
+    with caplog.at_level(logging.WARNING, logger="cosim.fmu"):
+        r = simulate(system, stop_time=0.6, step_size=0.01)
     assert r.success and r.samples["f.y"][-1] == 0.6
     discards = [e for e in r.events if e.kind == "discard"]
     assert discards and discards[0].time == 0.5 and discards[0].right == discards[0].left / 2
     assert r.rollbacks >= len(discards)
     np.testing.assert_array_equal(r.samples["time"], np.arange(61) * 0.01)  # retries leave the grid intact
-    fmu_records = [rec for rec in caplog.records if rec.name == "cosim.fmu.f" and hasattr(rec, "fmi_category")]
-    assert fmu_records and fmu_records[0].fmi_category == "logStatusDiscard" and fmu_records[0].fmu_instance == "f"
+    fmu_records = [rec for rec in caplog.records if hasattr(rec, "fmi_category")]
+    assert fmu_records and {rec.name for rec in fmu_records} == {"cosim.fmu.f"}
+    assert fmu_records[0].fmi_category == "logStatusDiscard" and fmu_records[0].fmu_instance == "f"
     assert "cannot step past t_fail" in fmu_records[0].getMessage()
 
 
@@ -385,6 +393,25 @@ def test_ssp_round_trip_and_outside_importers(fmus, tmp_path):
     assert abs(libcosim["plant.y"][-1] - 1.3) < 1e-12
     fm = simulate_ssp(str(path), stop_time=1.0, step_size=0.01, parameter_set=fmpy_parameter_set(system))
     assert abs(fm["plant.y"][-1] - 1.3) < 1e-12
+
+
+def test_read_ssp_rejects_what_it_cannot_run(fmus, tmp_path):
+    good = write_ssp(schedule_system(fmus), tmp_path / "good.ssp")
+    ssd = zipfile.ZipFile(good).read("SystemStructure.ssd").decode()
+    bad = tmp_path / "boundary.ssp"
+    with zipfile.ZipFile(bad, "w") as zf:  # a system-level output connector (libcosim rejects those too)
+        zf.writestr("SystemStructure.ssd", ssd.replace(
+            "    <ssd:Elements>", '    <ssd:Connectors><ssd:Connector name="out" kind="output"/></ssd:Connectors>\n'
+            "    <ssd:Elements>", 1))
+    with pytest.raises(ConfigurationError, match="system-level connectors"):
+        read_ssp(bad, extract_to=tmp_path / "x")
+    broken = tmp_path / "broken.ssp"
+    with zipfile.ZipFile(broken, "w") as zf:
+        zf.writestr("SystemStructure.ssd", ssd.replace("ssd:Elements>", "ssd:Elementz>"))
+    with pytest.raises(ConfigurationError, match="not a valid SSP 1.0 file"):
+        read_ssp(broken, extract_to=tmp_path / "y")
+    with pytest.raises(ConfigurationError, match="must end in .ssp"):
+        write_ssp(schedule_system(fmus), tmp_path / "x.zip")
 
 
 # ------------------------------------------------------------------------------------ speed

@@ -7,7 +7,7 @@ there. Outputs t_next_on / t_next_off hold the absolute announced instants until
 """
 import math
 
-from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Real
+from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
 from pythonfmu.enums import Fmi2Initial
 
 from cosim_testkit import declare_output_dependencies
@@ -28,6 +28,10 @@ class CosimTestSchedule(Fmi2Slave):
             self.register_variable(Real(name, causality=Fmi2Causality.parameter, variability=Fmi2Variability.fixed,
                                         initial=Fmi2Initial.exact, description=f"switch instant {name}"))
         self.register_variable(Real("v", causality=Fmi2Causality.output, description="level"))
+        self.register_variable(Integer("level", causality=Fmi2Causality.output, variability=Fmi2Variability.discrete,
+                                       description="v as an Integer", getter=lambda: int(self.v)))
+        self.register_variable(Boolean("on", causality=Fmi2Causality.output, variability=Fmi2Variability.discrete,
+                                       description="v as a Boolean", getter=lambda: self.v == 1.0))
         self.register_variable(Real("t_next_on", causality=Fmi2Causality.output, description="announced t_on or inf"))
         self.register_variable(Real("t_next_off", causality=Fmi2Causality.output, description="announced t_off or inf"))
 
@@ -48,4 +52,4 @@ class CosimTestSchedule(Fmi2Slave):
 
     def to_xml(self, model_options=dict()):
         return declare_output_dependencies(super().to_xml(model_options),
-                                           {"v": [], "t_next_on": [], "t_next_off": []})
+                                           {"v": [], "level": [], "on": [], "t_next_on": [], "t_next_off": []})
