@@ -20,9 +20,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 
 from cosim import (AlgebraicLoopError, Component, ConfigurationError, Connection, MasterError, System, read_ssp,
                    simulate, write_ssp)
+from cosim.graph import exchange_waves
 from cosim.master import exact_step
 from cosim.ssp import fmpy_parameter_set
 
@@ -215,6 +218,35 @@ def test_exact_step_reaches_the_target_bit_for_bit():
     for t, t_end in [(0.001, 0.5), (0.1, 0.3217), (0.7, 0.7000000000001), (12345.678, 12345.6781), (0.0, 1e-300)]:
         h = exact_step(t, t_end)
         assert h > 0 and t + h == t_end
+
+
+@given(st.floats(0.0, 1e4), st.floats(1e-9, 10.0))
+def test_exact_step_property(t, dt):
+    t_end = t + dt
+    if t_end > t:
+        h = exact_step(t, t_end)
+        assert t + h == t_end and h > 0
+
+
+def test_exchange_order_is_per_variable_not_per_component():
+    """A.o1 depends on A.i1 only, A.o2 on nothing, B.o on B.i. A.o2 -> B.i, B.o -> A.i1 links the
+    components both ways but no variable depends on itself: a valid order exists. A.o1 -> B.i
+    instead closes the cycle A.o1 -> B.i -> B.o -> A.i1 -> A.o1: an algebraic loop."""
+    ft = {"A": {"o1": {"i1"}, "o2": set()}, "B": {"o": {"i"}}}
+    waves = exchange_waves(ft, [("A", "o2", "B", "i"), ("B", "o", "A", "i1")], {"A": ["o1", "o2"], "B": ["o"]})
+    flat = [n for w in waves for n in w]
+    assert flat.index(("get", "A", "o2")) < flat.index(("set", "B", "i")) < flat.index(("get", "B", "o")) \
+        < flat.index(("set", "A", "i1")) < flat.index(("get", "A", "o1"))
+    assert all(len({n[0] for n in w}) == 1 for w in waves)  # each wave only gets or only sets
+    with pytest.raises(AlgebraicLoopError) as info:
+        exchange_waves(ft, [("A", "o1", "B", "i"), ("B", "o", "A", "i1")], {"A": ["o1"], "B": ["o"]})
+    assert set(info.value.loop) == {"A.o1", "B.i", "B.o", "A.i1"}
+
+
+def test_stop_time_off_the_grid_ends_with_a_short_step(fmus):
+    r = simulate(schedule_system(fmus), stop_time=0.1234, step_size=0.01)
+    assert r.samples["time"][-1] == 0.1234 and len(r.samples) == 14
+    np.testing.assert_array_equal(r.samples["time"][:-1], np.arange(13) * 0.01)
 
 
 # ------------------------------------------------------------------------------------ coupling order
