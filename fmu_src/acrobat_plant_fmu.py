@@ -15,7 +15,10 @@ import math
 
 import acrobat_fmu_support as support
 
-_MODULES = support.isolated_import(support.bundle_root(__file__), ("controller", "plant"))
+# pythonfmu 0.7.0 re-runs this script's text in the cached module's globals at every
+# instantiation, with ``__file__`` still naming the first extraction folder (which libcosim and
+# ecos delete after a run): import the bundle only once per process, or a second run segfaults.
+_MODULES = globals().get("_MODULES") or support.isolated_import(support.bundle_root(__file__), ("controller", "plant"))
 _plant = _MODULES["plant"]
 
 _FOLD_SLACK = 1e-12  # rad: psi = +-pi reached by rounding is still the folded posture
