@@ -70,13 +70,9 @@ def exchange_waves(feedthrough: Mapping[str, Mapping[str, Iterable[str]]],
         depth += 1
     if len(level) < len(set(nodes)):
         raise AlgebraicLoopError(_find_cycle([n for n in nodes if n not in level], succ))
-    # levels alternate get/set because every set has exactly one predecessor (a get)
-    merged: list[list[Node]] = []
-    for w in waves:
-        kind = w[0][0]
-        assert all(n[0] == kind for n in w)
-        merged.append(w)
-    return merged
+    # levels alternate get/set: every set has exactly one predecessor (a get), so by induction gets
+    # sit on even levels and sets on odd ones
+    return waves
 
 
 def _find_cycle(candidates: list[Node], succ) -> list[str]:

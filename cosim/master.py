@@ -64,7 +64,7 @@ from __future__ import annotations
 import logging
 import math
 import time as _time
-from typing import Callable, Iterable, Mapping, Sequence
+from typing import Callable, Mapping, Sequence
 
 from .errors import ConfigurationError, MasterError
 from .fmu import STATUS, FmuCallFailed, Unit
