@@ -1,0 +1,394 @@
+"""Fuzzing the FMI surface of both FMUs through fmpy, each call sequence in a child process.
+
+Hypothesis generates FMI 2.0 call sequences as plain data (``tests/fuzz_driver.py`` lists the
+ops): set/get of every variable (and of value references that do not exist) with random and
+extreme values, doStep with odd communication points and step sizes (zero, negative, tiny, huge,
+non-finite), get/set/free/serialize/deserialize of FMU states (also truncated or corrupted bytes),
+reset, terminate, re-instantiation, debug logging switched off, the functions pythonfmu does not
+implement, and all of it in any order (calls that FMI forbids in the current state included).
+
+The sequences run in a child process (``fuzz_driver.py --serve``, at most ``RECYCLE`` sequences
+per child, a fresh child after any sequence that ended in fmi2Fatal), so a segfault is a failed
+example and not a dead test session. A child that dies is replaced and the sequence is rerun
+alone in a fresh child, to tell "crashes on its own" from "crashes after what ran before".
+
+What each sequence must show (:func:`problems`):
+
+* the child survives (no signal, return code 0) within ``TIMEOUT`` s;
+* no fmi2Fatal: in pythonfmu a Fatal means a Python exception escaped into the C++ layer, which
+  can leave dangling references (FMI-FIELD-NOTES); the FMUs catch everything instead;
+* every non-OK status of a call is explained by at least one non-OK log message during that call
+  (checked while debug logging is on for all categories: with ``fmi2SetDebugLogging(false)``
+  pythonfmu's C++ layer drops every message, and the FMUs can only print to stderr);
+* no call makes fmpy itself fail (a Python exception in the driver other than FMICallException).
+
+The second half checks parameters and inputs set by another tool (non-finite, masses/lengths/
+inertias <= 0, P0 = 0, u_max <= 0, psi outside [-pi, pi]; NaN/inf arriving on an input during
+the run): a non-OK doStep status and a log line naming the variable and its value.
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import selectors
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import pytest
+from fmpy import read_model_description
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from fmu_fixtures import built_fmus  # noqa: F401  (fixture)
+
+DRIVER = Path(__file__).resolve().parent / "fuzz_driver.py"
+ROOT = DRIVER.parents[1]
+RECYCLE = 20  # sequences per child process (a fresh interpreter often, without paying a start-up per sequence)
+TIMEOUT = 60.0  # s for one sequence (they take milliseconds; a hang is a failure)
+# sequences per FMU (about 6 s each on the 2 shared cores); more when hunting bugs:
+# ACROBAT_FUZZ_EXAMPLES=5000 HYPOTHESIS_PROFILE=explore python -m pytest tests/test_fmi_fuzz.py
+MAX_EXAMPLES = int(os.environ.get("ACROBAT_FUZZ_EXAMPLES", "300"))
+FMUS = ("AcrobatController", "AcrobatPlant")
+OK, WARNING, DISCARD, ERROR, FATAL = range(5)
+STATUS_NAMES = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
+PI = math.pi
+
+
+# ------------------------------------------------------------------------------ child processes
+class ChildDied(RuntimeError):
+    pass
+
+
+def _how(returncode: int | None) -> str:
+    if returncode is None:
+        return "hung (killed after the timeout)"
+    if returncode < 0:
+        return f"was killed by {signal.Signals(-returncode).name}"
+    return f"exited with {returncode}"
+
+
+class Worker:
+    """``fuzz_driver.py FMU --serve`` as a child: one sequence per line in, one result line out."""
+
+    def __init__(self, fmu: Path):
+        self.fmu = fmu
+        self.proc: subprocess.Popen | None = None
+        self.served = 0
+        self.history: list[list] = []  # sequences this child ran, for a crash that needs them
+
+    def _start(self) -> None:
+        self.stderr = tempfile.TemporaryFile(mode="w+")  # a file, so a chatty child never blocks on a pipe
+        self.proc = subprocess.Popen([sys.executable, str(DRIVER), str(self.fmu), "--serve"], cwd=str(ROOT),
+                                     stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=self.stderr, text=True)
+        self.served, self.history = 0, []
+
+    def stderr_tail(self, lines: int = 15) -> str:
+        self.stderr.seek(0)
+        return "\n".join(self.stderr.read().strip().splitlines()[-lines:])
+
+    def run(self, ops: list) -> dict:
+        if self.proc is None or self.served >= RECYCLE:
+            self.close()
+            self._start()
+        self.history.append(ops)
+        self.served += 1
+        try:
+            self.proc.stdin.write(json.dumps(ops) + "\n")
+            self.proc.stdin.flush()
+        except BrokenPipeError:
+            pass
+        with selectors.DefaultSelector() as sel:
+            sel.register(self.proc.stdout, selectors.EVENT_READ)
+            ready = sel.select(TIMEOUT)
+        line = self.proc.stdout.readline() if ready else ""
+        if not line:
+            returncode = self.proc.poll() if ready else None
+            if returncode is None and ready:
+                returncode = self.proc.wait(timeout=TIMEOUT)
+            if returncode is None:
+                self.proc.kill()
+                self.proc.wait()
+            message = f"the driver {_how(returncode)}; its stderr ends with:\n{self.stderr_tail()}"
+            history = self.history[:-1]
+            self.proc = None
+            raise ChildDied(message, history)
+        result = json.loads(line)
+        if result["aborted"]:
+            self.close()  # after a Fatal nothing in that interpreter is to be trusted
+        return result
+
+    def close(self) -> None:
+        if self.proc is not None:
+            self.proc.stdin.close()
+            try:
+                self.proc.wait(timeout=TIMEOUT)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait()
+            returncode = self.proc.returncode
+            self.proc = None
+            if returncode != 0:  # dying at exit (freeing the library, finalizing) is a crash too
+                raise ChildDied(f"the driver {_how(returncode)} at exit; stderr:\n{self.stderr_tail()}", self.history)
+
+
+def run_alone(fmu: Path, sequences: list[list]) -> tuple[list[dict], subprocess.CompletedProcess]:
+    """Run ``sequences`` in one fresh child (``fuzz_driver.py FMU`` with the spec on stdin)."""
+    done = subprocess.run([sys.executable, str(DRIVER), str(fmu)], cwd=str(ROOT), capture_output=True, text=True,
+                          input=json.dumps({"sequences": sequences}), timeout=TIMEOUT * max(1, len(sequences)))
+    return [json.loads(line) for line in done.stdout.splitlines() if line.strip()], done
+
+
+# --------------------------------------------------------------------------------- the checks
+def problems(result: dict) -> list[str]:
+    """What is wrong with one sequence's calls (empty if nothing)."""
+    found = []
+    for k, call in enumerate(result["calls"]):
+        where = f"call {k} {call['op']!r}"
+        if call["error"] is not None:
+            found.append(f"{where}: fmpy failed: {call['error']}")
+        worst = max((status for _, status in call["statuses"]), default=OK)
+        if worst >= FATAL:
+            found.append(f"{where}: returned {STATUS_NAMES[min(worst, 5)]} (a Python exception escaped into pythonfmu)")
+        if any(not (isinstance(m, str) and m.strip()) for _, _, m in call["logs"]):
+            found.append(f"{where}: an empty log message: {call['logs']!r}")
+        if worst > OK and call["logging"] and not any(status > OK for status, _, _ in call["logs"]):
+            found.append(f"{where}: returned {STATUS_NAMES[worst]} ({call['statuses']!r}) with no non-OK log message "
+                         f"(logs: {call['logs']!r})")
+    return found
+
+
+# ----------------------------------------------------------------------------- the strategies
+EXTREME_REALS = (0.0, -0.0, 1.0, -1.0, PI, -PI, 3.5, -3.5, 4.0, 1e-300, -1e-300, 5e-324, 1e300, -1e300,
+                 1.7976931348623157e308, -1.7976931348623157e308, math.inf, -math.inf, math.nan)
+ODD_STEPS = (0.0, -0.0, -0.01, -1.0, -1e-300, 5e-324, 1e-300, 1e-12, 1e-9, 1e-3, 0.5, 1.0, 2.0, 10.0, 1e6,
+             1e300, 1.7976931348623157e308, math.inf, -math.inf, math.nan)
+ODD_TIMES = (0.0, -0.0, -1.0, 1e-300, 0.59, 1.2, 1e6, 1e300, -1e300, math.inf, -math.inf, math.nan)
+
+
+def _reals(start):
+    strategies = [st.sampled_from(EXTREME_REALS), st.floats(), st.floats(-10.0, 10.0)]
+    if start is not None:
+        strategies.insert(0, st.just(float(start)))
+    return st.one_of(*strategies)
+
+
+def sequences(md) -> st.SearchStrategy:
+    """FMI call sequences for the FMU described by ``md`` (fmpy ModelDescription)."""
+    by_type = {kind: [v for v in md.modelVariables if v.type == kind] for kind in ("Real", "Integer", "Boolean")}
+    all_vrs = [v.valueReference for v in md.modelVariables]
+    bogus = [len(all_vrs), 999, 2**31 - 1, 2**31, 2**32 - 1]
+    any_vr = st.sampled_from(all_vrs + bogus)
+
+    def pairs(kind, values_for):
+        own = by_type[kind]
+        stray = st.tuples(any_vr, values_for(None))  # a value reference of another type, or none at all
+        if not own:  # the plant has no Integer variables
+            return st.lists(stray, max_size=3)
+        typed = st.sampled_from(own).flatmap(lambda v: st.tuples(st.just(v.valueReference), values_for(v)))
+        return st.lists(st.one_of(typed, typed, typed, stray), min_size=0, max_size=3)
+
+    def setter(kind, values_for):
+        return pairs(kind, values_for).map(lambda ps: [f"set{kind}", [p[0] for p in ps], [p[1] for p in ps]])
+
+    def getter(kind):
+        own = [v.valueReference for v in by_type[kind]] or all_vrs
+        return st.lists(st.one_of(st.sampled_from(own), st.sampled_from(own), any_vr), max_size=4).map(
+            lambda vrs: [f"get{kind}", vrs])
+
+    def start_of(v):
+        return None if v is None or v.start is None else float(v.start)
+
+    integers = st.one_of(st.integers(-3, 5), st.integers(-(2**31), 2**31 - 1))
+    booleans = st.sampled_from([0, 1, 1, 0, 2, -1, 255])
+    real_set = setter("Real", lambda v: _reals(start_of(v)))
+    int_set = setter("Integer", lambda v: integers)
+    bool_set = setter("Boolean", lambda v: booleans)
+    normal_step = st.floats(0.0, 0.3).map(lambda h: ["doStep", None, h, True])
+    odd_step = st.tuples(st.one_of(st.none(), st.none(), st.sampled_from(ODD_TIMES)),
+                         st.one_of(st.sampled_from(ODD_STEPS), st.floats()), st.booleans()).map(
+        lambda a: ["doStep", a[0], a[1], a[2]])
+    idx = st.integers(0, 5)
+    setup = st.tuples(st.sampled_from([None, 1e-6, 0.0, -1.0, math.nan]), st.sampled_from((0.0, 0.0, 0.0) + ODD_TIMES),
+                      st.sampled_from([None, None, 1.5, -1.0, 0.0, math.nan, math.inf])).map(
+        lambda a: ["setupExperiment", *a])
+    op = st.one_of(
+        normal_step, normal_step, normal_step, normal_step, normal_step, normal_step, odd_step, odd_step,
+        real_set, real_set, int_set, bool_set,
+        getter("Real"), getter("Real"), getter("Integer"), getter("Boolean"),
+        st.lists(any_vr, max_size=2).map(lambda vrs: ["getString", vrs]),
+        st.lists(any_vr, max_size=2).flatmap(lambda vrs: st.lists(st.text(max_size=4), min_size=len(vrs),
+                                                                   max_size=len(vrs)).map(lambda s: ["setString", vrs, s])),
+        setup, st.just(["enterInit"]), st.just(["exitInit"]), st.just(["terminate"]), st.just(["reset"]),
+        st.just(["getFMUstate"]), st.just(["getFMUstate"]), idx.map(lambda i: ["setFMUstate", i]),
+        idx.map(lambda i: ["freeFMUstate", i]), idx.map(lambda i: ["serialize", i]),
+        st.tuples(idx, st.sampled_from([None, None, "truncate", "flip", "empty", "junk"])).map(
+            lambda a: ["deserialize", *a]),
+        st.tuples(st.sampled_from(["", "Real", "Integer", "Boolean", "String"]), st.sampled_from([0, 1, 2, 3, 99])).map(
+            lambda a: ["getStatus", *a]),
+        st.sampled_from([["setDebugLogging", True, []], ["setDebugLogging", True, []],
+                         ["setDebugLogging", False, []], ["setDebugLogging", True, ["logEvents"]]]),
+        st.just(["cancelStep"]),
+        st.just(["setRealInputDerivatives", [all_vrs[0]], [1], [0.0]]),
+        st.just(["getRealOutputDerivatives", [all_vrs[-1]], [1]]),
+        st.just(["getDirectionalDerivative", [all_vrs[-1]], [all_vrs[0]], [1.0]]),
+        st.just(["reinstantiate"]),
+    )
+    init = [["setupExperiment", None, 0.0, None], ["enterInit"], ["exitInit"]]
+    prefix = st.one_of(
+        st.just([]), st.just(init), st.just(init),
+        st.lists(st.one_of(real_set, bool_set), max_size=3).map(lambda sets: sets[:1] + init[:2] + sets[1:] + init[2:]),
+    )
+    return st.tuples(prefix, st.lists(op, max_size=30)).map(lambda a: a[0] + a[1])
+
+
+# ----------------------------------------------------------------------------------- the fuzz
+_TALLY: dict[str, dict] = {}
+
+
+@pytest.mark.parametrize("name", FMUS)
+def test_random_fmi_call_sequences_never_crash_and_explain_every_refusal(built_fmus, name):  # noqa: F811
+    fmu = built_fmus[name]
+    md = read_model_description(str(fmu))
+    worker = Worker(fmu)
+    tally = _TALLY.setdefault(name, {"sequences": 0, "calls": 0, "children": 0, "statuses": {}})
+    started = time.perf_counter()
+
+    @settings(max_examples=MAX_EXAMPLES, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+    @given(ops=sequences(md))
+    def one_sequence(ops):
+        if worker.proc is None or worker.served >= RECYCLE:
+            tally["children"] += 1
+        try:
+            result = worker.run(ops)
+        except ChildDied as died:
+            message, history = died.args
+            alone, done = run_alone(fmu, [ops])
+            if done.returncode != 0:
+                pytest.fail(f"{name}: the sequence crashes a fresh child on its own: {message}\nsequence: {json.dumps(ops)}")
+            pytest.fail(f"{name}: the child died running the sequence after {len(history)} others "
+                        f"(alone it does not crash): {message}\nsequence: {json.dumps(ops)}\n"
+                        f"the sequences before it: {json.dumps(history)}")
+        tally["sequences"] += 1
+        tally["calls"] += len(result["calls"])
+        for call in result["calls"]:
+            for fname, status in call["statuses"]:
+                counts = tally["statuses"].setdefault(fname, {})
+                counts[STATUS_NAMES[min(status, 5)]] = counts.get(STATUS_NAMES[min(status, 5)], 0) + 1
+        found = problems(result)
+        assert not found, f"{name}: " + "\n".join(found) + f"\nsequence: {json.dumps(ops)}"
+
+    try:
+        one_sequence()
+    finally:
+        try:
+            worker.close()
+        except ChildDied as died:
+            pytest.fail(f"{name}: {died.args[0]}")
+    tally["seconds"] = time.perf_counter() - started
+    print(f"\n{name}: {json.dumps(tally)}")
+    assert tally["sequences"] >= MAX_EXAMPLES // 2  # the fuzz really ran (hypothesis may stop early on a small space)
+
+
+# ------------------------------------------------------------ parameters and inputs set by another tool
+def _steps(n=3, h=0.1):
+    return [["doStep", None, h, True] for _ in range(n)]
+
+
+INIT = [["setupExperiment", None, 0.0, None], ["enterInit"], ["exitInit"]]
+BODY = ("M", "L", "J_L", "m", "l", "J_l")
+BAD_BODY = (math.nan, math.inf, -math.inf, 0.0, -0.0, -1.0)
+BAD_PARAMETERS = {
+    "AcrobatController": [(n, v) for n in BODY for v in BAD_BODY] + [
+        ("P0", 0.0), ("P0", -0.0), ("P0", math.nan), ("P0", math.inf), ("P0", -math.inf),
+        ("u_max", 0.0), ("u_max", -5.0), ("u_max", math.nan), ("u_max", math.inf),
+        ("psi_r", 3.5), ("psi_r", -4.0), ("psi_r", math.nan), ("psi_r", math.inf),
+        ("theta_r", math.nan), ("theta_r", math.inf), ("fold_margin", -0.1), ("fold_margin", PI), ("fold_margin", math.nan),
+    ],
+    "AcrobatPlant": [(n, v) for n in BODY for v in BAD_BODY] + [
+        ("P0", 0.0), ("P0", -0.0), ("P0", math.nan), ("P0", math.inf),
+        ("psi0", 3.5), ("psi0", -4.0), ("psi0", math.nan), ("psi0", math.inf),
+        ("psi_r", 3.5), ("psi_r", math.nan), ("theta0", math.nan), ("theta0", -math.inf), ("theta_r", math.nan),
+        ("x0", math.nan), ("vy0", math.inf), ("gravity", math.nan),
+    ],
+}
+#: (variable, bad value) arriving on an input after a few good steps
+BAD_INPUTS = {
+    "AcrobatController": [("psi", math.nan), ("psi", math.inf), ("psi", -math.inf), ("theta", math.nan),
+                          ("theta", math.inf), ("theta", -math.inf)],
+    "AcrobatPlant": [("u", math.nan), ("u", math.inf), ("u", -math.inf)],
+}
+
+
+def _value_texts(value: float) -> tuple[str, ...]:
+    """How a log line may spell the value (``repr``: nan, inf, -inf, 0.0...)."""
+    return (repr(value), repr(float(value)))
+
+
+def _vr(md, name):
+    return next(v.valueReference for v in md.modelVariables if v.name == name)
+
+
+def _run_cases(fmu: Path, cases: list[list]) -> list[dict]:
+    results, done = run_alone(fmu, cases)
+    assert done.returncode == 0 and len(results) == len(cases), f"the driver {_how(done.returncode)}:\n{done.stderr[-3000:]}"
+    for result in results:
+        assert not problems(result), problems(result)
+    return results
+
+
+def _refusal(call: dict, name: str, value: float) -> list[str]:
+    """The log lines of ``call`` that name ``name`` and its value (``"`name` = value"``)."""
+    return [m for status, _, m in call["logs"] if status > OK and any(f"`{name}` = {t}" in m for t in _value_texts(value))]
+
+
+@pytest.mark.parametrize("model", FMUS)
+def test_bad_parameters_from_another_tool_refuse_the_run_naming_variable_and_value(built_fmus, model):  # noqa: F811
+    fmu = built_fmus[model]
+    md = read_model_description(str(fmu))
+    cases = BAD_PARAMETERS[model]
+    # set before initialization (the FMI way for fixed parameters), then initialize and step
+    sequences_ = [[["setReal", [_vr(md, n)], [v]]] + INIT + _steps(2) + [["getReal", [_vr(md, "u" if model == "AcrobatController" else "psi")]]]
+                  for n, v in cases]
+    for (n, v), result in zip(cases, _run_cases(fmu, sequences_)):
+        calls = result["calls"]
+        exit_init, first_step, second_step, read = calls[4], calls[5], calls[6], calls[7]
+        assert exit_init["statuses"] == [["fmi2ExitInitializationMode", OK]]  # pythonfmu ignores its return value
+        # the error is logged (with status Error) where the FMU learns it, at exitInitializationMode
+        assert _refusal(exit_init, n, v), (n, v, exit_init["logs"])
+        assert [s for s in exit_init["logs"] if s[0] == ERROR], (n, v, exit_init["logs"])
+        # and every doStep is refused, each with its own message naming the variable and the value
+        for step in (first_step, second_step):
+            assert step["statuses"] == [["fmi2DoStep", DISCARD]], (n, v, step)
+            assert _refusal(step, n, v), (n, v, step["logs"])
+        # no output is computed from bad parameters: NaN (the getter itself is fine)
+        assert read["statuses"] == [["fmi2GetReal", OK]] and math.isnan(read["returned"][0]), (n, v, read)
+
+
+@pytest.mark.parametrize("model", FMUS)
+def test_bad_input_during_the_run_stops_with_a_clear_error(built_fmus, model):  # noqa: F811
+    fmu = built_fmus[model]
+    md = read_model_description(str(fmu))
+    outputs = [v.valueReference for v in md.modelVariables if v.causality == "output" and v.type == "Real"]
+    cases = [(n, v, feedback) for n, v in BAD_INPUTS[model] for feedback in ((False, True) if model == "AcrobatController" else (False,))]
+    sequences_ = []
+    for n, v, feedback in cases:
+        pre = [["setBoolean", [_vr(md, "feedback")], [1]]] if feedback else []
+        sequences_.append(pre + INIT + _steps(3) + [["setReal", [_vr(md, n)], [v]], ["doStep", None, 0.1, True],
+                                                    ["getReal", outputs], ["doStep", None, 0.1, True]])
+    for (n, v, feedback), result in zip(cases, _run_cases(fmu, sequences_)):
+        calls = result["calls"][1 + len(INIT) + bool(feedback):]
+        good, set_bad, bad_step, read, next_step = calls[:3], calls[3], calls[4], calls[5], calls[6]
+        assert all(c["statuses"] == [["fmi2DoStep", OK]] for c in good), (n, v, good)
+        assert set_bad["statuses"] == [["fmi2SetReal", OK]]
+        assert bad_step["statuses"] == [["fmi2DoStep", DISCARD]], (n, v, feedback, bad_step)
+        assert _refusal(bad_step, n, v), (n, v, feedback, bad_step["logs"])
+        assert [s for s in bad_step["logs"] if s[0] == ERROR], (n, v, bad_step["logs"])
+        # after the refusal nothing is commanded: every Real output reads NaN, not a stale or garbage value
+        assert all(math.isnan(x) for x in read["returned"]), (n, v, feedback, read["returned"])
+        # and the run stays stopped, saying why at every further doStep
+        assert next_step["statuses"] == [["fmi2DoStep", DISCARD]] and _refusal(next_step, n, v), (n, v, next_step)
