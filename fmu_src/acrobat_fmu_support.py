@@ -427,6 +427,22 @@ class AcrobatSlave(Fmi2Slave):
             return False
 
     def do_step(self, current_time: float, step_size: float) -> bool:
+        """One communication step; a refusal (False: fmi2Discard) always carries its own log message.
+
+        Messages are logged once each (:meth:`_report`), so a refusal whose reason was already
+        logged (a second refused doStep, a failure that repeats after a state restore) would
+        otherwise return fmi2Discard in silence."""
+        mark = len(self.log_queue)
+        done = self._do_step(current_time, step_size)
+        try:
+            if not done and not any(int(m.status) > int(Fmi2Status.ok) for m in self.log_queue[mark:]):
+                self._report(Fmi2Status.discard, f"doStep(currentCommunicationPoint = {current_time!r}) refused "
+                             f"(returns fmi2Discard) because: {self._error}", once=False)
+        except Exception:  # never an fmi2Fatal from the bookkeeping
+            pass
+        return done
+
+    def _do_step(self, current_time: float, step_size: float) -> bool:
         try:
             if not self._internal.get("initialized") and self._error is None:
                 if "t" not in self._internal:
