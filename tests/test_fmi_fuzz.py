@@ -392,3 +392,23 @@ def test_bad_input_during_the_run_stops_with_a_clear_error(built_fmus, model):  
         assert all(math.isnan(x) for x in read["returned"]), (n, v, feedback, read["returned"])
         # and the run stays stopped, saying why at every further doStep
         assert next_step["statuses"] == [["fmi2DoStep", DISCARD]] and _refusal(next_step, n, v), (n, v, next_step)
+
+
+# --------------------------------------------------------------------- regressions found by the fuzz
+@pytest.mark.parametrize("model", FMUS)
+def test_every_refused_step_logs_why_even_when_the_reason_was_logged_before(built_fmus, model):  # noqa: F811
+    """Found by the fuzz: the reason of a refusal was logged once, so the 2nd refused doStep (and a
+    failure repeated after restoring a state saved before it) returned fmi2Discard with no message."""
+    fmu = built_fmus[model]
+    md = read_model_description(str(fmu))
+    bad_step = [["doStep", None, -0.01, False], ["doStep", None, 0.0, True], ["doStep", None, 0.0, True]]
+    # a state saved with a bad parameter before initialization; the failure repeats after restoring it
+    restore = [["setReal", [_vr(md, "M")], [-1.0]], ["getFMUstate"], ["setupExperiment", None, 0.0, None], ["enterInit"],
+               ["exitInit"], ["setFMUstate", 0], ["doStep", None, 0.1, True], ["setFMUstate", 0], ["doStep", None, 0.1, True]]
+    first, second = _run_cases(fmu, [bad_step, restore])  # _run_cases asserts problems() == [] for each
+    steps = [c for c in first["calls"] if c["op"][0] == "doStep"]
+    assert [c["statuses"] for c in steps] == [[["fmi2DoStep", DISCARD]]] * 3
+    assert all(any(s > OK and "communicationStepSize = -0.01" in m for s, _, m in c["logs"]) for c in steps), steps
+    steps = [c for c in second["calls"] if c["op"][0] == "doStep"]
+    assert [c["statuses"] for c in steps] == [[["fmi2DoStep", DISCARD]]] * 2
+    assert all(_refusal(c, "M", -1.0) for c in steps), [c["logs"] for c in steps]
