@@ -80,7 +80,19 @@ _VARIABLES = (
     _out("switching_function", "rad",
          "Switching function of the current phase: negative inside it, rising through 0 at its end (feedback law)"),
     _out("k_shift", "1", "Target shift: the target body angle is theta_r + 2 pi k_shift", "Integer", "discrete"),
+    # the rest of the announced schedule (at most 3 changes: switch 1, switch 2, arrival); appended
+    # after the original outputs so that their value references stay the same
+    _out("t_switch_2", "s",
+         "Time of the second upcoming change of u (after t_next_switch); equals t_next_switch if there is none"),
+    _out("u_after_2", "rad/s", "Joint rate from t_switch_2 on (equals u_next if there is no second change)"),
+    _out("t_switch_3", "s",
+         "Time of the third upcoming change of u (after t_switch_2); equals t_switch_2 if there is none"),
+    _out("u_after_3", "rad/s", "Joint rate from t_switch_3 on (equals u_after_2 if there is no third change)"),
 )
+
+#: how many upcoming changes of u the controller announces (t_next_switch/u_next, t_switch_2/u_after_2,
+#: t_switch_3/u_after_3): the most a time-optimal motion has left (switch, switch, arrival)
+N_ANNOUNCED = 3
 
 _BODY = ("M", "L", "J_L", "m", "l", "J_l")
 _PROBLEM = _BODY + ("P0", "u_max", "psi_r", "theta_r", "fold_margin", "target_modulo")
@@ -95,6 +107,43 @@ def _direction(solution) -> int:
         if arc.phase == Phase.SECOND_ARC and arc.u != 0.0:
             return -1 if arc.u > 0 else 1
     return 0
+
+
+def _padded(changes):
+    """``changes`` (a list of ``(t, u)``, at least one) cut or padded to :data:`N_ANNOUNCED` by
+    repeating the last one: a repeated change is a no-op for the plant (same time, same u)."""
+    changes = list(changes[:N_ANNOUNCED])
+    while len(changes) < N_ANNOUNCED:
+        changes.append(changes[-1])
+    return changes
+
+
+def _schedule_changes(solution, tau, t_start):
+    """The upcoming changes of u of the schedule at ``tau`` (time since ``t_start``), absolute times:
+    the end of each remaining arc with the next arc's u (0 after the last, the arrival); after the
+    arrival only ``(t_start + T, 0)``. Equals ``Solution.next_switch`` for the first one."""
+    i = solution.arc_index(tau)
+    arcs = solution.arcs
+    changes = [(t_start + arcs[j].t_end, arcs[j + 1].u if j + 1 < len(arcs) else 0.0) for j in range(i, len(arcs))]
+    return _padded(changes or [(t_start + solution.T, 0.0)])
+
+
+def _feedback_changes(law, decision, t):
+    """The upcoming changes of u predicted by the feedback law from the measured state at ``t``:
+    its next switch (``time_to_switch``, ``u_next``), then the rest of the time-optimal structure
+    from the same state (``controller.plan``, section III: singular arc (38), second arc, arrival)."""
+    phase = decision.phase
+    um = law.canonical.u_max
+    first = (t + decision.time_to_switch, decision.u_next)
+    if phase == Phase.FIRST_ARC:
+        arrival = (t + decision.time_to_arrival, 0.0)
+        if decision.u_next == 0.0:  # the first arc ends at the singular line: u = 0, then the second arc
+            p = _controller.plan(law.canonical, *decision.x)  # the plan decide() used (deterministic)
+            return _padded([first, (t + p.t_first + p.t_singular, -decision.direction * um), arrival])
+        return _padded([first, arrival])
+    if phase == Phase.SINGULAR:
+        return _padded([first, (t + decision.time_to_arrival, 0.0)])
+    return _padded([first])  # second arc: the arrival; arrived: replaced by the caller
 
 
 #: controller.solve's argument names -> this FMU's variable names (for error messages)
@@ -183,32 +232,37 @@ class AcrobatController(support.AcrobatSlave):
             tau = t - t_start
             phase = solution.phase(tau)
             u = solution.control(tau)
-            t_next, u_next = solution.next_switch(tau)
             t_arrival = t_start + solution.T
-            t_next = t_arrival if math.isinf(t_next) else t_start + t_next
+            changes = _schedule_changes(solution, tau, t_start)
             decision = law.decide(q, phase, _direction(solution))
             direction = decision.direction
         else:
             phase_in = Phase(internal["phase"]) if internal["frozen"] else Phase.FIRST_ARC
             direction_in = internal["direction"] if internal["frozen"] else 0
             decision = law.decide(q, phase_in, direction_in)
-            phase, u, u_next, direction = decision.phase, decision.u, decision.u_next, decision.direction
+            phase, u, direction = decision.phase, decision.u, decision.direction
             if phase == Phase.ARRIVED:
                 arrived = internal["arrived_time"]
                 if phase_in != Phase.ARRIVED or math.isnan(arrived):
                     # seen at this communication point; the arrival itself was predicted on the last arc
                     predicted = internal["predicted_arrival"]
                     arrived = predicted if predicted <= t else t
-                t_arrival = t_next = arrived
+                t_arrival = arrived
+                changes = _padded([(arrived, 0.0)])
             else:
                 t_arrival = t + decision.time_to_arrival
-                t_next = t + decision.time_to_switch
+                changes = _feedback_changes(law, decision, t)
+        (t_next, u_next), (t_2, u_2), (t_3, u_3) = changes
         outputs = {
             "u": u,
             "phase": int(phase),
             "t_arrival": t_arrival,
             "t_next_switch": t_next,
             "u_next": u_next,
+            "t_switch_2": t_2,
+            "u_after_2": u_2,
+            "t_switch_3": t_3,
+            "u_after_3": u_3,
             "x1": decision.x[0],
             "x2": decision.x[1],
             "switching_function": decision.switching_function,

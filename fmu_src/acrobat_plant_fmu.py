@@ -1,13 +1,17 @@
 """AcrobatPlant: the two-link body's constraint dynamics (3) as an FMI 2.0 co-simulation slave.
 
 A thin wrapper over :mod:`plant` (bundled under ``resources/acrobat_bundle`` and imported in
-isolation): the variables are ``plant.PLANT_VARIABLES`` plus the optional announced switch
-(``apply_switch``, ``t_switch``, ``u_after``); each doStep is the exact flow ``plant.flow`` of (3)
-for the joint rate held constant over the step, so the result does not depend on the step size.
+isolation): the variables are ``plant.PLANT_VARIABLES`` plus the optional announced switches
+(``apply_switch``; ``t_switch``, ``u_after``, ``t_switch_2``, ``u_after_2``, ``t_switch_3``,
+``u_after_3``); each doStep is the exact flow ``plant.flow`` of (3) for the joint rate held
+constant over the step, so the result does not depend on the step size.
 
-With ``apply_switch = true`` the plant applies a switch announced by the controller inside its own
-step: if ``t < t_switch < t + h`` it flows with ``u`` up to ``t_switch`` and with ``u_after`` from
-there, so the coupled result is exact on any communication grid (even a fixed-step master's).
+With ``apply_switch = true`` the plant applies the changes of u announced by the controller inside
+its own step: each announced time with ``t < t_k < t + h`` (in order; times at or before the step
+start, or at or after its end, are ignored) starts a piece flown exactly with ``u_after_k``, so the
+coupled result is exact on any communication grid (even a fixed-step master's), also when two or
+three changes (a singular arc shorter than the step, then the arrival) fall into one step. A
+repeated change (same time, same u: the controller's padding) is a no-op.
 """
 from __future__ import annotations
 
@@ -26,10 +30,12 @@ _FOLD_SLACK = 1e-12  # rad: psi = +-pi reached by rounding is still the folded p
 _EXTRA_PARAMETERS = (
     support.Var(
         "apply_switch", "parameter", "fixed", "Boolean", "1",
-        "If true, apply the announced switch (inputs t_switch, u_after) inside the step that contains it",
+        "If true, apply the announced switches (inputs t_switch, u_after, t_switch_2, u_after_2, t_switch_3, "
+        "u_after_3) inside the step that contains them",
         False,
     ),
 )
+_ANNOUNCED = (("t_switch", "u_after"), ("t_switch_2", "u_after_2"), ("t_switch_3", "u_after_3"))
 _EXTRA_INPUTS = (
     support.Var(
         "t_switch", "input", "continuous", "Real", "s",
@@ -42,13 +48,38 @@ _EXTRA_INPUTS = (
         0.0,
     ),
 )
+#: the second and third announced changes; after the outputs, so that the original value references stay
+_MORE_INPUTS = (
+    support.Var(
+        "t_switch_2", "input", "continuous", "Real", "s",
+        "Second announced change time (controller's t_switch_2), >= t_switch; used only if apply_switch and "
+        "t < t_switch_2 < t + h",
+        0.0,
+    ),
+    support.Var(
+        "u_after_2", "input", "continuous", "Real", "rad/s",
+        "Joint rate from t_switch_2 on (controller's u_after_2); used only with apply_switch",
+        0.0,
+    ),
+    support.Var(
+        "t_switch_3", "input", "continuous", "Real", "s",
+        "Third announced change time (controller's t_switch_3), >= t_switch_2; used only if apply_switch and "
+        "t < t_switch_3 < t + h",
+        0.0,
+    ),
+    support.Var(
+        "u_after_3", "input", "continuous", "Real", "rad/s",
+        "Joint rate from t_switch_3 on (controller's u_after_3); used only with apply_switch",
+        0.0,
+    ),
+)
 
 
 def _table():
     params = tuple(v for v in _plant.PLANT_VARIABLES if v.causality == "parameter")
     inputs = tuple(v for v in _plant.PLANT_VARIABLES if v.causality == "input")
     outputs = tuple(v for v in _plant.PLANT_VARIABLES if v.causality == "output")
-    return params + _EXTRA_PARAMETERS + inputs + _EXTRA_INPUTS + outputs
+    return params + _EXTRA_PARAMETERS + inputs + _EXTRA_INPUTS + outputs + _MORE_INPUTS
 
 
 _PLANT_PARAMETERS = tuple(v.name for v in _plant.PLANT_VARIABLES if v.causality == "parameter")
@@ -90,14 +121,17 @@ class AcrobatPlant(support.AcrobatSlave):
         if not math.isfinite(u):
             raise ValueError(f"`u` = {u!r}: must be a finite joint rate (rad/s)")
         q = (internal["psi"], internal["theta"])
-        t_switch, u_after = values["t_switch"], values["u_after"]
-        if values["apply_switch"] and t < t_switch < t + h:
-            if not math.isfinite(u_after):
-                raise ValueError(f"`u_after` = {u_after!r}: must be a finite joint rate (rad/s)")
-            q = _plant.flow(q, u, t_switch - t, body, params["P0"])
-            q = _plant.flow(q, u_after, (t + h) - t_switch, body, params["P0"])
-            self.event(f"t = {t_switch!r} s: announced switch applied inside the step [{t!r}, {t + h!r}] s, "
-                       f"u = {u!r} -> {u_after!r} rad/s")
+        pieces = self._pieces(values, t, h) if values["apply_switch"] else []
+        t_piece, u_piece = t, u
+        for t_k, u_k in pieces:  # exact flow piece by piece, each with its u held constant
+            if t_k > t_piece:
+                q = _plant.flow(q, u_piece, t_k - t_piece, body, params["P0"])
+            if u_k != u_piece:
+                self.event(f"t = {t_k!r} s: announced switch applied inside the step [{t!r}, {t + h!r}] s, "
+                           f"u = {u_piece!r} -> {u_k!r} rad/s")
+            t_piece, u_piece = t_k, u_k
+        if pieces:
+            q = _plant.flow(q, u_piece, (t + h) - t_piece, body, params["P0"])
         elif h > 0.0:
             q = _plant.flow(q, u, h, body, params["P0"])
         psi, theta = float(q[0]), float(q[1])
@@ -108,3 +142,27 @@ class AcrobatPlant(support.AcrobatSlave):
             new["fold_warned"] = True
         new["psi"], new["theta"] = psi, theta
         return new
+
+    @staticmethod
+    def _pieces(values, t, h):
+        """The announced changes ``(t_k, u_k)`` inside the open step ``(t, t + h)``, in order.
+
+        Times at or before ``t`` (already passed, the arrival held after it, an input left at its
+        start value 0) and at or after ``t + h`` (a later step's) are ignored. The times after ``t``
+        must not decrease along ``t_switch, t_switch_2, t_switch_3`` and the rates inside the step
+        must be finite, else the step is refused (``ValueError`` naming the input)."""
+        pieces = []
+        latest, latest_name = t, ""
+        for name_t, name_u in _ANNOUNCED:
+            t_k, u_k = values[name_t], values[name_u]
+            if not t_k > t:
+                continue  # NaN too
+            if t_k < latest:
+                raise ValueError(f"`{name_t}` = {t_k!r}: must be >= `{latest_name}` = {latest!r} s "
+                                 "(the announced changes come in time order)")
+            latest, latest_name = t_k, name_t
+            if t_k < t + h:
+                if not math.isfinite(u_k):
+                    raise ValueError(f"`{name_u}` = {u_k!r}: must be a finite joint rate (rad/s)")
+                pieces.append((t_k, u_k))
+        return pieces

@@ -660,10 +660,15 @@ PAIR_CONNECTIONS: list[Connection] = [
     ("plant", "theta", "controller", "theta"),
     ("controller", "u", "plant", "u"),
 ]
-#: the announced switch: the plant applies the controller's next change of u inside its own step
+#: the announced switch: the plant applies the controller's next changes of u (up to three: switch,
+#: switch, arrival) inside its own step
 ANNOUNCED_CONNECTIONS: list[Connection] = PAIR_CONNECTIONS + [
     ("controller", "t_next_switch", "plant", "t_switch"),
     ("controller", "u_next", "plant", "u_after"),
+    ("controller", "t_switch_2", "plant", "t_switch_2"),
+    ("controller", "u_after_2", "plant", "u_after_2"),
+    ("controller", "t_switch_3", "plant", "t_switch_3"),
+    ("controller", "u_after_3", "plant", "u_after_3"),
 ]
 PAIR_OBSERVED = {"plant": ["psi", "theta", "angular_momentum"],
                  "controller": ["u", "phase", "t_arrival", "t_next_switch", "u_next"]}
@@ -700,10 +705,10 @@ def jacobi_schedule(h: float, n_steps: int, *, announced: bool, P0: float | None
     Step ``[t_k, t_k + h]`` (``t_k = k h``): the plant flows exactly (``plant.flow``) with the
     command the controller output at ``t_k``, ``u_k = Solution.control(t_k)`` (the controller's
     schedule is solved from the exact ``q0``, which reaches it in initialization). With
-    ``announced``, the plant also gets ``(t_switch, u_after) = Solution.next_switch(t_k)`` and
-    changes ``u`` at ``t_switch`` if it lies inside the step (one switch per step, like the plant),
-    which makes the scheme exact unless two switches fall into one step. ``P0`` as in
-    :func:`diver_solution`.
+    ``announced``, the plant also gets the remaining arc ends of the schedule after ``t_k`` (with the
+    next arc's ``u``; at most three: switch, switch, arrival) and changes ``u`` at each one inside
+    the step, like the plant FMU, which makes the scheme exact on any grid, also when two changes
+    fall into one step (a singular arc shorter than ``h``). ``P0`` as in :func:`diver_solution`.
     """
     from controller import DIVER
     from plant import flow
@@ -715,10 +720,15 @@ def jacobi_schedule(h: float, n_steps: int, *, announced: bool, P0: float | None
     for k in range(n_steps):
         t = k * h
         u = sol.control(t)
-        t_switch, u_after = sol.next_switch(t)
-        if announced and t < t_switch < t + h:
-            mid = flow(q[:, k], u, t_switch - t, DIVER, P0)
-            q[:, k + 1] = flow(mid, u_after, (t + h) - t_switch, DIVER, P0)
+        i = sol.arc_index(t)
+        ends = [(a.t_end, sol.arcs[j + 1].u if j + 1 < len(sol.arcs) else 0.0)
+                for j, a in enumerate(sol.arcs) if j >= i]
+        inside = [(ts, ua) for ts, ua in ends if t < ts < t + h] if announced else []
+        if inside:
+            mid, t_piece = q[:, k], t
+            for ts, ua in inside:
+                mid, t_piece, u = flow(mid, u, ts - t_piece, DIVER, P0), ts, ua
+            q[:, k + 1] = flow(mid, u, (t + h) - t_piece, DIVER, P0)
         else:
             q[:, k + 1] = flow(q[:, k], u, h, DIVER, P0)
     return q

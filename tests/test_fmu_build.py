@@ -41,15 +41,21 @@ INTERFACE = {
         "parameter": {"M", "L", "J_L", "m", "l", "J_l", "P0", "u_max", "psi_r", "theta_r", "feedback",
                       "fold_margin", "target_modulo"},
         "input": {"psi", "theta"},
-        "output": {"u", "phase", "t_arrival", "t_next_switch", "u_next", "x1", "x2", "switching_function", "k_shift"},
+        "output": {"u", "phase", "t_arrival", "t_next_switch", "u_next", "t_switch_2", "u_after_2", "t_switch_3",
+                   "u_after_3", "x1", "x2", "switching_function", "k_shift"},
     },
     "AcrobatPlant": {
         "parameter": {"M", "L", "J_L", "m", "l", "J_l", "P0", "psi0", "theta0", "apply_switch"},
-        "input": {"u", "t_switch", "u_after"},
+        "input": {"u", "t_switch", "u_after", "t_switch_2", "u_after_2", "t_switch_3", "u_after_3"},
         "output": {"psi", "theta", "psi_dot", "theta_dot", "angular_momentum", "inertia", "x1", "x2",
                    "cm_x", "cm_y", "body_end_x", "body_end_y", "leg_end_x", "leg_end_y"},
     },
 }
+
+
+#: the announced schedule: controller output -> plant input (up to three changes of u per step)
+ANNOUNCED = (("u", "u"), ("t_next_switch", "t_switch"), ("u_next", "u_after"), ("t_switch_2", "t_switch_2"),
+             ("u_after_2", "u_after_2"), ("t_switch_3", "t_switch_3"), ("u_after_3", "u_after_3"))
 
 
 def _md_xml(fmu: Path) -> ET.Element:
@@ -318,8 +324,7 @@ def _coupled_run(c: Slave, p: Slave, t0: float, h: float, n: int):
         t = t0 + k * h
         psi, theta = p.get("psi", "theta")
         c.set(psi=psi, theta=theta)
-        u, t_sw, u_next = c.get("u", "t_next_switch", "u_next")
-        p.set(u=u, t_switch=t_sw, u_after=u_next)
+        p.set(**dict(zip((i for _, i in ANNOUNCED), c.get(*(o for o, _ in ANNOUNCED)))))
         assert c.step(t, h) and p.step(t, h)
         rows.append((c.all_values(), p.all_values()))
     return rows
@@ -468,6 +473,46 @@ def test_plant_applies_announced_switch_inside_its_step():
     assert off.step(0.1, 0.5) and off.get("psi") == pytest.approx(-2.5, abs=1e-14)
 
 
+def test_plant_applies_up_to_three_announced_changes_inside_one_step():
+    """Three changes in one step are flown piece by piece with plant.flow (the reference: the same
+    exact flow, one call per piece); a repeated change (the controller's padding) is a no-op, times
+    at or before the step start are ignored, and unordered times are refused naming the input."""
+    body = controller.DIVER
+    changes = dict(u=-5.0, t_switch=0.2, u_after=0.0, t_switch_2=0.25, u_after_2=5.0, t_switch_3=0.45, u_after_3=0.0)
+    s = Slave(AcrobatPlant, apply_switch=True).init()
+    s.set(**changes)
+    assert s.step(0.1, 0.5)
+    q = (0.0, PI / 2)
+    for u, dt in ((-5.0, 0.1), (0.0, 0.05), (5.0, 0.2), (0.0, 0.15)):
+        q = plant.flow(q, u, dt, body, 170.0)
+    psi, theta = s.get("psi", "theta")
+    assert psi == pytest.approx(-0.5 + 1.0, abs=1e-14) and psi == pytest.approx(q[0], abs=1e-14)
+    assert theta == pytest.approx(q[1], abs=1e-12)
+    assert len([m for m in s.messages() if "announced switch applied" in m.msg]) == 3
+
+    # padding: the last change repeated (same time, same u) gives the same state as two changes
+    two = dict(u=-5.0, t_switch=0.2, u_after=0.0, t_switch_2=0.25, u_after_2=5.0)
+    a = Slave(AcrobatPlant, apply_switch=True).init()
+    a.set(**two, t_switch_3=0.25, u_after_3=5.0)
+    b = Slave(AcrobatPlant, apply_switch=True).init()
+    b.set(**two)  # t_switch_3 left at its start value 0: at or before the step start, ignored
+    assert a.step(0.1, 0.5) and b.step(0.1, 0.5)
+    assert a.get("psi", "theta") == b.get("psi", "theta")
+    # changes already passed (at or before the step start) are ignored, the later ones applied
+    late = Slave(AcrobatPlant, apply_switch=True).init()
+    late.set(u=0.0, t_switch=0.05, u_after=-3.0, t_switch_2=0.1, u_after_2=-3.0, t_switch_3=0.3, u_after_3=2.0)
+    assert late.step(0.1, 0.5) and late.get("psi") == pytest.approx(0.0 + 2.0 * 0.3, abs=1e-14)
+
+    bad = Slave(AcrobatPlant, apply_switch=True).init()
+    bad.set(u=-5.0, t_switch=0.4, u_after=0.0, t_switch_2=0.3, u_after_2=5.0)
+    assert bad.step(0.1, 0.5) is False
+    msg = bad.messages(status=3)[0].msg
+    assert "`t_switch_2` = 0.3" in msg and "`t_switch` = 0.4" in msg, msg
+    nan_rate = Slave(AcrobatPlant, apply_switch=True).init()
+    nan_rate.set(u=-5.0, t_switch=0.2, u_after=0.0, t_switch_2=0.3, u_after_2=math.nan)
+    assert nan_rate.step(0.1, 0.5) is False and "`u_after_2` = nan" in nan_rate.messages(status=3)[0].msg
+
+
 def test_coupled_slaves_with_announced_switch_are_grid_independent():
     """Schedule controller + plant applying the announced switch: the posture at 1.5 s is the
     exact optimum (arrival at psi_r = 0, then theta turning at P0/(M1 + A1)) on any grid."""
@@ -483,6 +528,72 @@ def test_coupled_slaves_with_announced_switch_are_grid_independent():
         assert abs(psi) < 1e-12 and abs(theta - expect) < 1e-9, (h, psi, theta - expect)
         assert c.get("phase") == 4
         assert c.get("t_arrival") == pytest.approx(DIVER_T, abs=1e-12)  # the instant, not the next grid point
+
+
+@pytest.mark.parametrize("feedback", [False, True], ids=["schedule", "feedback"])
+@pytest.mark.parametrize("h", [0.025, 0.3, 1.5], ids=["two-in-a-step", "0.3s", "one-step"])
+def test_coupled_slaves_are_grid_independent_with_two_switches_in_one_step(feedback, h):
+    """B-singular (diver, P0 = 150): switches at 0.6283 and 0.6305 s (a 2.2 ms singular arc), arrival
+    at 1.2588 s. With h = 25 ms both switches fall into [0.625, 0.65]; with h = 1.5 s one step holds
+    all three changes. Reference: the closed form Solution.state (section III) at every point."""
+    P0 = 150.0
+    sol = controller.solve(controller.DIVER, P0, 5.0, (0.0, PI / 2), (0.0, 3.5 * PI))
+    assert sol.case == "B-singular" and sol.switch_times[1] - sol.switch_times[0] < 0.003
+    c = Slave(AcrobatController, P0=P0, feedback=feedback).init()
+    p = Slave(AcrobatPlant, P0=P0, apply_switch=True).init()
+    n = round(1.5 / h)
+    rows = _coupled_run(c, p, 0.0, h, n)  # row k: after the step to (k + 1) h
+    psi = np.array([r[1]["psi"] for r in rows])
+    theta = np.array([r[1]["theta"] for r in rows])
+    exact = np.asarray(sol.state(np.arange(1, n + 1) * h))
+    # 1e-12 / 1e-9 rad: rounding of a few exact flow pieces (measured 7e-15); a missed change costs
+    # u_max * 2.2 ms = 0.011 rad
+    assert np.abs(psi - exact[0]).max() < 1e-12 and np.abs(theta - exact[1]).max() < 1e-9
+    applied = [m.msg for m in p.messages() if "announced switch applied" in m.msg]
+    assert len(applied) == 3  # switch, switch, arrival: each inside a step (none on this grid)
+
+
+@pytest.mark.parametrize("P0", [150.0, 170.0], ids=["B-singular", "B"])
+def test_controller_announces_the_remaining_changes(P0):
+    """Schedule mode: (t_next_switch, u_next), (t_switch_2, u_after_2), (t_switch_3, u_after_3) are the
+    remaining arc ends of controller.solve with the next arc's u, padded by repeating the last (no
+    infinities); feedback mode predicts the same from the measured state (to 1e-9 s: the law's
+    rounding along a coupled run)."""
+    sol = controller.solve(controller.DIVER, P0, 5.0, (0.0, PI / 2), (0.0, 3.5 * PI))
+    names = ("t_next_switch", "u_next", "t_switch_2", "u_after_2", "t_switch_3", "u_after_3")
+
+    def expected(t):
+        i = sol.arc_index(t)
+        ends = [(a.t_end, sol.arcs[j + 1].u if j + 1 < len(sol.arcs) else 0.0)
+                for j, a in enumerate(sol.arcs) if j >= i] or [(sol.T, 0.0)]
+        ends += [ends[-1]] * (3 - len(ends))
+        return [x for change in ends for x in change]
+
+    c = Slave(AcrobatController, P0=P0).init()
+    first = c.get(*names)
+    if P0 == 150.0:
+        assert first == [sol.switch_times[0], 0.0, sol.switch_times[1], 5.0, sol.T, 0.0]
+    else:
+        assert first == [sol.switch_times[0], 5.0, sol.T, 0.0, sol.T, 0.0]
+    h = 0.01
+    for k in range(150):
+        assert c.get(*names) == expected(k * h), k * h
+        assert c.step(k * h, h)
+    assert all(math.isfinite(v) for v in c.get(*names))
+
+    fb = Slave(AcrobatController, P0=P0, feedback=True).init()
+    p = Slave(AcrobatPlant, P0=P0, apply_switch=True).init()
+    for k in range(150):  # what the plant gets at each communication point, from the state there
+        fb.set(**dict(zip(("psi", "theta"), p.get("psi", "theta"))))
+        got, want = fb.get(*names), expected(k * h)
+        if fb.get("phase") == 4:  # arrived: the arrival instant, held
+            assert got == [fb.get("t_arrival"), 0.0] * 3
+        else:
+            assert got[1::2] == want[1::2], k * h
+            assert np.abs(np.subtract(got[0::2], want[0::2])).max() < 1e-9, (k * h, got, want)
+        p.set(**dict(zip((i for _, i in ANNOUNCED), fb.get(*(o for o, _ in ANNOUNCED)))))
+        assert fb.step(k * h, h) and p.step(k * h, h)
+    assert fb.get("phase") == 4
 
 
 def test_feedback_controller_reports_the_arrival_instant():
@@ -556,15 +667,20 @@ def third(path, name):
     f.terminate(); f.freeInstance()
     return y
 
-def pair(paths, tag, h=0.01, n=150):
-    c = load(paths["AcrobatController"], "c" + tag)
-    p = load(paths["AcrobatPlant"], "p" + tag, apply_switch=True)
+ANNOUNCED_OUT = ["u", "t_next_switch", "u_next", "t_switch_2", "u_after_2", "t_switch_3", "u_after_3"]
+ANNOUNCED_IN = ["u", "t_switch", "u_after", "t_switch_2", "u_after_2", "t_switch_3", "u_after_3"]
+
+def announce(c, p):
+    p.setReal([p.vr[n] for n in ANNOUNCED_IN], c.getReal([c.vr[n] for n in ANNOUNCED_OUT]))
+
+def pair(paths, tag, h=0.01, n=150, P0=170.0):
+    c = load(paths["AcrobatController"], "c" + tag, P0=P0)
+    p = load(paths["AcrobatPlant"], "p" + tag, apply_switch=True, P0=P0)
     for k in range(n):
         t = k * h
         psi, theta = p.getReal([p.vr["psi"], p.vr["theta"]])
         c.setReal([c.vr["psi"], c.vr["theta"]], [psi, theta])
-        u, ts, un = c.getReal([c.vr["u"], c.vr["t_next_switch"], c.vr["u_next"]])
-        p.setReal([p.vr["u"], p.vr["t_switch"], p.vr["u_after"]], [u, ts, un])
+        announce(c, p)
         c.doStep(t, h); p.doStep(t, h)
     out = {"psi": p.getReal([p.vr["psi"]])[0], "theta": p.getReal([p.vr["theta"]])[0],
            "phase": c.getInteger([c.vr["phase"]])[0], "u": c.getReal([c.vr["u"]])[0],
@@ -633,6 +749,7 @@ def test_side_by_side_with_a_model_py_fmu(tmp_path, built_fmus, third_fmu, order
     res["pair1"] = pair(paths, "1")
     res["third_after"] = third(third_path, "m2")
     res["pair2"] = pair(paths, "2", h=0.037, n=41)
+    res["pair3"] = pair(paths, "3", h=0.025, n=60, P0=150.0)  # B-singular: both switches in [0.625, 0.65] s
     res["controller_in_sys_modules"] = getattr(sys.modules.get("controller"), "VALUE", None)
     res["bundled_left"] = [n for n, m in sys.modules.items()
                            if "acrobat_bundle" in (getattr(m, "__file__", None) or "")]
@@ -650,6 +767,11 @@ def test_side_by_side_with_a_model_py_fmu(tmp_path, built_fmus, third_fmu, order
         assert abs(r["psi"]) < 1e-12 and abs(r["theta"] - expect) < 1e-9, r
         assert r["phase"] == 4 and r["u"] == 0.0
         assert r["resources_on_path"] == []  # the per-instantiation sys.path entry was removed
+    # two changes of u inside one step, through the binaries: the closed form of section III
+    exact = controller.solve(controller.DIVER, 150.0, 5.0, (0.0, PI / 2), (0.0, 3.5 * PI)).state(1.5)
+    r = res["pair3"]
+    assert abs(r["psi"] - exact[0]) < 1e-12 and abs(r["theta"] - exact[1]) < 1e-9, r
+    assert r["phase"] == 4 and r["u"] == 0.0
 
 
 def test_bad_fmu_then_good_fmu_in_one_process(tmp_path, built_fmus):
@@ -693,7 +815,7 @@ def test_rollback_through_the_binary_is_bit_identical(tmp_path, built_fmus):
             psi, theta = p.getReal([p.vr["psi"], p.vr["theta"]])
             c.setReal([c.vr["psi"], c.vr["theta"]], [psi, theta])
             u, ts, un = c.getReal([c.vr["u"], c.vr["t_next_switch"], c.vr["u_next"]])
-            p.setReal([p.vr["u"], p.vr["t_switch"], p.vr["u_after"]], [u, ts, un])
+            announce(c, p)
             c.doStep(t, h); p.doStep(t, h)
             rows.append([psi, theta, u, ts, un, c.getInteger([c.vr["phase"]])[0]])
         return rows

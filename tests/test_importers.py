@@ -8,8 +8,10 @@ link is a zero-order hold of the sender's output at the step start. Played back 
 schedule switches at the next grid point after ``t_s`` and stops at the next one after ``T``, so
 the coupled result is O(h) off the closed form; ``importer_helpers.jacobi_schedule`` is our own
 model of that scheme and ``late_switch_bound`` the worst case over grid alignments. With the
-announced switch (plant inputs ``t_switch``/``u_after``, parameter ``apply_switch``) the plant
-changes ``u`` inside its own step and the coupled result is exact on any grid.
+announced switch (plant inputs ``t_switch``/``u_after`` and, for the second and third upcoming
+changes, ``t_switch_2``/``u_after_2``, ``t_switch_3``/``u_after_3``; parameter ``apply_switch``) the
+plant changes ``u`` inside its own step, up to three times, and the coupled result is exact on any
+grid.
 
 Every importer run happens in a child process (``run_isolated``): a crash inside an FMU binary
 fails the test instead of killing the session. Nothing here skips: a missing tool fails.
@@ -160,9 +162,11 @@ def test_pair_announced_switch_is_exact_with_a_singular_arc(tool, P0, step, fmus
     error = np.abs(_state(trajectory) - np.asarray(solution.state(trajectory.time), dtype=float)).max(axis=1)
     print(f"max error psi {error[0]:.3g}, theta {error[1]:.3g} rad")
     assert error.max() < EXACT, (
-        f"P0 = {P0}: error {error.max():.3g} rad; the plant applies one announced switch per step, "
-        f"the switches at {solution.switch_times} s"
+        f"P0 = {P0}: error {error.max():.3g} rad against the closed form; switches at {solution.switch_times} s, "
+        f"arrival {solution.T} s (are t_switch_2/u_after_2, t_switch_3/u_after_3 connected?)"
     )
+    model = jacobi_schedule(step, n_steps, announced=True, P0=P0)
+    assert np.abs(_state(trajectory) - model).max() < ROUNDING
 
 
 @pytest.mark.parametrize("tool", ["libcosim", "ecos"])
