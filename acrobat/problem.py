@@ -234,6 +234,26 @@ SCHEMA: dict[str, Section] = {
         required=False,
         doc="the free flight of the common CM",
     ),
+    "plant_body": Section(
+        _body_keys("plant"),
+        required=False,
+        doc="optional: a different body for the plant FMU (model mismatch studies); default: [body]",
+    ),
+    "simulation": Section(
+        {
+            "step": Key(positive, default=0.01, unit="s", doc="communication step h of the co-simulation"),
+            "start_time": Key(finite, default=0.0, unit="s", doc="start time (take-off)"),
+            "stop_time": Key(
+                number("must be a finite number > 0, or 0 for automatic", lambda v: v >= 0.0),
+                default=0.0, unit="s",
+                doc="stop time; 0: the closed-form T plus 25 % (at least T + 0.1 s)",
+            ),
+            "mode": Key(choice("schedule", "feedback"), default="schedule", doc="controller FMU mode: precomputed schedule or state feedback"),
+            "master": Key(choice("event", "fixed"), default="event", doc="event: switches hit exactly; fixed: fixed-step baseline"),
+        },
+        required=False,
+        doc="how acrobat simulate runs the two FMUs",
+    ),
     "options": Section(
         {
             "target": Key(
@@ -283,6 +303,14 @@ class Problem:
     v0: tuple[float, float] = (0.0, 0.0)
     target: str = "nearest"
     fold_margin: float = 0.0
+    #: the plant FMU's body when it differs from the controller's (``[plant_body]``), else None
+    plant_body: Body | None = None
+    #: ``[simulation]``: communication step, start and stop time (0: automatic), mode, master
+    step: float = 0.01
+    start_time: float = 0.0
+    stop_time: float = 0.0
+    mode: str = "schedule"
+    master: str = "event"
 
 
 def diver_problem() -> Problem:
@@ -392,8 +420,17 @@ def make_body(table: Mapping[str, float], section: str) -> Body:
 
 def _build(values: Mapping[str, Any]) -> Problem:
     body = make_body(values["body"], "body")
-    motion, flight, options = values["motion"], values["flight"], values["options"]
+    motion, flight, options, sim = values["motion"], values["flight"], values["options"], values["simulation"]
+    plant_body = make_body(values["plant_body"], "plant_body") if values["plant_body"] is not None else None
+    if sim["stop_time"] != 0.0 and sim["stop_time"] <= sim["start_time"]:
+        raise ProblemError("simulation.stop_time", sim["stop_time"], f"must be > simulation.start_time = {sim['start_time']!r} (or 0 for automatic)")
     return Problem(
+        plant_body=plant_body,
+        step=sim["step"],
+        start_time=sim["start_time"],
+        stop_time=sim["stop_time"],
+        mode=sim["mode"],
+        master=sim["master"],
         body=body,
         P0=motion["P0"],
         u_max=motion["u_max"],

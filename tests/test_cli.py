@@ -333,6 +333,8 @@ KEYS = [(s, k) for s, sec in SCHEMA.items() for k in sec.keys]
 def test_any_value_gives_a_problem_or_a_problem_error_naming_it(where, value):
     section, key = where
     doc = parse_toml(DIVER_TOML)
+    if section not in doc:  # an optional section the diver file leaves out: start from valid values
+        doc[section] = dict(doc["body"]) if section == "plant_body" else {}
     doc[section][key] = value
     text = "\n".join(
         f"[{s}]\n" + "\n".join(f"{k} = {_toml_value(v)}" for k, v in table.items()) for s, table in doc.items()
@@ -345,8 +347,13 @@ def test_any_value_gives_a_problem_or_a_problem_error_naming_it(where, value):
         assert str(err).startswith(f"`{err.field}` = ")
     else:
         assert isinstance(p, Problem)
-        got = {"P0": p.P0, "u_max": p.u_max, "q0": p.q0, "q_r": p.q_r, "v0": p.v0, "target": p.target,
-               "fold_margin": p.fold_margin}.get(key, getattr(p.body, key, None))
+        if section == "plant_body":
+            got = getattr(p.plant_body, key)
+        elif section == "simulation":
+            got = getattr(p, key)
+        else:
+            got = {"P0": p.P0, "u_max": p.u_max, "q0": p.q0, "q_r": p.q_r, "v0": p.v0, "target": p.target,
+                   "fold_margin": p.fold_margin}.get(key, getattr(p.body, key, None))
         expected = tuple(float(x) for x in value) if isinstance(value, list) else value
         assert got == expected
 

@@ -1,0 +1,243 @@
+"""The acrobat as a co-simulation: the controller FMU and the plant FMU coupled by :mod:`cosim`.
+
+This module knows both sides: it turns a :class:`~acrobat.problem.Problem` into a
+:class:`cosim.System` (FMUs, parameter values, connections), tells the master which outputs
+announce events, runs it, and reduces the result to the quantities a user checks against the
+paper: the switch instants, the arrival time and posture, the arrival error.
+
+Events (``master = "event"``):
+
+* time events: the controller's ``t_next_switch`` and ``t_arrival`` (absolute times of the next
+  change of ``u`` and of the arrival), so every switch of the schedule is a step end;
+* state events: the controller's ``switching_function``, rising through zero (it is negative
+  inside each phase and reaches 0 at the phase's end, see :mod:`controller.feedback`), so that a
+  switch the predictions missed (model mismatch, noise) is still located by rollback.
+
+``master = "fixed"`` is the baseline with no event handling: the command changes at the first
+communication point after a switch, an O(h) error.
+"""
+from __future__ import annotations
+
+import json
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from controller import Phase, Solution
+
+from .problem import Problem, solve_problem
+
+__all__ = ["SimulationRun", "acrobat_system", "simulate_problem", "default_stop_time", "ensure_fmus", "PAPER"]
+
+#: The paper's printed numbers for its example (section III-B).
+PAPER = {"switch_times": (0.5939,), "T": 1.1878, "x_switch": (-2.9694, -4.7124)}
+
+BODY_NAMES = ("M", "L", "J_L", "m", "l", "J_l")
+PLANT_OUTPUTS = ("psi", "theta", "psi_dot", "theta_dot", "angular_momentum", "inertia",
+                 "cm_x", "cm_y", "joint_x", "joint_y", "body_end_x", "body_end_y", "leg_end_x", "leg_end_y")
+CONTROLLER_OUTPUTS = ("u", "phase", "t_arrival", "t_next_switch", "u_next", "x1", "x2", "switching_function")
+
+
+def default_stop_time(solution: Solution, start_time: float = 0.0) -> float:
+    """The closed-form T plus 25 %, at least T + 0.1 s, rounded up to 0.1 s."""
+    T = solution.T
+    return start_time + math.ceil(max(1.25 * T, T + 0.1) * 10.0) / 10.0
+
+
+def ensure_fmus(fmu_dir: str | Path) -> dict[str, Path]:
+    """The two FMUs in ``fmu_dir``, built first when missing or older than their sources."""
+    from build_scripts.build import SCRIPTS, build_fmus, fmus_are_stale
+
+    fmu_dir = Path(fmu_dir)
+    if fmus_are_stale(fmu_dir):
+        return build_fmus(fmu_dir)
+    return {name: fmu_dir / f"{name}.fmu" for name in SCRIPTS}
+
+
+def _body_values(body) -> dict[str, float]:
+    return {name: float(getattr(body, name)) for name in BODY_NAMES}
+
+
+def acrobat_system(problem: Problem, fmus: dict[str, Path], *, mode: str | None = None,
+                   plant_P0: float | None = None, announce_switch: bool = False):
+    """The :class:`cosim.System` of the two FMUs for ``problem``.
+
+    Connections: plant ``psi, theta`` -> controller ``psi, theta`` (the measured posture) and
+    controller ``u`` -> plant ``u``. With ``announce_switch`` the plant also takes the announced
+    switches (``t_next_switch, u_next`` -> ``t_switch, u_after`` and the two after them) and
+    applies them inside its own step, which makes even a fixed-step run grid-independent. ``plant_P0`` gives the plant another
+    angular momentum than the controller's (a mismatch study); ``problem.plant_body`` another body.
+    """
+    from cosim import Component, Connection, System
+
+    mode = mode or problem.mode
+    plant_body = problem.plant_body or problem.body
+    controller = Component("controller", fmus["AcrobatController"], {
+        **_body_values(problem.body),
+        "P0": problem.P0, "u_max": problem.u_max, "psi_r": problem.q_r[0], "theta_r": problem.q_r[1],
+        "fold_margin": problem.fold_margin, "feedback": mode == "feedback",
+        "target_modulo": problem.target == "modulo",
+    })
+    plant = Component("plant", fmus["AcrobatPlant"], {
+        **_body_values(plant_body),
+        "P0": problem.P0 if plant_P0 is None else float(plant_P0),
+        "psi0": problem.q0[0], "theta0": problem.q0[1],
+        "psi_r": problem.q_r[0], "theta_r": problem.q_r[1],
+        "vx0": problem.v0[0], "vy0": problem.v0[1],
+        "apply_switch": bool(announce_switch),
+    })
+    connections = [
+        Connection("plant", "psi", "controller", "psi"),
+        Connection("plant", "theta", "controller", "theta"),
+        Connection("controller", "u", "plant", "u"),
+    ]
+    if announce_switch:  # the next three changes of u (at most: switch, switch, arrival)
+        for t_out, u_out, t_in, u_in in (("t_next_switch", "u_next", "t_switch", "u_after"),
+                                         ("t_switch_2", "u_after_2", "t_switch_2", "u_after_2"),
+                                         ("t_switch_3", "u_after_3", "t_switch_3", "u_after_3")):
+            connections += [Connection("controller", t_out, "plant", t_in), Connection("controller", u_out, "plant", u_in)]
+    return System(tuple([controller, plant]), tuple(connections), name="acrobat")
+
+
+@dataclass
+class SimulationRun:
+    """One co-simulation of a problem: the master's result, the closed form and the summary."""
+
+    problem: Problem
+    solution: Solution
+    result: object  # cosim.Result
+    mode: str
+    master: str
+    step: float
+    summary: dict = field(default_factory=dict)
+
+    def write(self, out_dir: str | Path) -> dict[str, Path]:
+        """``results.csv`` (fmpy.util.read_csv reads it), ``events.csv`` and ``summary.json``."""
+        out = Path(out_dir)
+        out.mkdir(parents=True, exist_ok=True)
+        paths = {
+            "results": self.result.write_csv(out / "results.csv"),
+            "events": self.result.write_events_csv(out / "events.csv"),
+            "summary": out / "summary.json",
+        }
+        paths["summary"].write_text(json.dumps(self.summary, indent=2, allow_nan=False, default=_json_default) + "\n")
+        return paths
+
+    def pictures(self, out_dir: str | Path, *, animate: bool = False) -> dict[str, Path]:
+        """Fig. 6 (time responses), Figs. 3-5 (phase plane), Fig. 7 (strobe; GIF with ``animate``)."""
+        from . import plots
+
+        out = Path(out_dir)
+        out.mkdir(parents=True, exist_ok=True)
+        series = plots.series_from_table(self.result.samples)
+        paths = {
+            "time_responses": plots.plot_time_responses(series, self.solution, out / "time_responses.png").path,
+            "phase_plane": plots.plot_phase_plane(series, self.solution, out / "phase_plane.png").path,
+            "strobe": plots.strobe_diver(series, out / "strobe.png", solution=self.solution).path,
+        }
+        if animate:
+            paths["animation"] = plots.animate_diver(series, out / "flight.gif", solution=self.solution).path
+        return {k: Path(v) for k, v in paths.items()}
+
+
+def _json_default(value):
+    if isinstance(value, (np.floating, np.integer)):
+        return value.item()
+    raise TypeError(f"not JSON serializable: {type(value).__name__}")
+
+
+def _finite_or_none(x: float):
+    return float(x) if math.isfinite(x) else None
+
+
+def summarize(problem: Problem, solution: Solution, result, *, mode: str, master: str, step: float) -> dict:
+    """The numbers a user checks: switches, arrival, its error, and the master's counters."""
+    s = result.samples
+    t = s["time"]
+    u = s["controller.u"]
+    phase = s["controller.phase"]
+    arrived = np.flatnonzero(phase == int(Phase.ARRIVED))
+    q_target = solution.q_target
+    start = problem.start_time
+    if arrived.size:
+        i = int(arrived[0])
+        arrival_time = float(t[i])
+        q_arr = (float(s["plant.psi"][i]), float(s["plant.theta"][i]))
+        arrival_error = max(abs(q_arr[0] - q_target[0]), abs(q_arr[1] - q_target[1]))
+    else:
+        i = len(t)
+        arrival_time, q_arr, arrival_error = None, None, None
+    # switches: every change of u before the arrival (on the event master these are event rows)
+    changes = np.flatnonzero(u[1:i] != u[: max(i - 1, 0)]) + 1 if i > 1 else np.array([], dtype=int)
+    switch_times = [float(t[j]) for j in changes]
+    ref_switches = [start + ts for ts in solution.switch_times]
+    events = [
+        {"time": e.time, "kind": e.kind, "component": e.component, "variable": e.variable,
+         "left": _finite_or_none(e.left), "right": _finite_or_none(e.right)}
+        for e in result.events
+    ]
+    summary = {
+        "arrival_time": arrival_time,
+        "q_arrival": list(q_arr) if q_arr else None,
+        "q_r": [float(q_target[0]), float(q_target[1])],
+        "arrival_error": arrival_error,
+        "switch_times": switch_times,
+        "events": events,
+        "steps": int(result.steps),
+        "rollbacks": int(result.rollbacks),
+        "wall_time_s": float(result.wall_time_s),
+        "status": result.status,
+        "message": result.message,
+        "mode": mode,
+        "master": master,
+        "step": step,
+        "closed_form": {
+            "case": solution.case,
+            "k_shift": solution.k_shift,
+            "T": start + solution.T,
+            "switch_times": ref_switches,
+        },
+        "errors_vs_closed_form": {
+            "arrival_time": None if arrival_time is None else arrival_time - (start + solution.T),
+            "switch_times": [a - b for a, b in zip(switch_times, ref_switches)] if len(switch_times) == len(ref_switches) else None,
+        },
+    }
+    return summary
+
+
+def simulate_problem(problem: Problem, fmus: dict[str, Path], *, step: float | None = None, mode: str | None = None,
+                     master: str | None = None, stop_time: float | None = None, plant_P0: float | None = None,
+                     announce_switch: bool = False, progress: Callable[[float, float], object] | None = None,
+                     max_wall_time: float | None = None, state_saving: str = "predict") -> SimulationRun:
+    """Co-simulate ``problem`` through the two FMUs under :mod:`cosim` and summarize the run.
+
+    Arguments left ``None`` come from the problem's ``[simulation]`` section. A run that the master
+    stops (an FMU error, a timeout) raises :class:`cosim.MasterError`, whose ``.result`` holds the
+    rows computed so far.
+    """
+    from cosim import simulate
+
+    solution = solve_problem(problem)
+    step = float(step if step is not None else problem.step)
+    mode = mode or problem.mode
+    master = master or problem.master
+    if stop_time is None:
+        stop_time = problem.stop_time or default_stop_time(solution, problem.start_time)
+    system = acrobat_system(problem, fmus, mode=mode, plant_P0=plant_P0, announce_switch=announce_switch)
+    record = [f"plant.{v}" for v in PLANT_OUTPUTS] + [f"controller.{v}" for v in CONTROLLER_OUTPUTS]
+    events = master == "event"
+    wall = time.perf_counter()
+    result = simulate(
+        system, start_time=problem.start_time, stop_time=stop_time, step_size=step, record=record, events=events,
+        time_event_outputs={"controller": ["t_next_switch", "t_arrival"]} if events else None,
+        state_event_outputs={"controller": {"switching_function": +1}},
+        progress=progress, max_wall_time=max_wall_time, state_saving=state_saving,
+    )
+    run = SimulationRun(problem, solution, result, mode, master, step)
+    run.summary = summarize(problem, solution, result, mode=mode, master=master, step=step)
+    run.summary["wall_time_total_s"] = time.perf_counter() - wall
+    return run
