@@ -16,10 +16,12 @@ first arc, case A     ``max(x2n + gn(x1)/u_max, x1 - x1_max)``       ``2|p|`` or
 first arc, case B     ``max(x2n - gn(x1)/u_max, x1_min - x1)``       ``2|p|`` or ``u_max``
 singular (A / B)      ``x2n +- gn(x1)/u_max``                        ``|K|`` (38)
 second arc            ``-d * x1`` (arrival at ``x1 = 0``)            ``u_max``
-arrived               ``1``                                          --
+arrived               ``-1`` (no switch ahead)                       --
 ====================  ============================================  ==================
 
-so a master watching for a rising zero crossing sees every switch and the arrival.
+so a master watching for a rising zero crossing sees every switch and the arrival. (Arrived is
+negative too: after a switch the next phase's function starts negative, so a value left at a
+rounding-level ``-1e-16`` at the switch instant never makes a second, spurious rising crossing.)
 """
 from __future__ import annotations
 
@@ -83,7 +85,7 @@ class FeedbackLaw:
         x2n = s * x2
         phase = Phase(phase)
         if phase is Phase.ARRIVED:
-            return Decision(0.0, Phase.ARRIVED, direction, 1.0, math.inf, 0.0, 0.0, x)
+            return Decision(0.0, Phase.ARRIVED, direction, -1.0, math.inf, 0.0, 0.0, x)
         if phase is Phase.FIRST_ARC:
             if reach_margin(c, x1, x2) > tol:
                 # Above the switching lines (model mismatch, noise): no optimal continuation
