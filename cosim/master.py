@@ -417,11 +417,14 @@ class Master:
         self._snapshot(t)
 
     # -- stepping ---------------------------------------------------------------------------------
-    def _locate(self, t_a, t_b, sa, sb):
+    def _locate(self, t_a, t_b, sa, sb, first_guess=None):
         """Bracket the first sign change in (t_a, t_b] (Illinois regula falsi, bisection safeguard).
 
         The FMUs are at t_b after the exchange on entry; on return they are at the right end b of a
-        bracket narrower than the tolerance, exchanged, and the left row at b is returned too."""
+        bracket narrower than the tolerance, exchanged, and the left row at b is returned too.
+        ``first_guess``: the first trial time (used when the step ended at a time event: a
+        switching function that changes sign exactly there is settled by one trial at
+        ``t_b - tol`` instead of a bisection towards a root that is the step end itself)."""
         self._ensure_snapshot_at(t_a)
         dirs = [d for *_, d in self.se_slots]
         a, b, fa, fb = t_a, t_b, list(sa), list(sb)
@@ -441,6 +444,8 @@ class Master:
                 c = 0.5 * (a + b)  # the last step did not halve the bracket (a jump in s?): bisect
             if c is None or not (c == c):
                 c = 0.5 * (a + b)
+            if first_guess is not None and len(widths) == 1:
+                c = first_guess
             q = 0.25 * self.tol
             c = min(max(c, a + q), b - q)
             self._rollback_to_snapshot()
@@ -644,9 +649,12 @@ class Master:
                     if crossed:
                         kind = "state" if locate else "step-end"
                         if locate:
-                            reached, h, left, s_new, crossed = self._locate(t, reached, s_cur, s_new)
+                            t_ev = reached if ev is not None else None
+                            guess = None if t_ev is None else max(t + 0.5 * (reached - t), reached - 0.5 * tol)
+                            reached, h, left, s_new, crossed = self._locate(t, reached, s_cur, s_new, guess)
                             replay = self._replay
-                            ev = None
+                            if reached != t_ev:
+                                ev = None  # the state event came first; the time event is still ahead
                             event_rows = True
                             for k in crossed:  # exactly 0 at the right end: it has the new sign there
                                 if s_new[k] == 0.0:

@@ -77,7 +77,9 @@ def write_ssp(system: System, path: str | Path, *, start_time: float | None = No
         if comp.parameters:
             lines += ['        <ssd:ParameterBindings>', '          <ssd:ParameterBinding>',
                       '            <ssd:ParameterValues>',
-                      f'              <ssv:ParameterSet version="1.0" name={quoteattr(comp.name + "_parameters")}>',
+                      # one set name in every component: ecos applies only the set of one name at
+                      # initialization (measured with ecospy 0.7.2); libcosim applies any
+                      '              <ssv:ParameterSet version="1.0" name="parameters">',
                       '                <ssv:Parameters>']
             for pname, value in comp.parameters.items():
                 v = variables.get(pname)
