@@ -205,6 +205,12 @@ def _plain(value: Any, where: str) -> Any:
 # --------------------------------------------------------------------------------------------
 # the slave base class
 # --------------------------------------------------------------------------------------------
+def _vr_text(vr) -> str:
+    """A value reference as the importer passed it: pythonfmu hands it over as a C int, so
+    4294967295 arrives as -1 (fmi2ValueReference is unsigned)."""
+    return str(vr % 2**32) if isinstance(vr, int) else repr(vr)
+
+
 _PY_TYPES: dict[str, type] = {"Real": float, "Integer": int, "Boolean": bool}
 _PYTHONFMU_TYPES = {"Real": Real, "Integer": Integer, "Boolean": Boolean}
 _DEFAULT_OUT: dict[str, Any] = {"Real": _NAN, "Integer": 0, "Boolean": False}
@@ -497,27 +503,33 @@ class AcrobatSlave(Fmi2Slave):
         out = []
         for vr in vrs:
             try:
-                var = self.vars[vr]
-                if type(var) is not _PYTHONFMU_TYPES[type_]:
-                    raise TypeError(f"is a {type(var).__name__}, not a {type_}")
+                self._variable(vr, type_)
                 out.append(_PY_TYPES[type_](self._getters[vr]()))
             except Exception as exc:
-                self._report(Fmi2Status.error, f"get{type_}(valueReference = {vr!r}): {exc}")
+                self._report(Fmi2Status.error, f"get{type_}(valueReference = {_vr_text(vr)}): {exc}")
                 out.append(default)
         return out
+
+    def _variable(self, vr, type_: str):
+        """The variable with value reference ``vr``, or a LookupError/TypeError saying what is wrong."""
+        var = self.vars.get(vr)
+        if var is None:
+            raise LookupError(f"no variable has this value reference (this FMU has 0 to {len(self.vars) - 1})")
+        if type(var) is not _PYTHONFMU_TYPES[type_]:
+            raise TypeError(f"`{var.name}` is a{'n' if type(var).__name__[0] in 'AEIOU' else ''} "
+                            f"{type(var).__name__}, not a {type_}")
+        return var
 
     def _set(self, vrs, values, type_: str) -> None:
         for vr, value in zip(vrs, values):
             try:
-                var = self.vars[vr]
-                if type(var) is not _PYTHONFMU_TYPES[type_]:
-                    raise TypeError(f"is a {type(var).__name__}, not a {type_}")
+                var = self._variable(vr, type_)
                 setter = self._setters[vr]
                 if setter is None:
                     raise TypeError(f"`{var.name}` is an output and cannot be set")
                 setter(value)
             except Exception as exc:
-                self._report(Fmi2Status.error, f"set{type_}(valueReference = {vr!r}, value = {value!r}): {exc}")
+                self._report(Fmi2Status.error, f"set{type_}(valueReference = {_vr_text(vr)}, value = {value!r}): {exc}")
 
     def get_real(self, vrs):
         return self._get(vrs, "Real")

@@ -216,28 +216,28 @@ def sequences(md) -> st.SearchStrategy:
     setup = st.tuples(st.sampled_from([None, 1e-6, 0.0, -1.0, math.nan]), st.sampled_from((0.0, 0.0, 0.0) + ODD_TIMES),
                       st.sampled_from([None, None, 1.5, -1.0, 0.0, math.nan, math.inf])).map(
         lambda a: ["setupExperiment", *a])
-    op = st.one_of(
-        normal_step, normal_step, normal_step, normal_step, normal_step, normal_step, odd_step, odd_step,
-        real_set, real_set, int_set, bool_set,
-        getter("Real"), getter("Real"), getter("Integer"), getter("Boolean"),
-        st.lists(any_vr, max_size=2).map(lambda vrs: ["getString", vrs]),
-        st.lists(any_vr, max_size=2).flatmap(lambda vrs: st.lists(st.text(max_size=4), min_size=len(vrs),
-                                                                   max_size=len(vrs)).map(lambda s: ["setString", vrs, s])),
-        setup, st.just(["enterInit"]), st.just(["exitInit"]), st.just(["terminate"]), st.just(["reset"]),
-        st.just(["getFMUstate"]), st.just(["getFMUstate"]), idx.map(lambda i: ["setFMUstate", i]),
-        idx.map(lambda i: ["freeFMUstate", i]), idx.map(lambda i: ["serialize", i]),
-        st.tuples(idx, st.sampled_from([None, None, "truncate", "flip", "empty", "junk"])).map(
-            lambda a: ["deserialize", *a]),
-        st.tuples(st.sampled_from(["", "Real", "Integer", "Boolean", "String"]), st.sampled_from([0, 1, 2, 3, 99])).map(
-            lambda a: ["getStatus", *a]),
-        st.sampled_from([["setDebugLogging", True, []], ["setDebugLogging", True, []],
-                         ["setDebugLogging", False, []], ["setDebugLogging", True, ["logEvents"]]]),
-        st.just(["cancelStep"]),
-        st.just(["setRealInputDerivatives", [all_vrs[0]], [1], [0.0]]),
-        st.just(["getRealOutputDerivatives", [all_vrs[-1]], [1]]),
-        st.just(["getDirectionalDerivative", [all_vrs[-1]], [all_vrs[0]], [1.0]]),
-        st.just(["reinstantiate"]),
-    )
+    # (strategy, weight): st.one_of would merge repeated branches, so a branch is drawn by weight first
+    weighted = [
+        (normal_step, 10), (odd_step, 3), (real_set, 5), (int_set, 1), (bool_set, 2),
+        (getter("Real"), 3), (getter("Integer"), 1), (getter("Boolean"), 1),
+        (st.lists(any_vr, max_size=2).map(lambda vrs: ["getString", vrs]), 1),
+        (st.lists(any_vr, max_size=2).flatmap(lambda vrs: st.lists(st.text(max_size=4), min_size=len(vrs),
+                                                                    max_size=len(vrs)).map(lambda s: ["setString", vrs, s])), 1),
+        (setup, 1), (st.just(["enterInit"]), 1), (st.just(["exitInit"]), 1), (st.just(["terminate"]), 1),
+        (st.just(["reset"]), 1), (st.just(["reinstantiate"]), 1),
+        (st.just(["getFMUstate"]), 3), (idx.map(lambda i: ["setFMUstate", i]), 3), (idx.map(lambda i: ["freeFMUstate", i]), 1),
+        (idx.map(lambda i: ["serialize", i]), 2),
+        (st.tuples(idx, st.sampled_from([None, None, "truncate", "flip", "empty", "junk"])).map(
+            lambda a: ["deserialize", *a]), 2),
+        (st.tuples(st.sampled_from(["", "Real", "Integer", "Boolean", "String"]), st.sampled_from([0, 1, 2, 3, 99])).map(
+            lambda a: ["getStatus", *a]), 1),
+        (st.sampled_from([["setDebugLogging", True, []], ["setDebugLogging", False, []],
+                          ["setDebugLogging", True, ["logEvents"]]]), 1),
+        (st.sampled_from([["cancelStep"], ["setRealInputDerivatives", [all_vrs[0]], [1], [0.0]],
+                          ["getRealOutputDerivatives", [all_vrs[-1]], [1]],
+                          ["getDirectionalDerivative", [all_vrs[-1]], [all_vrs[0]], [1.0]]]), 1),
+    ]
+    op = st.sampled_from([strategy for strategy, weight in weighted for _ in range(weight)]).flatmap(lambda s: s)
     init = [["setupExperiment", None, 0.0, None], ["enterInit"], ["exitInit"]]
     prefix = st.one_of(
         st.just([]), st.just(init), st.just(init),
@@ -412,3 +412,24 @@ def test_every_refused_step_logs_why_even_when_the_reason_was_logged_before(buil
     steps = [c for c in second["calls"] if c["op"][0] == "doStep"]
     assert [c["statuses"] for c in steps] == [[["fmi2DoStep", DISCARD]]] * 2
     assert all(_refusal(c, "M", -1.0) for c in steps), [c["logs"] for c in steps]
+
+
+@pytest.mark.parametrize("model", FMUS)
+def test_getters_and_setters_name_what_is_wrong_with_a_value_reference(built_fmus, model):  # noqa: F811
+    """Found by the fuzz: an unknown value reference was logged as ``...: 99999`` (a bare KeyError),
+    4294967295 as -1 (pythonfmu passes it as a C int), a wrong type without the variable's name."""
+    fmu = built_fmus[model]
+    md = read_model_description(str(fmu))
+    n = len(md.modelVariables)
+    boolean = next(v for v in md.modelVariables if v.type == "Boolean")
+    (result,) = _run_cases(fmu, [[["getReal", [2**32 - 1]], ["setReal", [n], [1.0]], ["getReal", [boolean.valueReference]]]])
+    unknown_get, unknown_set, wrong_type = result["calls"][1:4]
+    assert unknown_get["returned"] == [pytest.approx(math.nan, nan_ok=True)]
+    assert [m for s, _, m in unknown_get["logs"] if s == ERROR] == [
+        f"{model} `fuzz0_1`: getReal(valueReference = 4294967295): no variable has this value reference "
+        f"(this FMU has 0 to {n - 1})"]
+    assert [m for s, _, m in unknown_set["logs"] if s == ERROR] == [
+        f"{model} `fuzz0_1`: setReal(valueReference = {n}, value = 1.0): no variable has this value reference "
+        f"(this FMU has 0 to {n - 1})"]
+    assert [m for s, _, m in wrong_type["logs"] if s == ERROR] == [
+        f"{model} `fuzz0_1`: getReal(valueReference = {boolean.valueReference}): `{boolean.name}` is a Boolean, not a Real"]
