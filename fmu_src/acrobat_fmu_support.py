@@ -286,10 +286,18 @@ class AcrobatSlave(Fmi2Slave):
                 return self._values[name]
 
             def setter(value, name=name, convert=convert):
-                self._values[name] = convert(value)
-                self._outputs = None
+                new = convert(value)
                 if self._specs[name].causality == "parameter":
+                    old = self._values[name]
+                    if self._internal.get("initialized") and not (new == old or (new != new and old != old)):
+                        # FMI 2.0: a fixed parameter is set before exitInitializationMode only (fmi2Error
+                        # after it, which pythonfmu cannot return): not applied, and the run is stopped
+                        self._fail(f"`{name}` = {value!r}: a fixed parameter cannot change after initialization "
+                                   f"(it stays {old!r}; set it before exitInitializationMode, or reset)")
+                        return
                     self._derived = None  # derived objects follow the parameters
+                self._values[name] = new
+                self._outputs = None
 
         var = _PYTHONFMU_TYPES[type_](
             name,

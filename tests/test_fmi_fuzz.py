@@ -433,3 +433,36 @@ def test_getters_and_setters_name_what_is_wrong_with_a_value_reference(built_fmu
         f"(this FMU has 0 to {n - 1})"]
     assert [m for s, _, m in wrong_type["logs"] if s == ERROR] == [
         f"{model} `fuzz0_1`: getReal(valueReference = {boolean.valueReference}): `{boolean.name}` is a Boolean, not a Real"]
+
+
+@pytest.mark.parametrize("model", FMUS)
+def test_a_fixed_parameter_changed_after_initialization_stops_the_run(built_fmus, model):  # noqa: F811
+    """Found by the fuzz: setting ``M`` (or ``feedback``) mid-run silently re-solved the plan with
+    another body (controller: t_arrival 1.1878 -> 1.2469 s for M = 60). FMI 2.0 allows fixed
+    parameters to be set only before exitInitializationMode; pythonfmu cannot return the fmi2Error,
+    so the value is not applied, an Error is logged and every later doStep is refused naming it.
+    The same value again (a master re-applying its start values) is no change and passes."""
+    fmu = built_fmus[model]
+    md = read_model_description(str(fmu))
+    M, boolean = _vr(md, "M"), next(v.valueReference for v in md.modelVariables if v.type == "Boolean")
+    reads = [v.valueReference for v in md.modelVariables if v.causality == "output" and v.type == "Real"][:3]
+    same_again = INIT + _steps(1) + [["setReal", [M], [30.0]], ["setBoolean", [boolean], [0]], ["doStep", None, 0.1, True]]
+    changed = INIT + _steps(1) + [["getReal", reads], ["setReal", [M], [60.0]], ["getReal", [M] + reads], ["doStep", None, 0.1, True],
+                                  ["doStep", None, 0.1, True]]
+    flag = INIT + _steps(1) + [["setBoolean", [boolean], [1]], ["getBoolean", [boolean]], ["doStep", None, 0.1, True]]
+    # before initialization (and again after reset) any value is taken
+    before = [["setReal", [M], [60.0]]] + INIT + _steps(1) + [["reset"], ["setReal", [M], [45.0]]] + INIT + _steps(1) + [["getReal", [M]]]
+    r_same, r_changed, r_flag, r_before = (res["calls"][1:-1] for res in _run_cases(fmu, [same_again, changed, flag, before]))
+    assert [c["statuses"] for c in r_same[-3:]] == [[["fmi2SetReal", OK]], [["fmi2SetBoolean", OK]], [["fmi2DoStep", OK]]]
+    assert not [m for c in r_same for s, _, m in c["logs"] if s > OK]
+    read_before, set_m, read_after, step, step2 = r_changed[-5:]
+    assert [m for s, _, m in set_m["logs"] if s == ERROR] == [
+        f"{model} `fuzz1_1`: `M` = 60.0: a fixed parameter cannot change after initialization "
+        "(it stays 30.0; set it before exitInitializationMode, or reset)"]
+    assert read_after["returned"][0] == 30.0 and all(math.isnan(x) for x in read_after["returned"][1:]), read_after
+    assert not any(math.isnan(x) for x in read_before["returned"]), read_before
+    assert step["statuses"] == step2["statuses"] == [["fmi2DoStep", DISCARD]]
+    assert _refusal(step, "M", 60.0) and _refusal(step2, "M", 60.0)
+    assert r_flag[-2]["returned"] == [False] and r_flag[-1]["statuses"] == [["fmi2DoStep", DISCARD]]
+    assert any("a fixed parameter cannot change after initialization" in m for s, _, m in r_flag[-1]["logs"] if s > OK)
+    assert r_before[-1]["returned"] == [45.0] and not [m for c in r_before for s, _, m in c["logs"] if s > OK]
