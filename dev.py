@@ -4,8 +4,12 @@
 Needs only python3. Creates ``.venv/`` beside this file, installs the project with its test and plot
 extras into it (editable, so the tests, the FMU builds and the command line all use these sources),
 installs Debian's ``libtbb12`` when it is missing (ecospy, one of the outside FMI importers the tests
-use, links it), then runs the main job or the whole test suite. Extra arguments go to the command:
-``python3 dev.py test -k paper`` or ``python3 dev.py run --help``.
+use, links it), then runs the main job or the whole test suite.
+
+The main job (``run`` alone) is the paper's diver example co-simulated through both FMUs:
+``acrobat simulate --out results --plot --animate``. ``run`` with arguments runs ``acrobat`` with
+them instead (``python3 dev.py run solve --json``); ``test`` passes its arguments to pytest
+(``python3 dev.py test -k paper``).
 """
 from __future__ import annotations
 
@@ -18,6 +22,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent
 VENV = ROOT / ".venv"
 BIN = VENV / "bin"
+#: ``python3 dev.py run`` with no arguments: the diver through both FMUs and the master, with pictures
+MAIN_JOB = ["simulate", "--out", "results", "--plot", "--animate"]
 STAMP = VENV / ".installed-pyproject"
 
 
@@ -75,7 +81,7 @@ def main(argv: list[str]) -> int:
         return 1
     env = dict(os.environ, PATH=f"{BIN}{os.pathsep}{os.environ.get('PATH', '')}", MPLBACKEND="Agg")
     if argv[0] == "run":
-        cmd = [str(BIN / "acrobat"), "solve", *argv[1:]]
+        cmd = [str(BIN / "acrobat"), *(argv[1:] or MAIN_JOB)]
     else:
         cmd = [str(BIN / "python"), "-m", "pytest", *argv[1:]]
     return subprocess.run(cmd, cwd=ROOT, env=env).returncode

@@ -2,7 +2,11 @@
 
     acrobat solve [FILE] [--json] [--debug]     the time-optimal solution (section III) of a problem file
                                                 (no FILE: the paper's diver, section III-B)
-    acrobat build [--out DIR] [--debug]         build the FMUs into DIR (default build/fmus)
+    acrobat simulate [FILE] [--out DIR] [--step H] [--mode schedule|feedback] [--master event|fixed]
+                     [--stop-time T] [--plot] [--animate] [--fmu-dir DIR] [--debug]
+                                                co-simulate the two FMUs; results.csv, events.csv,
+                                                summary.json (and pictures) in DIR (default results)
+    acrobat build [--out DIR] [--debug]         build the FMUs and acrobat.ssp into DIR (default build/fmus)
 
 Bad input (a problem file field, a missing file, bad TOML) is one line on stderr naming the field,
 its value and what is allowed, and exit status 2; any other failure is one line and exit status 1.
@@ -84,16 +88,110 @@ def _add_build(sub) -> None:
 
 
 def _run_build(args: argparse.Namespace) -> int:
-    from build_scripts.build import build_fmus  # lazy: pythonfmu is only needed here
+    from build_scripts.build import build_all  # lazy: pythonfmu is only needed here
 
-    built = build_fmus(args.out)  # {model name: path of the .fmu}
+    built = build_all(args.out)  # {name: path}: the two FMUs and the SSP system file
     for name, path in built.items():
         print(f"{name}: {path}")
     return EXIT_OK
 
 
+# --- acrobat simulate -------------------------------------------------------------------------------
+
+def _add_simulate(sub) -> None:
+    p = sub.add_parser(
+        "simulate",
+        help="co-simulate the controller and plant FMUs (event-exact master)",
+        description="Run the problem through AcrobatController.fmu and AcrobatPlant.fmu coupled by the cosim "
+        "master (fmpy), write results.csv, events.csv and summary.json to DIR, and the pictures with --plot. "
+        "Builds the FMUs first when they are missing or older than their sources. Options override the "
+        "problem file's [simulation] section.",
+    )
+    _problem_file(p)
+    p.add_argument("--out", metavar="DIR", type=Path, default=Path("results"), help="output folder (default: results)")
+    p.add_argument("--step", metavar="H", help="communication step in s (default 0.01)")
+    p.add_argument("--mode", help="controller mode: schedule (default) or feedback")
+    p.add_argument("--master", help="event (default: switches hit exactly) or fixed (fixed-step baseline)")
+    p.add_argument("--stop-time", metavar="T", help="stop time in s (default: the closed-form T plus 25 %%)")
+    p.add_argument("--plot", action="store_true", help="write the pictures (Fig. 6 time responses, Figs. 3-5 phase plane, Fig. 7 strobe)")
+    p.add_argument("--animate", action="store_true", help="also write the flight animation flight.gif (Fig. 7)")
+    p.add_argument("--fmu-dir", metavar="DIR", type=Path, default=Path("build", "fmus"), help="where the FMUs are (built if stale; default build/fmus)")
+    p.add_argument("--max-wall-time", metavar="S", help="stop a run that takes longer than S seconds of wall clock")
+    _common(p)
+    p.set_defaults(run=_run_simulate)
+
+
+def _option(name: str, raw: str | None, check):
+    """A command-line override checked like the file's key (one line naming ``--name`` on error)."""
+    if raw is None:
+        return None
+    value: object = raw
+    try:
+        value = float(raw)
+    except ValueError:
+        pass
+    return check(f"--{name}", value)
+
+
+class _Progress:
+    """A one-line progress bar on stderr, for long runs on a terminal."""
+
+    def __init__(self, enabled: bool):
+        self.enabled = enabled
+        self.last = -1
+
+    def __call__(self, t: float, stop: float) -> None:
+        if not self.enabled:
+            return
+        pct = int(100 * min(max(t / stop, 0.0), 1.0)) if stop > 0 else 100
+        if pct != self.last:
+            self.last = pct
+            bar = "#" * (pct // 4)
+            print(f"\r  [{bar:<25}] {pct:3d}%  t = {t:.3f} s", end="" if pct < 100 else "\n", file=sys.stderr, flush=True)
+
+
+def _run_simulate(args: argparse.Namespace) -> int:
+    import dataclasses
+
+    from cosim import MasterError
+
+    from . import problem as pf
+    from .report import simulation_table
+    from .simulation import PAPER, ensure_fmus, simulate_problem
+
+    problem = load_problem(args.file)
+    overrides = {
+        "step": _option("step", args.step, pf.positive),
+        "mode": _option("mode", args.mode, pf.choice("schedule", "feedback")),
+        "master": _option("master", args.master, pf.choice("event", "fixed")),
+        "stop_time": _option("stop-time", args.stop_time, pf.positive),
+    }
+    problem = dataclasses.replace(problem, **{k: v for k, v in overrides.items() if v is not None})
+    if problem.stop_time and problem.stop_time <= problem.start_time:
+        raise ProblemError("--stop-time", problem.stop_time, f"must be > the start time {problem.start_time!r} s")
+    max_wall = _option("max-wall-time", args.max_wall_time, pf.positive)
+    fmus = ensure_fmus(args.fmu_dir)
+    expected_steps = (problem.stop_time or 2.0) / problem.step
+    progress = _Progress(sys.stderr.isatty() and expected_steps > 20_000)
+    try:
+        run = simulate_problem(problem, fmus, progress=progress, max_wall_time=max_wall)
+        failure = None
+    except MasterError as err:
+        run, failure = getattr(err, "run", None), err
+        if run is None:
+            raise
+    paths = run.write(args.out)
+    if args.plot or args.animate:
+        paths.update(run.pictures(args.out, animate=args.animate))
+    paper = PAPER if args.file is None else None
+    print(simulation_table(run.summary, paper=paper, paths=paths))
+    if failure is not None:
+        raise RuntimeError(f"the co-simulation stopped: {failure} (results up to t = {run.result.samples['time'][-1] if len(run.result.samples) else 'start'!r} s are in {args.out})")
+    return EXIT_OK
+
+
 #: subcommand name -> function adding its parser (in the order of ``acrobat --help``).
-COMMANDS: dict[str, Callable] = {"solve": _add_solve, "build": _add_build}
+COMMANDS: dict[str, Callable] = {"solve": _add_solve, "simulate": _add_simulate, "build": _add_build}
 
 
 def build_parser() -> argparse.ArgumentParser:

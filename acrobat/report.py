@@ -10,7 +10,7 @@ from typing import Any
 
 from .problem import Problem
 
-__all__ = ["solution_dict", "solution_json", "solution_table"]
+__all__ = ["solution_dict", "solution_json", "solution_table", "simulation_table"]
 
 
 def _f(x) -> float:
@@ -93,3 +93,37 @@ def solution_table(problem: Problem, solution, title: str) -> str:
         u_text = "0" if u == 0.0 else f"{u:+.4f}"  # the singular arc's u = 0 exactly, (38)
         lines.append(f"  {i:<5}{_f(a.t_start):>12.4f}{_f(a.t_end):>11.4f}{u_text:>11}  {_phase_name(a.phase)}")
     return "\n".join(lines)
+
+
+def simulation_table(summary: dict, *, paper: dict | None = None, paths: dict | None = None) -> str:
+    """The run next to the closed form (and next to the paper's printed numbers for its example)."""
+    cf = summary["closed_form"]
+    rows = []
+    head = f"{'':24}{'switch times [s]':>34}{'T / arrival [s]':>18}{'arrival error [rad]':>22}"
+
+    def fmt_times(ts):
+        return ", ".join(f"{t:.10f}" for t in ts) if ts else "-"
+
+    if paper is not None:
+        rows.append(f"{'paper (III-B)':24}{', '.join(f'{t:.4f}' for t in paper['switch_times']):>34}{paper['T']:>18.4f}{'':>22}")
+    rows.append(f"{'closed form (solve)':24}{fmt_times(cf['switch_times']):>34}{cf['T']:>18.10f}{'0 (exact)':>22}")
+    arr = summary["arrival_time"]
+    err = summary["arrival_error"]
+    label = f"this run ({summary['master']}, {summary['mode']})"
+    rows.append(f"{label:24}{fmt_times(summary['switch_times']):>34}"
+                f"{(f'{arr:.10f}' if arr is not None else 'not arrived'):>18}{(f'{err:.3e}' if err is not None else '-'):>22}")
+    lines = [
+        f"co-simulation: AcrobatController.fmu + AcrobatPlant.fmu under cosim, h = {summary['step']} s, "
+        f"case {cf['case']}, k_shift = {cf['k_shift']}",
+        "",
+        head,
+        *rows,
+        "",
+        f"master: {summary['steps']} steps, {len(summary['events'])} events, {summary['rollbacks']} rollbacks, "
+        f"{summary['wall_time_s']:.3f} s wall ({summary['status']})",
+    ]
+    if paths:
+        lines.append("")
+        lines.append("written:")
+        lines += [f"  {name:15} {path}" for name, path in paths.items()]
+    return "\n".join(line.rstrip() for line in lines)

@@ -219,7 +219,7 @@ def simulate_problem(problem: Problem, fmus: dict[str, Path], *, step: float | N
     stops (an FMU error, a timeout) raises :class:`cosim.MasterError`, whose ``.result`` holds the
     rows computed so far.
     """
-    from cosim import simulate
+    from cosim import MasterError, simulate
 
     solution = solve_problem(problem)
     step = float(step if step is not None else problem.step)
@@ -231,13 +231,21 @@ def simulate_problem(problem: Problem, fmus: dict[str, Path], *, step: float | N
     record = [f"plant.{v}" for v in PLANT_OUTPUTS] + [f"controller.{v}" for v in CONTROLLER_OUTPUTS]
     events = master == "event"
     wall = time.perf_counter()
-    result = simulate(
-        system, start_time=problem.start_time, stop_time=stop_time, step_size=step, record=record, events=events,
-        time_event_outputs={"controller": ["t_next_switch", "t_arrival"]} if events else None,
-        state_event_outputs={"controller": {"switching_function": +1}},
-        progress=progress, max_wall_time=max_wall_time, state_saving=state_saving,
-    )
+    failure = None
+    try:
+        result = simulate(
+            system, start_time=problem.start_time, stop_time=stop_time, step_size=step, record=record, events=events,
+            time_event_outputs={"controller": ["t_next_switch", "t_arrival"]} if events else None,
+            state_event_outputs={"controller": {"switching_function": +1}},
+            progress=progress, max_wall_time=max_wall_time, state_saving=state_saving,
+        )
+    except MasterError as err:  # keep what was computed: the caller may write it
+        failure, result = err, err.result
     run = SimulationRun(problem, solution, result, mode, master, step)
     run.summary = summarize(problem, solution, result, mode=mode, master=master, step=step)
     run.summary["wall_time_total_s"] = time.perf_counter() - wall
+    if failure is not None:
+        run.summary["status"], run.summary["message"] = failure.status, str(failure)
+        failure.run = run
+        raise failure
     return run

@@ -32,7 +32,7 @@ BUNDLE_DIR = "acrobat_bundle"  # must match acrobat_fmu_support.BUNDLE_DIR (chec
 REQUIREMENTS = "numpy>=2.4\nscipy>=1.17\n"
 DEFAULT_OUT = "build/fmus"
 
-__all__ = ["build_fmus", "fmus_are_stale", "source_files", "capability_flags", "main"]
+__all__ = ["build_fmus", "build_all", "write_system_ssp", "fmus_are_stale", "source_files", "capability_flags", "main"]
 
 _IGNORE = shutil.ignore_patterns("__pycache__", "*.pyc", "*.pyo")
 
@@ -112,12 +112,42 @@ def build_fmus(out_dir: str | os.PathLike = DEFAULT_OUT) -> dict[str, Path]:
     return built
 
 
+SYSTEM_FILE = "acrobat.ssp"
+
+
+def write_system_ssp(out_dir: str | os.PathLike = DEFAULT_OUT, problem=None, *, announce_switch: bool = True) -> Path:
+    """Write the acrobat system (both FMUs, their parameters, the connections) as ``out_dir/acrobat.ssp``.
+
+    The FMUs in ``out_dir`` (built by :func:`build_fmus`) are copied into the archive. ``problem``
+    defaults to the paper's diver; ``announce_switch`` (default on) also connects the announced
+    switches to the plant, so that fixed-step importers (libcosim, fmpy.ssp) that run this file
+    stay exact. The same file runs in :func:`cosim.read_ssp` + :func:`cosim.simulate`.
+    """
+    from acrobat.problem import diver_problem, solve_problem  # noqa: PLC0415
+    from acrobat.simulation import acrobat_system, default_stop_time  # noqa: PLC0415
+    from cosim import write_ssp  # noqa: PLC0415
+
+    out = Path(out_dir)
+    problem = problem or diver_problem()
+    fmus = {name: out / f"{name}.fmu" for name in SCRIPTS}
+    system = acrobat_system(problem, fmus, announce_switch=announce_switch)
+    stop = default_stop_time(solve_problem(problem), problem.start_time)
+    return write_ssp(system, out / SYSTEM_FILE, start_time=problem.start_time, stop_time=stop)
+
+
+def build_all(out_dir: str | os.PathLike = DEFAULT_OUT) -> dict[str, Path]:
+    """:func:`build_fmus` and then :func:`write_system_ssp`: ``{name: path}`` for all three files."""
+    built = build_fmus(out_dir)
+    built["acrobat (SSP system)"] = write_system_ssp(out_dir)
+    return built
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m build_scripts.build", description=__doc__.splitlines()[0])
     parser.add_argument("--out", default=DEFAULT_OUT, help=f"output folder (default {DEFAULT_OUT})")
     args = parser.parse_args(argv)
     try:
-        built = build_fmus(args.out)
+        built = build_all(args.out)
     except Exception as exc:  # one line a person can act on
         print(f"error: building the FMUs failed: {type(exc).__name__}: {exc}", file=sys.stderr)
         return 1

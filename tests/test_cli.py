@@ -241,14 +241,16 @@ def test_usage_errors_are_status_2():
     assert res.returncode == 2 and "--frobnicate" in res.stderr
 
 
-def test_build_writes_the_two_fmus(tmp_path):
+def test_build_writes_the_two_fmus_and_the_system_file(tmp_path):
     import zipfile
     import xml.etree.ElementTree as ET
 
     res = acrobat("build", "--out", "fmus", cwd=tmp_path)
     assert res.returncode == 0, res.stderr
     names = ["AcrobatController", "AcrobatPlant"]
-    assert res.stdout.splitlines() == [f"{n}: fmus/{n}.fmu" for n in names]
+    assert res.stdout.splitlines() == [f"{n}: fmus/{n}.fmu" for n in names] + ["acrobat (SSP system): fmus/acrobat.ssp"]
+    with zipfile.ZipFile(tmp_path / "fmus" / "acrobat.ssp") as ssp:
+        assert set(ssp.namelist()) == {"SystemStructure.ssd", *(f"resources/{n}.fmu" for n in names)}
     for n in names:
         with zipfile.ZipFile(tmp_path / "fmus" / f"{n}.fmu") as fmu:
             md = ET.fromstring(fmu.read("modelDescription.xml"))

@@ -1,0 +1,120 @@
+"""`acrobat simulate` as a user types it: the diver through both FMUs, its files, its errors.
+
+Reference values: the closed form (`controller.solve`) for the switch and arrival times, the
+paper's printed digits (III-B) for the diver; the issue's bound 1e-8 for the arrival error.
+"""
+from __future__ import annotations
+
+import json
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from fmpy.util import read_csv
+
+ROOT = Path(__file__).resolve().parents[1]
+ACROBAT = [sys.executable, "-m", "acrobat.cli"]
+SUMMARY_KEYS = {"arrival_time", "q_arrival", "q_r", "arrival_error", "switch_times", "events", "steps", "rollbacks", "wall_time_s"}
+
+
+@pytest.fixture(scope="module")
+def fmu_dir(tmp_path_factory):
+    from build_scripts.build import build_all
+
+    out = tmp_path_factory.mktemp("fmus")
+    build_all(out)
+    return out
+
+
+def acrobat(*args, cwd=ROOT):
+    return subprocess.run([*ACROBAT, *map(str, args)], cwd=cwd, capture_output=True, text=True, timeout=300)
+
+
+def test_simulate_the_diver_writes_results_summary_and_pictures(tmp_path, fmu_dir):
+    res = acrobat("simulate", "--out", tmp_path, "--plot", "--fmu-dir", fmu_dir)
+    assert res.returncode == 0, res.stderr
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert SUMMARY_KEYS <= set(summary)
+    assert summary["arrival_error"] <= 1e-8  # issue bound
+    assert summary["arrival_time"] == pytest.approx(1.1878, abs=5e-5)  # paper, III-B
+    assert summary["switch_times"] == pytest.approx([0.5939], abs=5e-5)
+    assert summary["switch_times"][0] == pytest.approx(summary["closed_form"]["switch_times"][0], abs=1e-8)
+    table = read_csv(tmp_path / "results.csv")
+    same_time = (table["time"][1:] == table["time"][:-1]).nonzero()[0]
+    assert len(same_time) == 2  # a left and a right row at the switch and at the arrival
+    u, psi = table["controller.u"], table["plant.psi"]
+    # the state is continuous across an event; u changes there (in schedule mode the controller's
+    # outputs at a time event are its right values in both rows: FMI 2.0 co-simulation has no left
+    # limit of a time-driven output, see README)
+    assert all(psi[i] == psi[i + 1] for i in same_time)
+    assert [u[i - 1] != u[i + 1] for i in same_time] == [True, True]
+    assert list(u[same_time + 1]) == [5.0, 0.0]
+    for name in ("time_responses.png", "phase_plane.png", "strobe.png"):
+        assert (tmp_path / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert "paper (III-B)" in res.stdout and str(tmp_path / "phase_plane.png") in res.stdout
+
+
+def test_readme_shows_the_real_simulate_output(tmp_path, fmu_dir):
+    readme = (ROOT / "README.md").read_text()
+    block = re.search(r"<!-- acrobat simulate output -->\n```text\n(.*?)```", readme, re.S)
+    assert block, "README lost its pasted `acrobat simulate` output"
+    res = acrobat("simulate", "--out", "results", "--plot", "--animate", "--fmu-dir", fmu_dir, cwd=tmp_path)
+    assert res.returncode == 0, res.stderr
+
+    def stable(text):  # the wall time varies from run to run
+        return [line for line in text.strip().splitlines() if not line.startswith("master:")]
+
+    assert stable(res.stdout) == stable(block.group(1))
+    assert (tmp_path / "results" / "flight.gif").read_bytes()[:6] == b"GIF89a"
+
+
+@pytest.mark.parametrize(
+    "args,field",
+    [
+        (("--step", "-1"), "--step"),
+        (("--step", "abc"), "--step"),
+        (("--mode", "sometimes"), "--mode"),
+        (("--master", "free"), "--master"),
+        (("--stop-time", "0"), "--stop-time"),
+        (("--stop-time", "nan"), "--stop-time"),
+    ],
+)
+def test_bad_options_are_one_line_and_exit_2(tmp_path, fmu_dir, args, field):
+    res = acrobat("simulate", "--out", tmp_path, "--fmu-dir", fmu_dir, *args)
+    assert res.returncode == 2
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1 and f"`{field}`" in lines[0] and "Traceback" not in res.stderr
+
+
+def test_stop_time_before_start_in_the_file_is_refused(tmp_path, fmu_dir):
+    problem = (ROOT / "examples" / "diver.toml").read_text() + "\n[simulation]\nstart_time = 1.0\nstop_time = 0.5\n"
+    (tmp_path / "p.toml").write_text(problem)
+    res = acrobat("simulate", tmp_path / "p.toml", "--out", tmp_path / "out", "--fmu-dir", fmu_dir)
+    assert res.returncode == 2 and "`simulation.stop_time` = 0.5" in res.stderr
+
+
+def test_a_stopped_run_keeps_its_results_and_says_why(tmp_path, fmu_dir):
+    # a wall-clock budget far below what 50,000 steps take: the master stops with 'timeout'
+    res = acrobat("simulate", "--out", tmp_path, "--fmu-dir", fmu_dir, "--step", "1e-5", "--stop-time", "0.5",
+                  "--max-wall-time", "0.2")
+    assert res.returncode == 1
+    assert len(res.stderr.strip().splitlines()) == 1 and "wall-clock budget" in res.stderr
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["status"] == "timeout" and "max_wall_time" in summary["message"]
+    table = read_csv(tmp_path / "results.csv")
+    assert 0 < table["time"][-1] < 0.5 and summary["steps"] > 0
+
+
+def test_feedback_mode_and_fixed_master_from_the_command_line(tmp_path, fmu_dir):
+    res = acrobat("simulate", "--out", tmp_path / "fb", "--fmu-dir", fmu_dir, "--mode", "feedback", "--step", "0.05")
+    assert res.returncode == 0, res.stderr
+    fb = json.loads((tmp_path / "fb" / "summary.json").read_text())
+    assert fb["mode"] == "feedback" and fb["arrival_error"] <= 1e-8
+    res = acrobat("simulate", "--out", tmp_path / "fixed", "--fmu-dir", fmu_dir, "--master", "fixed", "--step", "0.05")
+    assert res.returncode == 0, res.stderr
+    fixed = json.loads((tmp_path / "fixed" / "summary.json").read_text())
+    # the baseline switches at the first grid point after 0.5939 s: 0.6 s, and arrives late (O(h))
+    assert fixed["switch_times"] == pytest.approx([0.6], abs=1e-12)
+    assert fixed["arrival_error"] > 1e-3
