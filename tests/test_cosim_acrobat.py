@@ -87,7 +87,8 @@ def test_event_master_hits_the_closed_form(built_fmus, name, P0, u_max, q0, q_r,
     s, sol = run.summary, run.solution
     assert s["status"] == "success", s["message"]
     assert (s["closed_form"]["case"], s["closed_form"]["k_shift"]) == (case, k_shift)
-    assert s["arrival_error"] is not None, f"{name}: no arrival (phase 4) recorded before {run.result.samples['time'][-1]} s"
+    t_last = run.result.samples["time"][-1]
+    assert s["arrival_error"] is not None, f"{name}: no arrival (phase 4) recorded before {t_last} s"
     assert s["arrival_error"] <= ARRIVAL_TOL, f"{name}, {mode}, h = {step}: arrival error {s['arrival_error']:.3g} rad"
     assert abs(s["errors_vs_closed_form"]["arrival_time"]) <= SWITCH_TOL
     observed, expected = s["switch_times"], s["closed_form"]["switch_times"]
@@ -185,7 +186,7 @@ def test_fixed_step_baseline_on_every_family(built_fmus):
                 if h == 0.01:
                     gain_10ms.append(f / max(e, 1e-300))
                 cells.append(f" {e:12.2e} {f:12.2e}")
-            assert max(fixed_errors) > 1e-5, f"{name}, {mode}: the fixed-step baseline is suspiciously exact {fixed_errors}"
+            assert max(fixed_errors) > 1e-5, f"{name}, {mode}: the fixed-step baseline is too exact {fixed_errors}"
             lines.append(f"{name[:32]:32s} {mode:9s}" + "".join(cells))
         assert max(gain_10ms) >= 1e4, f"{name}: gain of the event master at 10 ms only {gain_10ms}"
     print("\narrival error (rad): event master vs fixed-step baseline\n" + "\n".join(lines))
@@ -295,7 +296,8 @@ def test_rollback_replay_is_bit_identical_through_fmpy(built_fmus, mode, tmp_pat
     t_save, _ = _coupled(c, p, 0.0, head)
     saved = (c.fmu.getFMUstate(), p.fmu.getFMUstate())
     _, first = _coupled(c, p, t_save, tail)
-    assert first[-1, 1 + [v.name for v in c.outputs].index("phase")] == 4.0, "the replayed segment must reach the arrival"
+    phase_column = 1 + [v.name for v in c.outputs].index("phase")
+    assert first[-1, phase_column] == 4.0, "the replayed segment must reach the arrival"
     c.fmu.setFMUstate(saved[0]), p.fmu.setFMUstate(saved[1])
     _, again = _coupled(c, p, t_save, tail)
     blobs = (c.fmu.serializeFMUstate(saved[0]), p.fmu.serializeFMUstate(saved[1]))
@@ -332,7 +334,8 @@ def test_state_saving_policies_give_bit_identical_samples(built_fmus, mode, step
             assert r.samples.dtype == ref.samples.dtype and len(r.samples) == len(ref.samples), (name, policy)
             for col in ref.samples.dtype.names:
                 assert _bits(r.samples[col]) == _bits(ref.samples[col]), f"{name}, {mode}: `{col}` differs ({policy})"
-            assert [(e.time, e.kind, e.variable) for e in r.events] == [(e.time, e.kind, e.variable) for e in ref.events]
+            events = [(e.time, e.kind, e.variable, e.left, e.right) for e in r.events]
+            assert events == [(e.time, e.kind, e.variable, e.left, e.right) for e in ref.events], (name, policy)
         if mode == "feedback":  # the feedback law's switches are located by rollback: the policies were exercised
             assert ref.rollbacks > 0 and ref.state_saves >= ref.steps, (name, ref.rollbacks, ref.state_saves)
             assert runs["checkpoint"].result.replayed_steps > 0, name
@@ -524,8 +527,12 @@ def test_summary_json_has_the_issue_keys(built_fmus, tmp_path):
 @pytest.mark.parametrize("mode", MODES)
 def test_results_csv_has_left_and_right_rows_at_each_event(built_fmus, tmp_path, mode):
     """results.csv is read by fmpy.util.read_csv, equals the master's samples bit for bit, and has two rows
-    with equal time at each switch and at the arrival: the left one with the command applied up to the
-    instant, the right one with the command from it on (u changes between them)."""
+    with equal time at each switch and at the arrival.
+
+    Feedback mode: the left row has the command applied up to the instant, the right row the command from
+    it on (u changes between them). Schedule mode (README, results.csv): the controller's command is
+    driven by time, which has no observable left limit in FMI 2.0 co-simulation, so both rows show the
+    new command; the old one is the last grid row's (u changes between it and the event rows)."""
     from fmpy.util import read_csv
 
     run = simulate_problem(diver_problem(), built_fmus, step=0.01, mode=mode)
@@ -542,6 +549,9 @@ def test_results_csv_has_left_and_right_rows_at_each_event(built_fmus, tmp_path,
         rows = np.flatnonzero(np.abs(t - ts) <= SWITCH_TOL)
         assert len(rows) == 2 and t[rows[0]] == t[rows[1]], f"{mode}: rows at {ts!r} s: {t[rows].tolist()}"
         before, after = arcs[k].u, arcs[k + 1].u if k + 1 < len(arcs) else 0.0
-        assert (u[rows[0]], u[rows[1]]) == (before, after), (
-            f"{mode}: at the change of u at t = {ts!r} s the left/right rows of results.csv show u = "
-            f"{u[rows[0]]!r} / {u[rows[1]]!r}; expected {before!r} (applied up to the instant) / {after!r}")
+        left = before if mode == "feedback" else after
+        shown = (u[rows[0] - 1], u[rows[0]], u[rows[1]])
+        assert shown == (before, left, after), (
+            f"{mode}: at the change of u at t = {ts!r} s results.csv shows u = {shown} (grid row before, left, "
+            f"right); expected {(before, left, after)}")
+        assert t[rows[0] - 1] < ts < t[rows[1] + 1]
