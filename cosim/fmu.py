@@ -12,20 +12,38 @@ import collections
 import logging
 import math
 import shutil
+import tempfile
 from ctypes import byref, c_double, c_int, c_uint
 from pathlib import Path
 from typing import Iterable
 
-from fmpy import calloc, extract, free, read_model_description
+from fmpy import calloc, free, platform, read_model_description, sharedLibraryExtension
 from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
                        fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2FMUstate, fmi2Terminated)
 
+from .archive import open_archive, safe_extract
 from .errors import ConfigurationError
 
 STATUS = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
 _LEVEL = (logging.INFO, logging.WARNING, logging.WARNING, logging.ERROR, logging.CRITICAL, logging.INFO)
 _CTYPE = {"Real": c_double, "Integer": c_int, "Enumeration": c_int, "Boolean": c_int}
 _KIND = {"Real": "Real", "Integer": "Integer", "Enumeration": "Integer", "Boolean": "Boolean"}
+
+
+def _check_platform(name: str, path: Path, model_identifier: str, entries) -> None:
+    """The FMU carries ``binaries/<this platform>/<modelIdentifier><ext>``, or a ConfigurationError
+    naming the platforms it has (checked before anything is extracted or loaded)."""
+    needed = f"binaries/{platform}/{model_identifier}{sharedLibraryExtension}"
+    if needed in entries:
+        return
+    have = sorted({e.split("/")[1] for e in entries if e.startswith("binaries/") and e.count("/") >= 2 and
+                   e.split("/")[2]})
+    sources = any(e.startswith("sources/") for e in entries)
+    raise ConfigurationError(f"{name}.fmu_path", str(path),
+                             f"no binary for this platform: needs {needed}; the FMU has binaries for "
+                             f"{', '.join(have) if have else 'no platform'}"
+                             + (" (and sources/, which the master does not compile)" if sources else "")
+                             + f"; rebuild or export it for {platform}")
 
 
 class FmuCallFailed(Exception):
@@ -54,6 +72,18 @@ class Unit:
         if not self.path.is_file():
             raise ConfigurationError(f"{name}.fmu_path", str(self.path), "no such file")
         from fmpy.model_description import ValidationError
+        with open_archive(self.path, f"{name}.fmu_path", "an FMU") as zf:
+            entries = zf.namelist()
+            try:
+                bad = zf.testzip()  # every member's CRC: a damaged archive fails here, not mid-run
+            except Exception as e:
+                bad = f"? ({e})"
+        if bad is not None:
+            raise ConfigurationError(f"{name}.fmu_path", str(self.path),
+                                     f"damaged archive: entry {bad} fails its CRC check (copy or rebuild the FMU)")
+        if "modelDescription.xml" not in entries:
+            raise ConfigurationError(f"{name}.fmu_path", str(self.path),
+                                     "has no modelDescription.xml at the top of the archive (not an FMU)")
         try:
             md = read_model_description(str(self.path), validate=validate)
         except ValidationError as e:
@@ -68,6 +98,7 @@ class Unit:
                                      f"coSimulation={'yes' if md.coSimulation else 'no'})")
         self.md = md
         cs = md.coSimulation
+        _check_platform(name, self.path, cs.modelIdentifier, entries)
         self.variable_step = bool(cs.canHandleVariableCommunicationStepSize)
         self.can_save_state = bool(cs.canGetAndSetFMUstate)
         self.variables = {v.name: v for v in md.modelVariables}
@@ -102,7 +133,9 @@ class Unit:
 
     # -- life cycle --------------------------------------------------------------------------
     def instantiate(self, start_time: float, stop_time: float | None, parameters: dict) -> None:
-        self.unzipdir = extract(str(self.path))
+        self.unzipdir = tempfile.mkdtemp(prefix=f"cosim_{self.name}_")
+        with open_archive(self.path, f"{self.name}.fmu_path", "an FMU") as zf:
+            safe_extract(zf, Path(self.unzipdir))
         self.slave = FMU2Slave(guid=self.md.guid, unzipDirectory=self.unzipdir,
                                modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=self.name)
         cb = fmi2CallbackFunctions()

@@ -16,6 +16,7 @@ from xml.sax.saxutils import quoteattr
 
 from fmpy import read_model_description
 
+from .archive import open_archive, safe_extract, unsafe_entry
 from .errors import ConfigurationError
 from .system import Component, Connection, System
 
@@ -143,6 +144,10 @@ def read_ssp(path: str | Path, extract_to: str | Path | None = None) -> System:
     path = Path(path)
     if not path.is_file():
         raise ConfigurationError("read_ssp.path", str(path), "no such file")
+    with open_archive(path, "read_ssp.path", "an SSP file") as zf:  # not a zip, unsafe entries: say so first
+        if "SystemStructure.ssd" not in zf.namelist():
+            raise ConfigurationError("read_ssp.path", str(path),
+                                     "has no SystemStructure.ssd at the top of the archive (not an SSP file)")
     try:
         ssd = read_ssd(str(path), validate=True)
     except Exception as e:
@@ -151,9 +156,20 @@ def read_ssp(path: str | Path, extract_to: str | Path | None = None) -> System:
     if root.connectors:
         raise ConfigurationError("SystemStructure.ssd", f"system {root.name!r} connectors",
                                  "system-level connectors are not supported; connect components directly")
-    dest = Path(extract_to) if extract_to is not None else Path(tempfile.mkdtemp(prefix="cosim_ssp_"))
-    with zipfile.ZipFile(path) as zf:
-        zf.extractall(dest)
+    with open_archive(path, "read_ssp.path", "an SSP file") as zf:
+        entries = set(zf.namelist())
+        for el in root.elements:
+            source = getattr(el, "source", None)
+            if not isinstance(el, SsdComponent) or source is None:
+                continue
+            problem = unsafe_entry(source) or (None if source in entries else "is not in the archive")
+            if problem:
+                fmus = sorted(e for e in entries if e.endswith(".fmu"))
+                raise ConfigurationError(f"component {el.name}.source", source,
+                                         f"{problem}; an SSP component names an FMU inside the .ssp "
+                                         f"(it has: {', '.join(fmus) or 'no .fmu'})")
+        dest = Path(extract_to) if extract_to is not None else Path(tempfile.mkdtemp(prefix="cosim_ssp_"))
+        safe_extract(zf, dest)
     system_params: dict[str, dict] = {}
     for binding in root.parameterBindings:
         prefix = getattr(binding, "prefix", None) or ""
