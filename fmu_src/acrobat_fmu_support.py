@@ -211,6 +211,7 @@ def _vr_text(vr) -> str:
     return str(vr % 2**32) if isinstance(vr, int) else repr(vr)
 
 
+_INT32 = (-(2**31), 2**31 - 1)  # fmi2Integer is a C int
 _PY_TYPES: dict[str, type] = {"Real": float, "Integer": int, "Boolean": bool}
 _PYTHONFMU_TYPES = {"Real": Real, "Integer": Integer, "Boolean": Boolean}
 _DEFAULT_OUT: dict[str, Any] = {"Real": _NAN, "Integer": 0, "Boolean": False}
@@ -326,7 +327,28 @@ class AcrobatSlave(Fmi2Slave):
             except Exception as exc:  # an output that cannot be computed is NaN, and reported once
                 self._report(Fmi2Status.warning, f"outputs not computable (NaN until the inputs change): {exc}")
                 self._outputs = {}
+            self._drop_unrepresentable(self._outputs)
         return self._outputs
+
+    def _drop_unrepresentable(self, outputs: dict) -> None:
+        """Integer outputs outside the fmi2Integer range (a C int) are dropped, so they read as 0, with
+        an Error naming them. pythonfmu's C++ layer converts with PyLong_AsLong and never checks: an
+        int beyond 64 bits left an OverflowError pending in the interpreter (the host's next Python
+        call failed: "SystemError: ... returned a result with an exception set"), one beyond 32 bits
+        was silently truncated (``k_shift`` for ``theta_r = -1e300``, found by tests/test_fmi_fuzz.py)."""
+        try:
+            for name in [n for n in outputs if n in self._specs and self._specs[n].type == "Integer"]:
+                try:
+                    value = int(outputs[name])
+                except Exception:  # NaN...: the getter reads the default already
+                    continue
+                if not _INT32[0] <= value <= _INT32[1]:
+                    del outputs[name]
+                    shown = str(value) if abs(value) < 10**15 else f"{float(value):.6g}"
+                    self._report(Fmi2Status.error, f"`{name}` = {shown}: outside the fmi2Integer range "
+                                 f"[{_INT32[0]}, {_INT32[1]}]; reads as 0")
+        except Exception:  # never an fmi2Fatal from the check itself
+            pass
 
     def _initial_outputs(self) -> dict[str, Any]:
         """Outputs before exitInitializationMode (importers read the InitialUnknowns in initialization

@@ -210,6 +210,9 @@ class Run:
     def op_getDirectionalDerivative(self, unknowns, knowns, seed):
         return self.fmu.getDirectionalDerivative(unknowns, knowns, seed)
 
+    def op_note(self, *text):
+        """No FMI call: a marker the parent uses to find a block of calls (a state round trip)."""
+
     def op_reinstantiate(self):
         """Free this instance (and its states) and instantiate again, as a host that runs twice."""
         self.free_all()

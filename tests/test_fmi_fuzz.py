@@ -31,6 +31,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import re
 import selectors
 import signal
 import subprocess
@@ -162,6 +163,34 @@ def problems(result: dict) -> list[str]:
     return found
 
 
+def _same(a, b) -> bool:
+    """Bit-identical values (NaN equal to NaN, 0.0 not equal to -0.0)."""
+    if isinstance(a, float) and isinstance(b, float):
+        return (math.isnan(a) and math.isnan(b)) or (a == b and math.copysign(1.0, a) == math.copysign(1.0, b))
+    return a == b and type(a) is type(b)
+
+
+def roundtrip_problems(result: dict) -> list[str]:
+    """Each ``["note", "roundtrip"]`` block: everything read after restoring the state equals what
+    was read before saving it, bit for bit (the whole state is saved, FMI-FIELD-NOTES)."""
+    found = []
+    calls = result["calls"]
+    starts = [k for k, c in enumerate(calls) if c["op"] == ["note", "roundtrip"]]
+    for k in starts:
+        end = next((j for j in range(k + 1, len(calls)) if calls[j]["op"] == ["note", "end"]), None)
+        if end is None:  # the sequence was abandoned inside the block (reported by problems())
+            continue
+        before, after = calls[k + 1:k + 4], calls[end - 3:end]
+        for b, a in zip(before, after):
+            if a["returned"] is None or b["returned"] is None:
+                continue  # the read itself failed: reported by problems()
+            if len(a["returned"]) != len(b["returned"]) or not all(map(_same, b["returned"], a["returned"])):
+                found.append(f"calls {k}-{end}: {a['op'][0]} after setFMUstate {a['returned']!r} != before "
+                             f"getFMUstate {b['returned']!r} (logs in between: "
+                             f"{[m for c in calls[k:end] for _, _, m in c['logs']]!r})")
+    return found
+
+
 # ----------------------------------------------------------------------------- the strategies
 EXTREME_REALS = (0.0, -0.0, 1.0, -1.0, PI, -PI, 3.5, -3.5, 4.0, 1e-300, -1e-300, 5e-324, 1e300, -1e300,
                  1.7976931348623157e308, -1.7976931348623157e308, math.inf, -math.inf, math.nan)
@@ -243,7 +272,16 @@ def sequences(md) -> st.SearchStrategy:
         st.just([]), st.just(init), st.just(init),
         st.lists(st.one_of(real_set, bool_set), max_size=3).map(lambda sets: sets[:1] + init[:2] + sets[1:] + init[2:]),
     )
-    return st.tuples(prefix, st.lists(op, max_size=30)).map(lambda a: a[0] + a[1])
+    # a state round trip: read everything, save the state (in memory, or serialized and back), do
+    # anything that keeps the instance, restore, read everything again (see roundtrip_problems)
+    reads = [[f"get{kind}", [v.valueReference for v in by_type[kind]]] for kind in ("Real", "Integer", "Boolean")]
+    meanwhile = st.sampled_from([normal_step] * 4 + [odd_step, real_set, bool_set, setup, st.just(["exitInit"]),
+                                                     st.just(["terminate"]), st.just(["reset"])]).flatmap(lambda s: s)
+    roundtrip = st.tuples(st.booleans(), st.lists(meanwhile, max_size=4)).map(
+        lambda a: [["note", "roundtrip"], *reads, ["getFMUstate"]]
+        + ([["serialize", -1], ["deserialize", -1]] if a[0] else []) + a[1] + [["setFMUstate", -1], *reads, ["note", "end"]])
+    block = st.sampled_from([op.map(lambda o: [o])] * 12 + [roundtrip]).flatmap(lambda s: s)
+    return st.tuples(prefix, st.lists(block, max_size=30)).map(lambda a: a[0] + [o for ops in a[1] for o in ops])
 
 
 # ----------------------------------------------------------------------------------- the fuzz
@@ -275,11 +313,12 @@ def test_random_fmi_call_sequences_never_crash_and_explain_every_refusal(built_f
                         f"the sequences before it: {json.dumps(history)}")
         tally["sequences"] += 1
         tally["calls"] += len(result["calls"])
+        tally["roundtrips"] = tally.get("roundtrips", 0) + sum(c["op"] == ["note", "end"] for c in result["calls"])
         for call in result["calls"]:
             for fname, status in call["statuses"]:
                 counts = tally["statuses"].setdefault(fname, {})
                 counts[STATUS_NAMES[min(status, 5)]] = counts.get(STATUS_NAMES[min(status, 5)], 0) + 1
-        found = problems(result)
+        found = problems(result) + roundtrip_problems(result)
         assert not found, f"{name}: " + "\n".join(found) + f"\nsequence: {json.dumps(ops)}"
 
     try:
@@ -466,3 +505,22 @@ def test_a_fixed_parameter_changed_after_initialization_stops_the_run(built_fmus
     assert r_flag[-2]["returned"] == [False] and r_flag[-1]["statuses"] == [["fmi2DoStep", DISCARD]]
     assert any("a fixed parameter cannot change after initialization" in m for s, _, m in r_flag[-1]["logs"] if s > OK)
     assert r_before[-1]["returned"] == [45.0] and not [m for c in r_before for s, _, m in c["logs"] if s > OK]
+
+
+def test_an_integer_output_beyond_32_bits_reads_as_0_with_an_error(built_fmus):  # noqa: F811
+    """Found by the fuzz: theta_r = -1e300 makes k_shift a 300-digit Python int; pythonfmu's
+    fmi2GetInteger (PyLong_AsLong, unchecked) left an OverflowError pending, so the host's own
+    Python failed on return ("SystemError: ... returned a result with an exception set")."""
+    fmu = built_fmus["AcrobatController"]
+    md = read_model_description(str(fmu))
+    k_shift, phase = _vr(md, "k_shift"), _vr(md, "phase")
+    (result,) = _run_cases(fmu, [[["setReal", [_vr(md, "theta_r")], [-1e300]]] + INIT
+                                 + [["getInteger", [phase, k_shift]], ["getReal", [_vr(md, "u")]]]])
+    read, after = result["calls"][-3:-1]
+    assert read["error"] is None and read["statuses"] == [["fmi2GetInteger", OK]]
+    assert read["returned"][1] == 0  # k_shift (phase: whatever the plan for this target says)
+    # |k_shift| = 1e300 / (2 pi) = 1.59155e+299 (its sign depends on the direction the plan takes)
+    errors = [m for s, _, m in read["logs"] if s == ERROR]
+    assert len(errors) == 1 and re.fullmatch(r"AcrobatController `fuzz0_1`: `k_shift` = -?1\.59155e\+299: outside "
+                                             r"the fmi2Integer range \[-2147483648, 2147483647\]; reads as 0", errors[0]), errors
+    assert after["error"] is None and after["statuses"] == [["fmi2GetReal", OK]]  # the host's interpreter is fine
