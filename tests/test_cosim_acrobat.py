@@ -106,6 +106,24 @@ def test_event_master_hits_the_closed_form(built_fmus, name, P0, u_max, q0, q_r,
         assert ts in doubled, f"{name}, {mode}, h = {step}: no event rows at {ts!r} s; event rows at {sorted(doubled)}"
 
 
+@pytest.mark.parametrize("start_time", (0.3, 1000.0), ids=["start=0.3s", "start=1000s"])
+@pytest.mark.parametrize("mode", MODES)
+def test_event_master_is_exact_with_a_later_start_time(built_fmus, mode, start_time):
+    """``[simulation] start_time`` (take-off later than t = 0): the same bounds on every family, at 10 ms
+    (the controller announces absolute times ``t_start + t_switch``; it must switch at exactly those)."""
+    failures = []
+    for name, P0, u_max, q0, q_r, _case, _k in FAMILIES:
+        problem = dataclasses.replace(family_problem(P0, u_max, q0, q_r), start_time=start_time)
+        s = simulate_problem(problem, built_fmus, step=0.01, mode=mode).summary
+        observed, expected = s["switch_times"], s["closed_form"]["switch_times"]
+        errors = [s["arrival_error"], s["errors_vs_closed_form"]["arrival_time"]]
+        errors += [a - b for a, b in zip(observed, expected)] if len(observed) == len(expected) else [math.inf]
+        if not all(e is not None and abs(e) <= ARRIVAL_TOL for e in errors):
+            failures.append(f"{name}: arrival error {s['arrival_error']!r} rad, arrival {s['arrival_time']!r} s "
+                            f"(closed form {s['closed_form']['T']!r}), switches {observed} (closed form {expected})")
+    assert not failures, f"{mode}, start_time = {start_time} s, h = 10 ms:\n" + "\n".join(failures)
+
+
 # ------------------------------------------------------------------- the fixed-step baseline
 
 
