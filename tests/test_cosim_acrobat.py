@@ -294,8 +294,8 @@ def test_rollback_replay_is_bit_identical_through_fmpy(built_fmus, mode, tmp_pat
     The state is saved at t = 0.5 s, before the switch (0.5939 s) and the arrival (1.1878 s), so the
     replayed segment crosses both: the controller's memory (frozen plan, feedback phase and direction,
     arrival time) must come back with the state. Checked for fmi2GetFMUstate/fmi2SetFMUstate, for the
-    same state serialized to bytes, freed and de-serialized (after stepping elsewhere), and for a run with
-    no save at all (saving has no side effect)."""
+    same state serialized to bytes, freed and de-serialized (after stepping elsewhere, and in new instances
+    of the two FMUs), and for a run with no save at all (saving has no side effect)."""
     system = acrobat_system(diver_problem(), built_fmus, mode=mode)
     head = [0.01] * 50  # to t = 0.5 s
     tail = [0.01] * 9 + [0.0038820374802877] + [0.0071179625197123] + [0.01] * 60 + [0.013]  # past the arrival
@@ -327,10 +327,16 @@ def test_rollback_replay_is_bit_identical_through_fmpy(built_fmus, mode, tmp_pat
     _, deserialized = _coupled(c, p, t_save, tail)
     c.fmu.freeFMUstate(restored[0]), p.fmu.freeFMUstate(restored[1])
     c.close(), p.close()
+    c, p = pair("fresh")  # new instances of the same FMUs take the serialized state too
+    restored = (c.fmu.deSerializeFMUstate(blobs[0]), p.fmu.deSerializeFMUstate(blobs[1]))
+    c.fmu.setFMUstate(restored[0]), p.fmu.setFMUstate(restored[1])
+    _, fresh = _coupled(c, p, t_save, tail)
+    c.close(), p.close()
 
     assert first.shape == straight.shape
     assert _bits(first) == _bits(straight), "saving the state changed the run"
-    for label, replay in (("setFMUstate", again), ("serialize/deserialize", deserialized)):
+    for label, replay in (("setFMUstate", again), ("serialize/deserialize", deserialized),
+                          ("deserialize in new instances", fresh)):
         differ = np.argwhere(replay != first)
         assert _bits(replay) == _bits(first), (
             f"{mode}: replay after {label} differs from the first pass at (row, column) {differ[:5].tolist()}")
