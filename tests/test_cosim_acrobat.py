@@ -523,6 +523,31 @@ def test_fmpy_ssp_runs_the_system_file(system_files, built_fmus, announced):
     assert np.abs(q[:, -1] - exact_posture(diver, rows["time"][-1] + h)).max() > 1e-2
 
 
+@pytest.mark.parametrize("step", (0.01, 0.001), ids=["h=10ms", "h=1ms"])
+def test_fmpy_ssp_runs_the_system_file_in_feedback_mode(system_files, built_fmus, step):
+    """The same file under fmpy.ssp with the controller's ``feedback`` set true in the parameter set: the
+    law measures the posture at every step, so it recovers from fmpy.ssp's zero first inputs and one step
+    of delay per link. It arrives (phase 4) within 6 h of the closed-form T (each late decision costs up
+    to 2 h, as in tests/test_importers.py) and holds psi within 2 u_max h of psi_r (measured: u_max h)."""
+    from cosim import read_ssp
+    from cosim.ssp import fmpy_parameter_set
+    from fmpy.ssp.simulation import simulate_ssp
+
+    path = system_files["plain"]
+    system = read_ssp(path).with_parameters("controller", feedback=True)
+    rows = simulate_ssp(str(path), start_time=0.0, stop_time=1.5, step_size=step,
+                        parameter_set=fmpy_parameter_set(system))
+    sol = simulate_problem(diver_problem(), built_fmus, step=step).solution
+    arrived = np.flatnonzero(rows["controller.phase"] == 4)
+    assert arrived.size, "fmpy.ssp: the feedback law never reported the arrival"
+    t_arrival = rows["controller.t_arrival"][-1]
+    print(f"fmpy.ssp, feedback, h = {step}: arrival {t_arrival:.4f} s (closed form {sol.T:.4f} s), "
+          f"final psi {rows['plant.psi'][-1]:.3g} rad")
+    assert sol.T <= t_arrival <= sol.T + 6 * step
+    assert abs(rows["plant.psi"][-1] - DIVER_PROBLEM["q_r"][0]) <= 2 * DIVER_PROBLEM["u_max"] * step + 1e-12
+    assert np.all(rows["controller.u"][arrived[0]:] == 0.0)
+
+
 # ------------------------------------------------------------------- the written results
 
 
