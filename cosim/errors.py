@@ -31,7 +31,9 @@ class AlgebraicLoopError(ConfigurationError):
 class MasterError(RuntimeError):
     """A simulation that stopped early.
 
-    Attributes: ``status`` ('discard', 'error', 'fatal', 'terminated', 'timeout', 'event'),
+    Attributes: ``status`` ('discard', 'error', 'fatal', 'terminated', 'timeout', 'event',
+    'non-finite': a NaN or infinite output on a connection; 'crash': the process running an
+    isolated simulation died, see :func:`cosim.simulate_isolated`),
     ``component`` (instance name or None), ``function`` (FMI function or None), ``time``
     (communication point where it happened), ``log`` (the FMU's last log lines), ``result``
     (a :class:`cosim.Result` with everything computed before the failure, or None).
@@ -45,5 +47,6 @@ class MasterError(RuntimeError):
         self.result = result
         text = message
         if self.log:
-            text += " | last FMU log: " + " / ".join(self.log[-3:])
+            # one line: an FMU message may hold newlines (pythonfmu's "... PyObject_CallMethod\nunknown error")
+            text += " | last FMU log: " + " / ".join(" ".join(line.split()) for line in self.log[-3:])
         super().__init__(text)
