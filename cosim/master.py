@@ -57,7 +57,12 @@ Failures
     fmi2Discard: roll back and retry with half the step, down to ``min_step``, then
     :class:`MasterError`. fmi2Error / fmi2Fatal: stop at once with :class:`MasterError` naming the
     FMU, function, time and log lines and carrying the partial :class:`Result`; the failed
-    instance is then only freed (Error) or left alone (Fatal).
+    instance is then only freed (Error) or left alone (Fatal). A NaN or infinite Real output about
+    to be set on a connected input stops the run with status 'non-finite', naming the output, the
+    input and the time (checked when the value changes; recorded outputs that drive nothing are
+    recorded as they are). ``max_wall_time`` is checked before every step: a slow step ends the
+    run at the next step boundary; a doStep that never returns cannot be interrupted in-process,
+    :func:`cosim.simulate_isolated` runs the master in a child process and kills it.
 """
 from __future__ import annotations
 
@@ -97,8 +102,8 @@ def simulate(system: System, *, stop_time: float, step_size: float, start_time: 
     of the final bracket in seconds. ``min_step``: shortest retry after fmi2Discard (default
     h / 2**20). ``respect_terminated``: stop on a Discard whose fmi2Terminated status is true (the
     FMI 2.0 reading; pythonfmu sets it on every Discard, so the default retries). ``max_wall_time``:
-    seconds of wall clock after which the run stops with :class:`MasterError` (checked between
-    steps). ``progress(t, stop_time)``: called about every 1 % of simulated time.
+    seconds of wall clock after which the run stops with :class:`MasterError` (checked before
+    every step). ``progress(t, stop_time)``: called about every 1 % of simulated time.
     ``skip_unchanged_inputs``: no fmi2Set call for inputs whose values equal the ones set last (an
     input keeps its value, FMI 2.0 section 4.2.1); set False for FMUs whose setters do more than
     store the value. After every rollback all inputs are set again. ``validate``: check each
@@ -177,6 +182,7 @@ class Master:
         self.progress = progress
         self.skip_unchanged_inputs = bool(skip_unchanged_inputs)
         self._ran = False
+        self._exchange_time = [self.t0]
 
         router: dict = {}
         self.units = [Unit(c.name, c.fmu_path, log_lines, router, validate) for c in system.components]
@@ -327,6 +333,17 @@ class Master:
             return fail
 
         skip = self.skip_unchanged_inputs
+        clock = self._exchange_time  # [t] of the values being exchanged (set by step_all/advance)
+        env["T"] = clock
+
+        def nonfinite_fn(dst_unit, vr):
+            names = {v.valueReference: v.name for v in dst_unit.md.modelVariables}
+
+            def nonfinite(i, value):
+                dst_var = names[vr[i]]
+                sc, sv = next((a, b) for a, b, dc, dv in self.connections if dc == dst_unit.name and dv == dst_var)
+                raise _NonFinite(sc, sv, dst_unit.name, dst_var, value, clock[0])
+            return nonfinite
 
         def exchange_src(fname, ops):
             lines = [f"def {fname}():", "    global FORCE"]
@@ -342,6 +359,10 @@ class Master:
                     for i, sbuf, si in copies:
                         env[f"s_{key}_{i}"] = sbuf
                         lines.append(f"{ind}b_{key}[{i}] = s_{key}_{i}[{si}]")
+                    if fn.__name__ == "fmi2SetReal":  # x - x is 0.0 for every finite x, NaN for NaN and inf
+                        env[f"n_{key}"] = nonfinite_fn(u, vr)
+                        for i, _sb, _si in copies:
+                            lines.append(f"{ind}if b_{key}[{i}] - b_{key}[{i}] != 0.0: n_{key}({i}, b_{key}[{i}])")
                 lines.append(f"{ind}st = f_{key}(c_{key}, v_{key}, {n}, b_{key})")
                 lines.append(f"{ind}if st > 1: x_{key}({fn.__name__!r}, st)")
             if fname == "xplan":
@@ -364,7 +385,7 @@ class Master:
             env[f"z_{j}"] = b
             svals.append(f"z_{j}[{i}]")
         src.append(f"def read_s():\n    return [{', '.join(svals)}]")
-        lines = ["def step_all(t, h):"]
+        lines = ["def step_all(t, h):", "    T[0] = t + h"]
         for k, u in enumerate(self.units):
             env.update({f"d_{k}": u.do_step_fn, f"dc_{k}": u.component, f"dx_{k}": fail_fn(u)})
             lines.append(f"    st = d_{k}(dc_{k}, t, h, {self._no_set_prior})")
@@ -490,6 +511,7 @@ class Master:
         saving = self.locate_on or (self.events_on and self.discard_retry)
         self._no_set_prior = 0 if saving else 1
         t = self._t = self.t0
+        self._exchange_time[0] = t
         try:
             try:
                 for u, c in zip(self.units, self.system.components):
@@ -510,6 +532,13 @@ class Master:
                 raise MasterError(f"{e.function} of `{u.name}` returned fmi2{STATUS[e.status]} at t = {self._t!r} s",
                                   status=STATUS[e.status].lower(), component=u.name, function=e.function,
                                   time=self._t, log=list(u.log)) from None
+            except _NonFinite as e:
+                src = self.by_name[e.src_comp]
+                raise MasterError(f"output `{e.src_comp}.{e.src_var}` = {e.value!r} at t = {e.time!r} s cannot drive "
+                                  f"`{e.dst_comp}.{e.dst_var}`: connections carry finite values only (the run "
+                                  f"stopped; rows before t = {e.time!r} s are kept)", status="non-finite",
+                                  component=e.src_comp, function="fmi2GetReal", time=e.time,
+                                  log=list(src.log)) from None
         except MasterError as err:
             self._finish(wall0, status=err.status, message=str(err))
             err.result = self.result
@@ -572,12 +601,10 @@ class Master:
         if snap_needed:
             self._snapshot(t)
             replay = self._replay
-        iteration = 0
         steps = res.steps
         try:
             while n < N:
-                iteration += 1
-                if deadline is not None and (iteration & 63) == 0 and _time.perf_counter() > deadline:
+                if deadline is not None and _time.perf_counter() > deadline:  # every step: a step can be slow
                     raise MasterError(f"wall-clock budget max_wall_time = {self.max_wall_time} s used up at t = {t!r} s "
                                       f"of {t_stop!r} s", status="timeout", time=t)
                 t_grid = t0 + (n + 1) * h_grid if n + 1 < N else t_stop
@@ -716,6 +743,15 @@ class Master:
                 u = e.unit
                 self._rollback_to_snapshot()
                 h_new = hh / 2.0
+
+
+class _NonFinite(Exception):
+    """Internal: a NaN or infinite output about to be set on a connected input."""
+
+    def __init__(self, src_comp, src_var, dst_comp, dst_var, value, time):
+        self.src_comp, self.src_var, self.dst_comp, self.dst_var = src_comp, src_var, dst_comp, dst_var
+        self.value, self.time = value, time
+        super().__init__(f"{src_comp}.{src_var} = {value!r}")
 
 
 def _crossed(sa: float, sb: float, direction: int) -> bool:
