@@ -9,13 +9,15 @@ It knows FMI and nothing of the models it runs::
                       state_event_outputs={"controller": ["switching_function"]})
     result.samples["plant.y"], result.events, result.write_csv("out.csv")
 
-Systems can also be read from and written to SSP files (:func:`read_ssp`, :func:`write_ssp`).
+``simulate_isolated`` runs the same in a child process (a hung or crashing FMU is killed or
+reported, the rows so far kept). Systems can also be read from and written to SSP files (:func:`read_ssp`, :func:`write_ssp`).
 """
 from .errors import AlgebraicLoopError, ConfigurationError, MasterError
+from .isolated import simulate_isolated
 from .master import Master, simulate
 from .result import Event, Result
 from .ssp import read_ssp, write_ssp
 from .system import Component, Connection, System
 
-__all__ = ["AlgebraicLoopError", "ConfigurationError", "MasterError", "Master", "simulate", "Event", "Result",
+__all__ = ["AlgebraicLoopError", "ConfigurationError", "MasterError", "Master", "simulate", "simulate_isolated", "Event", "Result",
            "read_ssp", "write_ssp", "Component", "Connection", "System"]
