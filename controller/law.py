@@ -160,30 +160,35 @@ class Solution:
     q_target: tuple[float, float]
     canonical: Canonical
 
-    def arc_index(self, t: float) -> int:
-        """Index of the arc holding ``t`` (``len(arcs)`` at or after T)."""
+    def arc_index(self, t: float, t0: float = 0.0) -> int:
+        """Index of the arc holding ``t`` (``len(arcs)`` at or after T) for a motion started at ``t0``.
+
+        Comparing ``t < t0 + t_end`` (not ``t - t0 < t_end``) makes the switch happen exactly at
+        the absolute instants :meth:`next_switch` announces: ``(t0 + t_end) - t0`` may round below
+        ``t_end``, and a master stepping to the announced time would then see the old arc.
+        """
         for i, arc in enumerate(self.arcs):
-            if t < arc.t_end:
+            if t < t0 + arc.t_end:
                 return i
         return len(self.arcs)
 
-    def control(self, t: float) -> float:
-        """u(t): the arc's value on ``[t_start, t_end)``, 0 for ``t >= T``."""
-        i = self.arc_index(t)
+    def control(self, t: float, t0: float = 0.0) -> float:
+        """u(t): the arc's value on ``[t0 + t_start, t0 + t_end)``, 0 for ``t >= t0 + T``."""
+        i = self.arc_index(t, t0)
         return self.arcs[i].u if i < len(self.arcs) else 0.0
 
-    def phase(self, t: float) -> Phase:
-        i = self.arc_index(t)
+    def phase(self, t: float, t0: float = 0.0) -> Phase:
+        i = self.arc_index(t, t0)
         return self.arcs[i].phase if i < len(self.arcs) else Phase.ARRIVED
 
-    def next_switch(self, t: float) -> tuple[float, float]:
-        """``(t_next, u_next)``: the next arc boundary strictly after ``t`` and u from there on
-        (the arrival T counts, with u = 0); ``(inf, 0.0)`` at or after T."""
-        i = self.arc_index(t)
+    def next_switch(self, t: float, t0: float = 0.0) -> tuple[float, float]:
+        """``(t_next, u_next)``: the next arc boundary strictly after ``t`` (absolute, ``t0 + t_end``)
+        and u from there on (the arrival counts, with u = 0); ``(inf, 0.0)`` at or after the arrival."""
+        i = self.arc_index(t, t0)
         if i >= len(self.arcs):
             return math.inf, 0.0
         nxt = self.arcs[i + 1].u if i + 1 < len(self.arcs) else 0.0
-        return self.arcs[i].t_end, nxt
+        return t0 + self.arcs[i].t_end, nxt
 
     def canonical_state(self, t):
         """The canonical state ``(x1, x2)`` along the optimal motion at time(s) ``t`` (exact)."""

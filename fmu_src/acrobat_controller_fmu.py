@@ -118,11 +118,11 @@ def _padded(changes):
     return changes
 
 
-def _schedule_changes(solution, tau, t_start):
-    """The upcoming changes of u of the schedule at ``tau`` (time since ``t_start``), absolute times:
-    the end of each remaining arc with the next arc's u (0 after the last, the arrival); after the
-    arrival only ``(t_start + T, 0)``. Equals ``Solution.next_switch`` for the first one."""
-    i = solution.arc_index(tau)
+def _schedule_changes(solution, t, t_start):
+    """The upcoming changes of u of the schedule at time ``t`` (motion started at ``t_start``),
+    absolute times: the end of each remaining arc with the next arc's u (0 after the last, the
+    arrival); after the arrival only ``(t_start + T, 0)``. The first equals ``Solution.next_switch``."""
+    i = solution.arc_index(t, t_start)
     arcs = solution.arcs
     changes = [(t_start + arcs[j].t_end, arcs[j + 1].u if j + 1 < len(arcs) else 0.0) for j in range(i, len(arcs))]
     return _padded(changes or [(t_start + solution.T, 0.0)])
@@ -229,11 +229,11 @@ class AcrobatController(support.AcrobatSlave):
             q0, t_start = q, t
         solution, law = self._plan(values, q0)
         if not values["feedback"]:
-            tau = t - t_start
-            phase = solution.phase(tau)
-            u = solution.control(tau)
+            # absolute times (t < t_start + t_end), as announced: see Solution.arc_index
+            phase = solution.phase(t, t_start)
+            u = solution.control(t, t_start)
             t_arrival = t_start + solution.T
-            changes = _schedule_changes(solution, tau, t_start)
+            changes = _schedule_changes(solution, t, t_start)
             decision = law.decide(q, phase, _direction(solution))
             direction = decision.direction
         else:
