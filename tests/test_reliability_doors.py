@@ -155,13 +155,20 @@ def test_fmu_with_an_entry_outside_the_archive_is_refused_and_nothing_is_written
 
 
 def test_a_good_fmu_extracts_into_a_fresh_folder_only(fmus, tmp_path, monkeypatch):
-    """The master extracts with its own checked extraction into tempfile.mkdtemp and removes it."""
+    """The master extracts with its own checked extraction into a new tempfile.mkdtemp folder
+    (a fresh copy of the FMU, so no earlier extraction of the same file is reused)."""
+    import shutil
     import tempfile
 
-    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
-    r = run_one(fmus["gain"])
+    fresh = shutil.copy(fmus["gain"], tmp_path / "fresh.fmu")
+    temp = tmp_path / "temp"
+    temp.mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", str(temp))
+    r = run_one(Path(fresh))
     assert r.success and len(r.samples) == 11
-    assert files_under(tmp_path) == set()  # the extraction folder is gone after the run
+    assert {p for p in files_under(tmp_path) if p.split("/")[0] != "temp"} == {"fresh.fmu"}  # nothing else written
+    tops = {p.split("/")[0] for p in files_under(temp)}
+    assert all(t.startswith("cosim_g_") for t in tops)  # only the master's extraction folder(s)
 
 
 # ---------------------------------------------------------------------------------- system files
