@@ -31,6 +31,7 @@ from __future__ import annotations
 import importlib
 import io
 import math
+import operator
 import pickle
 import sys
 from dataclasses import dataclass
@@ -202,6 +203,19 @@ def _plain(value: Any, where: str) -> Any:
     raise TypeError(f"state entry {where!r} holds a {type(value).__name__}: only plain data is allowed")
 
 
+_FLAT_TYPES = frozenset({float, int, bool, str, type(None)})
+
+
+def _check_plain(internal: dict) -> None:
+    """:func:`_plain` for an internal state dict, cheap when every entry is a float, int, bool, str,
+    None or a tuple of those (the per-step case); anything else takes the full check (same error)."""
+    flat = _FLAT_TYPES
+    for value in internal.values():
+        if type(value) not in flat and (type(value) is not tuple or not all(type(v) in flat for v in value)):
+            _plain(internal, "internal")
+            return
+
+
 # --------------------------------------------------------------------------------------------
 # the slave base class
 # --------------------------------------------------------------------------------------------
@@ -262,12 +276,30 @@ class AcrobatSlave(Fmi2Slave):
         self._sys_path_cleaned = False
         self._getters: list[Callable[[], Any]] = []
         self._setters: list[Callable[[Any], None] | None] = []
+        # Fast paths of the getters/setters (per FMI type): value reference -> current value of every
+        # variable of that type (outputs valid while ``self._outputs`` is not None), the inputs that
+        # a setter may write directly, the output value references; see _fast_get/_fast_set.
+        self._table: dict[str, dict[int, Any]] = {t: {} for t in _PY_TYPES}
+        self._input_names: dict[str, dict[int, str]] = {t: {} for t in _PY_TYPES}
+        self._output_vrs: dict[str, list[int]] = {t: [] for t in _PY_TYPES}
+        self._output_names: dict[str, list[str]] = {t: [] for t in _PY_TYPES}
+        self._memo: Any = None  # what a subclass keeps from compute_outputs for step (see _current_outputs)
         for spec in self.VARIABLES:
             self._register(spec)
+        self._vr_of = {v.name: v.value_reference for v in self.vars.values()}
+        self._fast = {}
+        for t in _PY_TYPES:
+            out_vrs = frozenset(self._output_vrs[t])
+            names = self._output_names[t]
+            pick = operator.itemgetter(*names) if len(names) > 1 else ((lambda d, n=names[0]: (d[n],)) if names else None)
+            self._fast[t] = (self._table[t], out_vrs, frozenset(self._table[t]), self._input_names[t], _PY_TYPES[t],
+                             tuple(self._output_vrs[t]), pick)
 
     # ---- variables ------------------------------------------------------------------------
     def _register(self, spec) -> None:
         name, type_ = spec.name, spec.type
+        vr = len(self.vars)  # the value reference register_variable gives it
+        table = self._table[type_]
         if spec.causality == "output":
             default = _DEFAULT_OUT[type_]
             convert = _PY_TYPES[type_]
@@ -298,6 +330,7 @@ class AcrobatSlave(Fmi2Slave):
                         return
                     self._derived = None  # derived objects follow the parameters
                 self._values[name] = new
+                table[vr] = new
                 self._outputs = None
 
         var = _PYTHONFMU_TYPES[type_](
@@ -310,12 +343,26 @@ class AcrobatSlave(Fmi2Slave):
         )
         if spec.causality != "output":
             var.start = self._values[name]
+            table[vr] = self._values[name]
+            if spec.causality == "input":
+                self._input_names[type_][vr] = name
+        else:
+            table[vr] = _DEFAULT_OUT[type_]
+            self._output_vrs[type_].append(vr)
+            self._output_names[type_].append(name)
         self.register_variable(var)
+        assert var.value_reference == vr
         self._getters.append(getter)
         self._setters.append(setter)
 
+    def _sync_table(self) -> None:
+        """Parameters and inputs in the getters' tables again from ``self._values`` (after a state restore)."""
+        for name, value in self._values.items():
+            self._table[self._specs[name].type][self._vr_of[name]] = value
+
     def _current_outputs(self) -> dict[str, Any]:
         if self._outputs is None:
+            self._memo = None  # compute_outputs may set it again (for a step from this very state)
             try:
                 if self._error is not None:
                     self._outputs = {}
@@ -328,7 +375,24 @@ class AcrobatSlave(Fmi2Slave):
                 self._report(Fmi2Status.warning, f"outputs not computable (NaN until the inputs change): {exc}")
                 self._outputs = {}
             self._drop_unrepresentable(self._outputs)
+            self._fill_table(self._outputs)
         return self._outputs
+
+    def _fill_table(self, outputs: Mapping[str, Any]) -> None:
+        """Every output into the getters' tables, as its getter returns it (converted, or the default
+        when missing or not convertible: NaN into an Integer...)."""
+        for type_, (table, _, _, _, convert, vrs, pick) in self._fast.items():
+            if not vrs:
+                continue
+            try:
+                table.update(zip(vrs, map(convert, pick(outputs))))
+            except Exception:
+                default = _DEFAULT_OUT[type_]
+                for vr, name in zip(vrs, self._output_names[type_]):
+                    try:
+                        table[vr] = convert(outputs[name])
+                    except Exception:
+                        table[vr] = default
 
     def _drop_unrepresentable(self, outputs: dict) -> None:
         """Integer outputs outside the fmi2Integer range (a C int) are dropped, so they read as 0, with
@@ -498,7 +562,7 @@ class AcrobatSlave(Fmi2Slave):
             at_t["t"] = t  # the master's communication point is the time of the step
             internal = dict(self.step(self._values, at_t, t, h))
             internal["t"] = t + h
-            _plain(internal, "internal")
+            _check_plain(internal)
             self._internal = internal
             self._outputs = None
             return True
@@ -561,27 +625,57 @@ class AcrobatSlave(Fmi2Slave):
             except Exception as exc:
                 self._report(Fmi2Status.error, f"set{type_}(valueReference = {_vr_text(vr)}, value = {value!r}): {exc}")
 
+    def _fast_get(self, vrs, type_: str) -> list:
+        """:meth:`_get` from the table: outputs computed once per (parameters, inputs, state), then
+        read as dict lookups. Anything unusual (an unknown value reference, another type) takes
+        :meth:`_get`, which reports it."""
+        try:
+            table, output_vrs, known, _, _, _, _ = self._fast[type_]
+            if self._outputs is None and not output_vrs.isdisjoint(vrs):
+                if not known.issuperset(vrs):
+                    raise LookupError(vrs)
+                self._current_outputs()
+            return [table[vr] for vr in vrs]
+        except Exception:
+            return self._get(vrs, type_)
+
+    def _fast_set(self, vrs, values, type_: str) -> None:
+        """:meth:`_set` for inputs written directly (parameters and anything unusual take :meth:`_set`)."""
+        done = 0
+        try:
+            table, _, _, inputs, convert, _, _ = self._fast[type_]
+            stored = self._values
+            for vr, value in zip(vrs, values):
+                name = inputs[vr]
+                value = convert(value)
+                stored[name] = value
+                table[vr] = value
+                self._outputs = None
+                done += 1
+        except Exception:
+            self._set(list(vrs)[done:], list(values)[done:], type_)
+
     def get_real(self, vrs):
-        return self._get(vrs, "Real")
+        return self._fast_get(vrs, "Real")
 
     def get_integer(self, vrs):
-        return self._get(vrs, "Integer")
+        return self._fast_get(vrs, "Integer")
 
     def get_boolean(self, vrs):
-        return self._get(vrs, "Boolean")
+        return self._fast_get(vrs, "Boolean")
 
     def get_string(self, vrs):
         self._report(Fmi2Status.error, f"getString(valueReference = {list(vrs)!r}): this FMU has no String variables")
         return ["" for _ in vrs]
 
     def set_real(self, vrs, values):
-        self._set(vrs, values, "Real")
+        self._fast_set(vrs, values, "Real")
 
     def set_integer(self, vrs, values):
-        self._set(vrs, values, "Integer")
+        self._fast_set(vrs, values, "Integer")
 
     def set_boolean(self, vrs, values):
-        self._set(vrs, values, "Boolean")
+        self._fast_set(vrs, values, "Boolean")
 
     def set_string(self, vrs, values):
         self._report(Fmi2Status.error, f"setString(valueReference = {list(vrs)!r}): this FMU has no String variables")
@@ -614,6 +708,7 @@ class AcrobatSlave(Fmi2Slave):
             if set(values) != set(self._values):
                 raise ValueError("the state's variables do not match this FMU's")
             self._values = {name: _PY_TYPES[self._specs[name].type](v) for name, v in values.items()}
+            self._sync_table()
             self._internal = dict(internal)
             self._error = state.get("error")
             self._derived = state.get("derived")  # None after deserialization: rebuilt on demand

@@ -24,6 +24,7 @@ import acrobat_fmu_support as support
 # ecos delete after a run): import the bundle only once per process, or a second run segfaults.
 _MODULES = globals().get("_MODULES") or support.isolated_import(support.bundle_root(__file__), ("controller", "plant"))
 _plant = _MODULES["plant"]
+_flow = _plant.flow_scalar  # plant.flow for floats (what it calls for them), without the array round trip
 
 _FOLD_SLACK = 1e-12  # rad: psi = +-pi reached by rounding is still the folded posture
 
@@ -125,15 +126,15 @@ class AcrobatPlant(support.AcrobatSlave):
         t_piece, u_piece = t, u
         for t_k, u_k in pieces:  # exact flow piece by piece, each with its u held constant
             if t_k > t_piece:
-                q = _plant.flow(q, u_piece, t_k - t_piece, body, params["P0"])
+                q = _flow(q[0], q[1], u_piece, t_k - t_piece, body, params["P0"])
             if u_k != u_piece:
                 self.event(f"t = {t_k!r} s: announced switch applied inside the step [{t!r}, {t + h!r}] s, "
                            f"u = {u_piece!r} -> {u_k!r} rad/s")
             t_piece, u_piece = t_k, u_k
         if pieces:
-            q = _plant.flow(q, u_piece, (t + h) - t_piece, body, params["P0"])
+            q = _flow(q[0], q[1], u_piece, (t + h) - t_piece, body, params["P0"])
         elif h > 0.0:
-            q = _plant.flow(q, u, h, body, params["P0"])
+            q = _flow(q[0], q[1], u, h, body, params["P0"])
         psi, theta = float(q[0]), float(q[1])
         new = dict(internal)
         if abs(psi) > math.pi + _FOLD_SLACK and not internal["fold_warned"]:
