@@ -66,6 +66,7 @@ def simulate_isolated(system: System, *, max_wall_time: float | None = None, gra
     rows: list = []
     events: list = []
     last_t = check.t0
+    counters = [0, 0]  # steps, rollbacks at the last report
     deadline = time.monotonic() + STARTUP_TIMEOUT_S
     try:
         while True:
@@ -78,7 +79,7 @@ def simulate_isolated(system: System, *, max_wall_time: float | None = None, gra
                 if kind == "started":
                     deadline = time.monotonic() + (max_wall_time + grace if max_wall_time else float("inf"))
                 elif kind == "rows":
-                    _, last_t, new_rows, new_events = msg
+                    _, last_t, new_rows, new_events, counters[0], counters[1] = msg
                     rows += new_rows
                     events += new_events
                     if progress is not None:
@@ -94,7 +95,7 @@ def simulate_isolated(system: System, *, max_wall_time: float | None = None, gra
                     raise RuntimeError(f"the simulation process failed: {msg[1]}")
             elif time.monotonic() > deadline:
                 _kill(proc)
-                partial = _partial(names, rows, events, "timeout", wall0)
+                partial = _partial(names, rows, events, "timeout", wall0, counters)
                 raise MasterError(
                     f"wall-clock budget max_wall_time = {max_wall_time} s used up and the running step did not "
                     f"return within {grace} s more (a doStep that never returns): the simulation process was "
@@ -109,7 +110,7 @@ def simulate_isolated(system: System, *, max_wall_time: float | None = None, gra
             code = proc.returncode
         how = (f"signal {signal.Signals(-code).name}" if code is not None and code < 0 and -code in
                signal.Signals._value2member_map_ else f"exit status {code}")
-        partial = _partial(names, rows, events, "crash", wall0)
+        partial = _partial(names, rows, events, "crash", wall0, counters)
         raise MasterError(f"the simulation process died ({how}) after t ~ {last_t!r} s of {t_stop!r} s; rows up "
                           "to the last progress report kept", status="crash", time=last_t, result=partial)
     finally:
@@ -123,8 +124,9 @@ def _kill(proc) -> None:
     proc.wait()
 
 
-def _partial(names, rows, events, status, wall0) -> Result:
-    res = Result(samples=make_samples(names, rows), events=list(events), status=status)
+def _partial(names, rows, events, status, wall0, counters) -> Result:
+    res = Result(samples=make_samples(names, rows), events=list(events), status=status, steps=counters[0],
+                 rollbacks=counters[1])
     res.wall_time_s = time.perf_counter() - wall0
     return res
 
@@ -146,7 +148,7 @@ def _child(fd_in: int, fd_out: int) -> None:  # pragma: no cover - runs in the c
     def report(t, stop):
         master = holder[0]
         rows, evs = master.rows, master.result.events
-        conn.send(("rows", t, rows[sent[0]:], evs[sent[1]:]))
+        conn.send(("rows", t, rows[sent[0]:], evs[sent[1]:], master.result.steps, master.result.rollbacks))
         sent[0], sent[1] = len(rows), len(evs)
 
     try:

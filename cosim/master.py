@@ -711,6 +711,7 @@ class Master:
                 elif t == t_grid and (n % record_every == 0 or n == N):
                     rows.append(row_fn(t))
                 if progress is not None and (t >= next_progress or n == N):
+                    res.steps = steps  # live for a reporter that reads the result (simulate_isolated)
                     progress(t, t_stop)
                     next_progress = t + dprog
         finally:

@@ -1,6 +1,7 @@
 """Result of a co-simulation run: samples, event log, counters."""
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Sequence
@@ -76,6 +77,22 @@ class Result:
             for e in self.events:
                 f.write(f"{e.time!r},{e.kind},{e.component},{e.variable},{e.left!r},{e.right!r}\n")
         return path
+
+    def summary_dict(self) -> dict:
+        """The run in JSON-ready form (non-finite floats as None): status, message, rows, the last
+        time reached, steps, rollbacks, events (each a dict), wall_time_s."""
+        def num(x):
+            return float(x) if math.isfinite(x) else None
+
+        times = self.samples["time"]
+        return {
+            "status": self.status, "message": self.message, "rows": int(len(self.samples)),
+            "last_time": num(times[-1]) if len(times) else None, "steps": int(self.steps),
+            "rollbacks": int(self.rollbacks), "n_events": self.n_events,
+            "events": [{"time": e.time, "kind": e.kind, "component": e.component, "variable": e.variable,
+                        "left": num(e.left), "right": num(e.right)} for e in self.events],
+            "wall_time_s": float(self.wall_time_s),
+        }
 
     def summary(self) -> str:
         return (f"{self.status}: {len(self.samples)} rows, {self.steps} steps, {self.n_events} events, "

@@ -202,6 +202,23 @@ def read_ssp(path: str | Path, extract_to: str | Path | None = None) -> System:
     return System(tuple(comps), tuple(conns), root.name or "system")
 
 
+def read_default_experiment(path: str | Path) -> tuple[float | None, float | None]:
+    """``(startTime, stopTime)`` of the SSP file's ``ssd:DefaultExperiment`` (None where absent);
+    fmpy's SSD reader does not read this element. Call after :func:`read_ssp` accepted the file."""
+    from xml.etree import ElementTree
+
+    path = Path(path)
+    with open_archive(path, "read_ssp.path", "an SSP file") as zf:
+        root = ElementTree.fromstring(zf.read("SystemStructure.ssd"))
+    ns = "{http://ssp-standard.org/SSP1/SystemStructureDescription}"
+    exp = root.find(f"{ns}DefaultExperiment")
+    out = []
+    for attr in ("startTime", "stopTime"):
+        text = None if exp is None else exp.get(attr)
+        out.append(None if text is None else _value("Real", text, f"DefaultExperiment.{attr}"))
+    return out[0], out[1]
+
+
 def fmpy_parameter_set(system: System):
     """The system's parameter values as one ``fmpy.ssp.ssd.ParameterSet`` with 'component.variable'
     names: ``fmpy.ssp.simulation.simulate_ssp`` ignores ParameterBindings and takes this instead."""
