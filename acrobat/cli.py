@@ -6,6 +6,9 @@
                      [--stop-time T] [--plot] [--animate] [--fmu-dir DIR] [--debug]
                                                 co-simulate the two FMUs; results.csv, events.csv,
                                                 summary.json (and pictures) in DIR (default results)
+    acrobat cosim SSPFILE [--out DIR] [--step H] [--stop-time T] [--max-wall-time S] [--debug]
+                                                run any SSP system through the cosim master (child process);
+                                                results.csv, events.csv, summary.json in DIR, also on failure
     acrobat build [--out DIR] [--debug]         build the FMUs and acrobat.ssp into DIR (default build/fmus)
 
 Bad input (a problem file field, a missing file, bad TOML) is one line on stderr naming the field,
@@ -190,8 +193,77 @@ def _run_simulate(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+# --- acrobat cosim ---------------------------------------------------------------------------------
+
+def _add_cosim(sub) -> None:
+    p = sub.add_parser(
+        "cosim",
+        help="run any SSP system file through the cosim master",
+        description="Read an SSP 1.0 system file (FMUs inside, ParameterBindings applied), run it through the "
+        "cosim master in a child process (a crashing or hung FMU cannot take this command down) and write "
+        "results.csv, events.csv and summary.json (status, message, steps, rollbacks, events, wall_time_s) to "
+        "DIR, also when the run stops early. No event outputs are declared: fixed grid, fmi2Discard retried.",
+    )
+    p.add_argument("ssp", metavar="SSPFILE", type=Path, help="the .ssp file")
+    p.add_argument("--out", metavar="DIR", type=Path, default=Path("results"), help="output folder (default: results)")
+    p.add_argument("--step", metavar="H", help="communication step in s (default 0.01)")
+    p.add_argument("--stop-time", metavar="T", help="stop time in s (default: the file's DefaultExperiment stopTime)")
+    p.add_argument("--max-wall-time", metavar="S", help="stop the run after S seconds of wall clock (a hung FMU is "
+                   "killed 2 s later)")
+    _common(p)
+    p.set_defaults(run=_run_cosim)
+
+
+def _run_cosim(args: argparse.Namespace) -> int:
+    import json
+
+    import cosim
+    from cosim.ssp import read_default_experiment
+
+    from . import problem as pf
+
+    step = _option("step", args.step, pf.positive) or 0.01
+    stop = _option("stop-time", args.stop_time, pf.positive)
+    max_wall = _option("max-wall-time", args.max_wall_time, pf.positive)
+    try:
+        system = cosim.read_ssp(args.ssp)
+        start, file_stop = read_default_experiment(args.ssp)
+        start = start or 0.0
+        if stop is None and file_stop is None:
+            raise ProblemError("--stop-time", None, "needed: the SSP file has no DefaultExperiment stopTime")
+        stop = stop if stop is not None else file_stop
+        if stop <= start:
+            raise ProblemError("--stop-time", stop, f"must be > the start time {start!r} s")
+        progress = _Progress(sys.stderr.isatty() and (stop - start) / step > 20_000)
+        try:
+            result, failure = cosim.simulate_isolated(system, start_time=start, stop_time=stop, step_size=step,
+                                                      max_wall_time=max_wall, progress=progress), None
+        except cosim.MasterError as err:
+            result, failure = err.result, err
+    except cosim.ConfigurationError as err:  # bad input: the same one line and exit status 2 as a problem file
+        raise ProblemError(err.field, err.value, err.allowed) from err
+    args.out.mkdir(parents=True, exist_ok=True)
+    summary = {"ssp": str(args.ssp), "system": system.name, "start_time": start, "stop_time": stop, "step": step,
+               **result.summary_dict()}
+    if failure is not None:
+        summary.update(status=failure.status, message=str(failure), component=failure.component,
+                       function=failure.function, failure_time=failure.time)
+    paths = {"results": result.write_csv(args.out / "results.csv"),
+             "events": result.write_events_csv(args.out / "events.csv"), "summary": args.out / "summary.json"}
+    paths["summary"].write_text(json.dumps(summary, indent=2, allow_nan=False) + "\n")
+    print(f"{system.name}: {summary['status']}: {summary['rows']} rows up to t = {summary['last_time']!r} s, "
+          f"{summary['steps']} steps, {summary['rollbacks']} rollbacks, {summary['wall_time_s']:.3f} s")
+    for name, path in paths.items():
+        print(f"{name}: {path}")
+    if failure is not None:
+        raise RuntimeError(f"the co-simulation stopped: {failure} (results up to t = {summary['last_time']!r} s "
+                           f"are in {args.out})")
+    return EXIT_OK
+
+
 #: subcommand name -> function adding its parser (in the order of ``acrobat --help``).
-COMMANDS: dict[str, Callable] = {"solve": _add_solve, "simulate": _add_simulate, "build": _add_build}
+COMMANDS: dict[str, Callable] = {"solve": _add_solve, "simulate": _add_simulate, "cosim": _add_cosim,
+                                 "build": _add_build}
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -251,3 +251,80 @@ def test_ssp_with_an_algebraic_loop_names_it(fmus, tmp_path):
         simulate(read_ssp(loop, extract_to=tmp_path / "x"), stop_time=1.0, step_size=0.1)
     assert set(info.value.loop) == {"g1.y", "g2.u", "g2.y", "g1.u"}
     assert info.value.field == "connections" and "break it with a component" in info.value.allowed
+
+
+# ---------------------------------------------------------------------------------- the command line
+def acrobat(*args):
+    return subprocess.run([sys.executable, "-m", "acrobat.cli", *map(str, args)], cwd=ROOT, capture_output=True,
+                          text=True, timeout=120)
+
+
+def bad_files(fmus, tmp_path) -> dict[str, Path]:
+    """One broken SSP file per door (each from the good one), the name -> path."""
+    good = write_ssp(System([Component("src", fmus["schedule"], {"t_on": 0.3}), Component("plant", fmus["integrator"])],
+                            [Connection("src", "v", "plant", "u")], name="pulse"), tmp_path / "good.ssp", stop_time=1.0)
+    files = {"good": good}
+    (tmp_path / "text.ssp").write_text("hello")
+    files["not a zip"] = tmp_path / "text.ssp"
+    files["no such file"] = tmp_path / "none.ssp"
+    files["malformed XML"] = ssd_variant(good, tmp_path / "cut.ssp", lambda t: t[: len(t) // 2])
+    files["missing FMU"] = copy_zip(good, tmp_path / "missing.ssp",
+                                    rename=lambda n: None if n == "resources/CosimTestIntegrator.fmu" else n)
+    files["unknown variable"] = ssd_variant(good, tmp_path / "var.ssp",
+                                            lambda t: t.replace('endConnector="u"', 'endConnector="uu"'))
+    files["mismatched types"] = ssd_variant(good, tmp_path / "types.ssp",
+                                            lambda t: t.replace('startConnector="v"', 'startConnector="on"'))
+    files["'..' entry"] = copy_zip(good, tmp_path / "slip.ssp", extra=[("../../slipped.txt", "x")])
+    files["algebraic loop"] = write_ssp(System([Component("g1", fmus["gain"]), Component("g2", fmus["gain"])],
+                                               [Connection("g1", "y", "g2", "u"), Connection("g2", "y", "g1", "u")]),
+                                        tmp_path / "loop.ssp", stop_time=1.0)
+    win = copy_zip(fmus["gain"], tmp_path / "win.fmu", rename=lambda n: None if "linux64" in n else n)
+    files["other platform"] = write_ssp(System([Component("g", win)]), tmp_path / "win.ssp", stop_time=1.0)
+    files["no stop time"] = write_ssp(System([Component("g", fmus["gain"])]), tmp_path / "nostop.ssp")
+    return files
+
+
+CLI_DOORS = [  # (file, extra args, the field named, a piece of what is allowed)
+    ("no such file", (), "read_ssp.path", "no such file"),
+    ("not a zip", (), "read_ssp.path", "zip archive"),
+    ("malformed XML", (), "read_ssp.path", "not a valid SSP 1.0 file"),
+    ("missing FMU", (), "component plant.source", "not in the archive"),
+    ("unknown variable", (), "Connection", "no such variable"),
+    ("mismatched types", (), "Connection", "types differ (Boolean -> Real)"),
+    ("'..' entry", (), "read_ssp.path", "'..' part"),
+    ("algebraic loop", (), "connections", "algebraic loop"),
+    ("other platform", (), "g.fmu_path", "needs binaries/linux64/CosimTestGain.so; the FMU has binaries for win64"),
+    ("no stop time", (), "--stop-time", "no DefaultExperiment stopTime"),
+    ("good", ("--step", "0"), "--step", "> 0"),
+    ("good", ("--stop-time", "nan"), "--stop-time", "finite"),
+    ("good", ("--max-wall-time", "-1"), "--max-wall-time", "> 0"),
+]
+
+
+def test_every_door_refuses_on_the_command_line_with_one_line_and_exit_2(fmus, tmp_path):
+    files = bad_files(fmus, tmp_path)
+    for name, extra, field, allowed in CLI_DOORS:
+        out = tmp_path / "out" / name.replace(" ", "_")
+        res = acrobat("cosim", files[name], "--out", out, *extra)
+        lines = res.stderr.strip().splitlines()
+        assert res.returncode == 2, (name, res.stderr)
+        assert len(lines) == 1 and "Traceback" not in res.stderr, (name, res.stderr)
+        assert lines[0].startswith(f"acrobat cosim: error: `{field}` = ") and allowed in lines[0], (name, lines[0])
+        assert not out.exists(), name  # refused before anything ran or was written
+    assert not (tmp_path / "slipped.txt").exists() and not (tmp_path.parent / "slipped.txt").exists()
+
+
+def test_the_good_file_runs_on_the_command_line(fmus, tmp_path):
+    """The pulse: schedule v = 1 from t_on = 0.3 s to its default t_off = 0.75 s into the integrator:
+    y(1) = 0.45 (both instants on the 0.01 grid, so the generic command, which declares no time
+    events, gets the exact integral; rounding only)."""
+    from fmpy.util import read_csv
+
+    files = bad_files(fmus, tmp_path)
+    res = acrobat("cosim", files["good"], "--out", tmp_path / "run")
+    assert res.returncode == 0, res.stderr
+    summary = json.loads((tmp_path / "run" / "summary.json").read_text())
+    assert {"status", "message", "steps", "rollbacks", "events", "wall_time_s"} <= set(summary)
+    assert (summary["status"], summary["steps"], summary["stop_time"], summary["system"]) == ("success", 100, 1.0, "pulse")
+    table = read_csv(tmp_path / "run" / "results.csv")
+    assert len(table) == 101 and table["plant.y"][-1] == pytest.approx(0.45, abs=1e-12)

@@ -235,3 +235,38 @@ def test_isolated_runs_equal_in_process_runs_and_report_the_same_errors(fmus):
         simulate_isolated(good_system(fmus), stop_time=1.0, step_size=-1.0)
     with pytest.raises(ConfigurationError, match="`grace`"):
         simulate_isolated(good_system(fmus), stop_time=1.0, step_size=0.1, grace=0)
+
+
+# ---------------------------------------------------------------------------------- the command line
+def cosim_cli(ssp, out, *args):
+    t0 = time.perf_counter()
+    res = subprocess.run([sys.executable, "-m", "acrobat.cli", "cosim", str(ssp), "--out", str(out), *map(str, args)],
+                         cwd=ROOT, capture_output=True, text=True, timeout=120)
+    return res, time.perf_counter() - t0
+
+
+@pytest.mark.parametrize("mode, params, args, status, text", [
+    (1, {"h_ok": 0.0}, (), "discard", "kept returning fmi2Discard"),
+    (2, {}, (), "fatal", "returned fmi2Fatal at t = 0.5 s"),
+    (3, {}, (), "non-finite", "output `f.y` = nan at t = 0.51 s cannot drive `plant.u`"),
+    (6, {}, ("--max-wall-time", "1"), "timeout", "did not return"),
+    (7, {}, (), "crash", "signal SIGSEGV"),
+])
+def test_a_stopped_generic_run_writes_its_results_and_says_why(fmus, tmp_path, mode, params, args, status, text):
+    from fmpy.util import read_csv
+
+    from cosim import write_ssp
+
+    ssp = write_ssp(fault_system(fmus, mode, **params), tmp_path / "faulty.ssp", stop_time=1.0)
+    res, wall = cosim_cli(ssp, tmp_path / "out", "--step", H, *args)
+    assert res.returncode == 1, res.stderr
+    last = res.stderr.strip().splitlines()[-1]
+    assert last.startswith("acrobat cosim: error: ") and text in last and "results up to t = 0.5 s" in last
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert summary["status"] == status and text in summary["message"]
+    assert {"steps", "rollbacks", "events", "wall_time_s"} <= set(summary) and summary["steps"] >= 50
+    table = read_csv(tmp_path / "out" / "results.csv")
+    np.testing.assert_allclose(table["time"], np.arange(51) * H, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(table["plant.y"], clock_integral(table["time"]), rtol=0, atol=1e-14)
+    if mode == 6:
+        assert wall < 1.0 + 2.0 + 10.0  # budget + the command's 2 s grace + two interpreters' start-up
