@@ -304,3 +304,6 @@ class AcrobatController(support.AcrobatSlave):
                     self.event(f"t = {t_start + ts!r} s: scheduled switch inside the step [{t!r}, {t + h!r}] s "
                                "(the command changes at the next communication point)")
         return new
+
+
+support.keep_first_definitions()  # pythonfmu re-runs this file per instance: free the copies

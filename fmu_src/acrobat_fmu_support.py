@@ -28,6 +28,7 @@ Measured facts this module designs around (pythonfmu 0.7.0, see ../../shared/FMI
 """
 from __future__ import annotations
 
+import ctypes
 import importlib
 import io
 import math
@@ -54,6 +55,7 @@ __all__ = [
     "bundle_root",
     "isolated_import",
     "format_value",
+    "keep_first_definitions",
 ]
 
 #: Name of the folder under ``resources/`` holding copies of the repository's pure packages.
@@ -163,6 +165,39 @@ def isolated_import(root: str | Path, packages: Iterable[str]) -> dict[str, Modu
         if not Path(module_file).resolve().is_relative_to(Path(root).resolve()):
             raise ImportError(f"`{name}` was imported from {module_file!r}, not from {root!r}")
     return loaded
+
+
+def keep_first_definitions() -> None:
+    """The last line of each slave script: undo what pythonfmu leaks when it re-runs the script.
+
+    pythonfmu 0.7.0 runs the script's text again at every fmi2Instantiate, in the cached module's
+    globals with a fresh locals dict, and its C++ class finder keeps a never-released list of the
+    MRO of every class that run defines: each run's classes, their methods and code objects stay
+    alive, about 40 KB per instantiation (measured, tests/test_endurance.py). In such a re-run
+    (locals are not the globals) every class the run defined again is replaced in the run's
+    namespace by the module's first definition, so the new copies are freed; the class finder
+    then names the first class, which is the one it uses anyway (it reads it from the module).
+
+    The same class finder also releases a reference it does not own: the module's globals dict
+    (``PyModule_GetDict`` is borrowed), one per run. The leaked methods (each holding the dict as
+    ``__globals__``) used to cover that; freeing them without giving the reference back frees the
+    module's globals after a few instantiations (segfault, reproduced). So each re-run gives one
+    reference back (``Py_IncRef``). A normal import (the builder, tests) is left alone.
+    """
+    frame = sys._getframe(1)
+    try:
+        local, glob = frame.f_locals, frame.f_globals
+        if local is glob:
+            return
+        ctypes.pythonapi.Py_IncRef(ctypes.py_object(glob))
+        module = glob.get("__name__")
+        for name, value in list(local.items()):
+            first = glob.get(name)
+            if (isinstance(value, type) and isinstance(first, type) and value is not first
+                    and value.__module__ == module):
+                local[name] = first
+    finally:
+        del frame
 
 
 # --------------------------------------------------------------------------------------------

@@ -167,3 +167,6 @@ class AcrobatPlant(support.AcrobatSlave):
                     raise ValueError(f"`{name_u}` = {u_k!r}: must be a finite joint rate (rad/s)")
                 pieces.append((t_k, u_k))
         return pieces
+
+
+support.keep_first_definitions()  # pythonfmu re-runs this file per instance: free the copies
