@@ -5,14 +5,32 @@ Loading uses fmpy's own API (``read_model_description``, ``extract``, ``FMU2Slav
 loop calls the ctypes functions fmpy loaded (``slave.dll.fmi2DoStep`` etc., the same objects
 fmpy's ``_call`` uses) directly, so no Python wrapper allocates per step, and checks the returned
 status itself.
+
+Repeated runs in one process (measured with the acrobat FMUs, tests/test_endurance.py)
+    Checking and extracting an archive, reading its modelDescription.xml and removing the folder
+    again cost about 60 % of a short run (rmdir is slow on overlay file systems). So each FMU file
+    (path, size, mtime, inode) is checked, read and extracted once per process (:func:`prepare`)
+    and its folder is shared by every instance and removed at interpreter exit
+    (:func:`clear_cache` removes it earlier). Every instance's messages go through one
+    process-wide logger callback and are routed by ``componentEnvironment``: fmpy's native logger
+    proxy (``addLoggerProxy``) keeps a single global target, the callback of the instance created
+    last (measured), so per-instance callbacks would mix the logs of concurrent masters and call
+    a freed callback once the other master is gone. fmpy's ``FMU2Slave`` changes the process's
+    working directory around ``dlopen``; loading is serialized by a lock so that masters in
+    several threads cannot leave the process in another (or a removed) directory.
 """
 from __future__ import annotations
 
+import atexit
 import collections
+import itertools
 import logging
 import math
+import os
 import shutil
 import tempfile
+import threading
+import weakref
 from ctypes import byref, c_double, c_int, c_uint
 from pathlib import Path
 from typing import Iterable
@@ -46,6 +64,86 @@ def _check_platform(name: str, path: Path, model_identifier: str, entries) -> No
                              + f"; rebuild or export it for {platform}")
 
 
+class Prepared:
+    """What one FMU file gives every instance: its checked entries, model description and the
+    folder it is extracted to (extracted on first use, shared, read-only by convention)."""
+
+    def __init__(self, path: Path, entries: list[str], md):
+        self.path, self.entries, self.md = path, entries, md
+        self.unzipdir: str | None = None
+
+
+_CACHE: dict[tuple, Prepared] = {}
+_CACHE_LOCK = threading.Lock()   # the cache and the extraction
+_LOAD_LOCK = threading.Lock()    # FMU2Slave's chdir + dlopen + chdir back
+_UNITS: "weakref.WeakValueDictionary[int, Unit]" = weakref.WeakValueDictionary()
+_ENV_IDS = itertools.count(1)
+
+
+def _file_key(path: Path, validate: bool) -> tuple | None:
+    try:
+        st = os.stat(path)
+    except OSError:
+        return None
+    return (str(path.resolve()), st.st_size, st.st_mtime_ns, st.st_ino, bool(validate))
+
+
+def prepare(path: Path, validate: bool, check) -> Prepared:
+    """The cached :class:`Prepared` of ``path``; ``check(path) -> (entries, md)`` runs (and raises
+    its ConfigurationError) only for a file not seen before in this version."""
+    key = _file_key(path, validate)
+    with _CACHE_LOCK:
+        hit = _CACHE.get(key) if key is not None else None
+    if hit is not None:
+        return hit
+    entries, md = check(path)
+    with _CACHE_LOCK:
+        return _CACHE.setdefault(key, Prepared(path, entries, md)) if key is not None else Prepared(path, entries, md)
+
+
+def _extract(prep: Prepared, name: str) -> str:
+    with _CACHE_LOCK:
+        if prep.unzipdir is None or not os.path.isdir(prep.unzipdir):
+            unzipdir = tempfile.mkdtemp(prefix=f"cosim_{name}_")
+            try:
+                with open_archive(prep.path, f"{name}.fmu_path", "an FMU") as zf:
+                    safe_extract(zf, Path(unzipdir))
+            except BaseException:
+                shutil.rmtree(unzipdir, ignore_errors=True)
+                raise
+            prep.unzipdir = unzipdir
+        return prep.unzipdir
+
+
+def clear_cache() -> None:
+    """Forget every prepared FMU and remove its folder (instances still alive keep working on
+    Linux only as far as their files are already open: call it between runs)."""
+    with _CACHE_LOCK:
+        dirs = [p.unzipdir for p in _CACHE.values() if p.unzipdir]
+        _CACHE.clear()
+    for d in dirs:
+        shutil.rmtree(d, ignore_errors=True)
+
+
+atexit.register(clear_cache)
+
+
+def _route_log(env, instance_name, status, category, message):
+    unit = _UNITS.get(env or 0)
+    if unit is not None:
+        unit._on_log(env, instance_name, status, category, message)
+    else:  # a message after the instance was freed (or from a foreign instance): keep it visible
+        logging.getLogger("cosim.fmu").log(
+            _LEVEL[status] if 0 <= status < len(_LEVEL) else logging.ERROR, "%s [%s] %s",
+            instance_name.decode("utf-8", "replace") if instance_name else "?",
+            category.decode("utf-8", "replace") if category else "-",
+            message.decode("utf-8", "replace") if message else "")
+
+
+#: One callback for the process, never freed (fmpy's proxy keeps a pointer to the last one set).
+_LOGGER = fmi2CallbackLoggerTYPE(_route_log)
+
+
 class FmuCallFailed(Exception):
     """Internal: an FMI call returned Discard/Error/Fatal (the master turns it into MasterError)."""
 
@@ -64,41 +162,47 @@ class Unit:
     def __init__(self, name: str, fmu_path: Path, log_lines: int = 50, router: dict | None = None,
                  validate: bool = True):
         self.name = name
-        # pythonfmu 0.7.0 sends every instance's messages through the logger callback of the
-        # instance created last (measured), so messages are routed by their instanceName argument.
+        # messages arrive through the process-wide callback, routed by componentEnvironment to the
+        # unit that created the instance (see the module docstring); ``router`` (instanceName ->
+        # unit, shared by one master's units) is kept for callers that pass one.
         self.router = router if router is not None else {}
         self.router[name] = self
         self.path = Path(fmu_path)
         if not self.path.is_file():
             raise ConfigurationError(f"{name}.fmu_path", str(self.path), "no such file")
-        from fmpy.model_description import ValidationError
-        with open_archive(self.path, f"{name}.fmu_path", "an FMU") as zf:
-            entries = zf.namelist()
+
+        def check(path):
+            from fmpy.model_description import ValidationError
+            with open_archive(path, f"{name}.fmu_path", "an FMU") as zf:
+                entries = zf.namelist()
+                try:
+                    bad = zf.testzip()  # every member's CRC: a damaged archive fails here, not mid-run
+                except Exception as e:
+                    bad = f"? ({e})"
+            if bad is not None:
+                raise ConfigurationError(f"{name}.fmu_path", str(path),
+                                         f"damaged archive: entry {bad} fails its CRC check (copy or rebuild the FMU)")
+            if "modelDescription.xml" not in entries:
+                raise ConfigurationError(f"{name}.fmu_path", str(path),
+                                         "has no modelDescription.xml at the top of the archive (not an FMU)")
             try:
-                bad = zf.testzip()  # every member's CRC: a damaged archive fails here, not mid-run
+                md = read_model_description(str(path), validate=validate)
+            except ValidationError as e:
+                raise ConfigurationError(f"{name}.fmu_path", str(path),
+                                         "modelDescription.xml fails fmpy's validation (pass validate=False to run it "
+                                         "anyway): " + "; ".join(str(p) for p in e.problems)) from None
             except Exception as e:
-                bad = f"? ({e})"
-        if bad is not None:
-            raise ConfigurationError(f"{name}.fmu_path", str(self.path),
-                                     f"damaged archive: entry {bad} fails its CRC check (copy or rebuild the FMU)")
-        if "modelDescription.xml" not in entries:
-            raise ConfigurationError(f"{name}.fmu_path", str(self.path),
-                                     "has no modelDescription.xml at the top of the archive (not an FMU)")
-        try:
-            md = read_model_description(str(self.path), validate=validate)
-        except ValidationError as e:
-            raise ConfigurationError(f"{name}.fmu_path", str(self.path),
-                                     "modelDescription.xml fails fmpy's validation (pass validate=False to run it "
-                                     "anyway): " + "; ".join(str(p) for p in e.problems)) from None
-        except Exception as e:
-            raise ConfigurationError(f"{name}.fmu_path", str(self.path), f"not a readable FMU: {e}") from None
-        if md.fmiVersion != "2.0" or md.coSimulation is None:
-            raise ConfigurationError(f"{name}.fmu_path", str(self.path),
-                                     f"needs an FMI 2.0 co-simulation FMU (found fmiVersion {md.fmiVersion}, "
-                                     f"coSimulation={'yes' if md.coSimulation else 'no'})")
-        self.md = md
+                raise ConfigurationError(f"{name}.fmu_path", str(path), f"not a readable FMU: {e}") from None
+            if md.fmiVersion != "2.0" or md.coSimulation is None:
+                raise ConfigurationError(f"{name}.fmu_path", str(path),
+                                         f"needs an FMI 2.0 co-simulation FMU (found fmiVersion {md.fmiVersion}, "
+                                         f"coSimulation={'yes' if md.coSimulation else 'no'})")
+            _check_platform(name, path, md.coSimulation.modelIdentifier, entries)
+            return entries, md
+
+        self._prepared = prepare(self.path, validate, check)
+        md = self.md = self._prepared.md
         cs = md.coSimulation
-        _check_platform(name, self.path, cs.modelIdentifier, entries)
         self.variable_step = bool(cs.canHandleVariableCommunicationStepSize)
         self.can_save_state = bool(cs.canGetAndSetFMUstate)
         self.variables = {v.name: v for v in md.modelVariables}
@@ -133,13 +237,15 @@ class Unit:
 
     # -- life cycle --------------------------------------------------------------------------
     def instantiate(self, start_time: float, stop_time: float | None, parameters: dict) -> None:
-        self.unzipdir = tempfile.mkdtemp(prefix=f"cosim_{self.name}_")
-        with open_archive(self.path, f"{self.name}.fmu_path", "an FMU") as zf:
-            safe_extract(zf, Path(self.unzipdir))
-        self.slave = FMU2Slave(guid=self.md.guid, unzipDirectory=self.unzipdir,
-                               modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=self.name)
+        self.unzipdir = _extract(self._prepared, self.name)
+        with _LOAD_LOCK:
+            self.slave = FMU2Slave(guid=self.md.guid, unzipDirectory=self.unzipdir,
+                                   modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=self.name)
+        self._env = next(_ENV_IDS)
+        _UNITS[self._env] = self
         cb = fmi2CallbackFunctions()
-        cb.logger = fmi2CallbackLoggerTYPE(self._on_log)
+        cb.logger = _LOGGER
+        cb.componentEnvironment = self._env
         cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
         cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
         try:  # fmpy's native proxy formats the variadic message (as fmpy.simulation does)
@@ -225,7 +331,7 @@ class Unit:
             self.slave.freeInstance()
         except Exception as e:  # pragma: no cover
             self.log.append(f"[fmi2FreeInstance] {e}")
-        shutil.rmtree(self.unzipdir, ignore_errors=True)  # as fmpy.simulate_fmu does
+        _UNITS.pop(self._env, None)  # the folder stays: shared, removed by clear_cache / at exit
 
     # -- prebuilt fast calls -------------------------------------------------------------------
     def getter(self, kind: str, vrs: Iterable[int]):
