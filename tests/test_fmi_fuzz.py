@@ -20,7 +20,11 @@ What each sequence must show (:func:`problems`):
 * every non-OK status of a call is explained by at least one non-OK log message during that call
   (checked while debug logging is on for all categories: with ``fmi2SetDebugLogging(false)``
   pythonfmu's C++ layer drops every message, and the FMUs can only print to stderr);
-* no call makes fmpy itself fail (a Python exception in the driver other than FMICallException).
+* no call makes fmpy itself fail (a Python exception in the driver other than FMICallException:
+  e.g. the host's own interpreter left with a pending exception by the FMU);
+* state round trips (:func:`roundtrip_problems`): everything read after fmi2SetFMUstate equals,
+  bit for bit, what was read when the state was saved (in memory or serialized and back),
+  whatever ran in between (steps, odd steps, sets, reset, terminate...).
 
 The second half checks parameters and inputs set by another tool (non-finite, masses/lengths/
 inertias <= 0, P0 = 0, u_max <= 0, psi outside [-pi, pi]; NaN/inf arriving on an input during
@@ -51,9 +55,9 @@ DRIVER = Path(__file__).resolve().parent / "fuzz_driver.py"
 ROOT = DRIVER.parents[1]
 RECYCLE = 20  # sequences per child process (a fresh interpreter often, without paying a start-up per sequence)
 TIMEOUT = 60.0  # s for one sequence (they take milliseconds; a hang is a failure)
-# sequences per FMU (about 6 s each on the 2 shared cores); more when hunting bugs:
+# sequences per FMU (20-45 ms each on the 2 shared cores: 12-25 s per FMU); more when hunting bugs:
 # ACROBAT_FUZZ_EXAMPLES=5000 HYPOTHESIS_PROFILE=explore python -m pytest tests/test_fmi_fuzz.py
-MAX_EXAMPLES = int(os.environ.get("ACROBAT_FUZZ_EXAMPLES", "300"))
+MAX_EXAMPLES = int(os.environ.get("ACROBAT_FUZZ_EXAMPLES", "600"))
 FMUS = ("AcrobatController", "AcrobatPlant")
 OK, WARNING, DISCARD, ERROR, FATAL = range(5)
 STATUS_NAMES = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
