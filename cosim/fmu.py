@@ -71,6 +71,7 @@ class Prepared:
     def __init__(self, path: Path, entries: list[str], md):
         self.path, self.entries, self.md = path, entries, md
         self.unzipdir: str | None = None
+        self.owner = 0  # pid of the process that extracted it (a forked child must not remove it at exit)
 
 
 _CACHE: dict[tuple, Prepared] = {}
@@ -111,21 +112,23 @@ def _extract(prep: Prepared, name: str) -> str:
             except BaseException:
                 shutil.rmtree(unzipdir, ignore_errors=True)
                 raise
-            prep.unzipdir = unzipdir
+            prep.unzipdir, prep.owner = unzipdir, os.getpid()
         return prep.unzipdir
 
 
-def clear_cache() -> None:
+def clear_cache(*, only_own: bool = False) -> None:
     """Forget every prepared FMU and remove its folder (instances still alive keep working on
-    Linux only as far as their files are already open: call it between runs)."""
+    Linux only as far as their files are already open: call it between runs). ``only_own``: remove
+    only folders this process extracted (at exit: a forked child leaves its parent's alone)."""
+    pid = os.getpid()
     with _CACHE_LOCK:
-        dirs = [p.unzipdir for p in _CACHE.values() if p.unzipdir]
+        dirs = [p.unzipdir for p in _CACHE.values() if p.unzipdir and (not only_own or p.owner == pid)]
         _CACHE.clear()
     for d in dirs:
         shutil.rmtree(d, ignore_errors=True)
 
 
-atexit.register(clear_cache)
+atexit.register(clear_cache, only_own=True)
 
 
 def _route_log(env, instance_name, status, category, message):

@@ -139,3 +139,31 @@ def test_extraction_is_shared_refreshed_when_the_file_changes_and_cleared(fmus, 
     cosim_fmu.clear_cache()
     assert not any(os.path.exists(d) for d in cached)
     assert run() == reference["schedule"]
+
+
+def test_a_forked_child_leaves_the_parents_extraction_alone(fmus, reference):
+    """The folders are removed at interpreter exit by the process that extracted them only."""
+    import subprocess
+
+    from cosim import fmu as cosim_fmu
+
+    assert be.digest(simulate_problem(diver_problem(), fmus).result.samples) == reference["schedule"]
+    folders = [p.unzipdir for p in cosim_fmu._CACHE.values() if p.unzipdir]
+    assert folders
+    pid = os.fork()
+    if pid == 0:  # child: what cosim registers with atexit (only that: other handlers are pytest's)
+        try:
+            cosim_fmu.clear_cache(only_own=True)
+        finally:
+            os._exit(0)
+    assert os.waitpid(pid, 0)[1] == 0
+    assert all(os.path.isdir(d) for d in folders)
+    # and a process that extracted its folders removes them when it exits
+    code = ("import sys; sys.path[:0] = %r; from acrobat.problem import diver_problem; "
+            "from acrobat.simulation import simulate_problem; from cosim import fmu; "
+            "simulate_problem(diver_problem(), %r); print(*[p.unzipdir for p in fmu._CACHE.values()])"
+            % ([str(ROOT)], fmus))
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=CHILD_TIMEOUT)
+    assert out.returncode == 0, out.stderr[-2000:]
+    child_folders = out.stdout.split()
+    assert len(child_folders) == 2 and not any(os.path.exists(d) for d in child_folders)
