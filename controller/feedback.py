@@ -28,13 +28,17 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from .body import Body
+from .body import Body, ParameterError
 from .canonical import Canonical, check_problem
-from .law import Phase, Solution, plan, reach_margin
+from .law import Phase, Plan, Solution, _candidate, plan, reach_margin
 
 __all__ = ["Decision", "FeedbackLaw"]
 
 TWO_PI = 2.0 * math.pi
+
+
+def _number(value) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
 
 
 @dataclass(frozen=True)
@@ -62,18 +66,62 @@ class FeedbackLaw:
     ``tol`` (rad) is how close to a switching line, the singular line or the target the state
     must come for the switch to happen; it absorbs rounding and the event location tolerance of
     a master, and costs at most ``tol/(2|p|)`` seconds of switching time.
+
+    Robustness (the plant's body or ``P0`` off from the model's, see docs/robustness): ``x1`` and
+    ``x = 0 <=> q = q_r`` (6) do not depend on the model, so only the *ride along the line* needs
+    help. On the last arc the law watches the distance to the switching line:
+
+    * ``slide_band`` (rad, in ``x2``): a state that fell more than this below line I/II (the plant
+      turns slower than the model) re-enters the first arc with the same direction, ``u = d u_max``,
+      which lifts ``x2 - line`` at about ``2|p|`` (22)/(24), until it is back on the line (the
+      first arc's switching function, a state event); then the last arc goes on. A sampled-data
+      sliding mode: each excursion starts at a communication point and ends on the line, so the
+      arrival error is the drift over one step, O(h). Re-entries start only where the law is
+      evaluated with the state more than ``slide_band`` under the line, never at the event that
+      ended the last one (there the state is on the line), so a master sees at most one per step:
+      no Zeno cascade, whatever ``h``. Must exceed ``tol`` (the hysteresis) and the rounding of a
+      motion that rides the line exactly, so the nominal motion never re-enters.
+    * ``margin`` (>= 0): switching lines of a model turning ``1 + margin`` times faster (``P0``
+      scaled, i.e. ``g``, lines I/II and ``K`` scaled by ``1 + margin``). A state *above* the line
+      cannot be brought back (``x2`` only grows faster than the line under either control), so the
+      margin makes the correctable side the one that happens for plants up to ``margin`` faster
+      than the model. ``margin = 0`` is the time-optimal law exactly; ``margin > 0`` rides a line
+      below the optimal one and arrives O(h) off even without mismatch.
     """
 
-    def __init__(self, body: Body, P0: float, u_max: float, q_r, *, k_shift: int = 0, fold_margin: float = 0.0, tol: float = 1e-9):
+    def __init__(self, body: Body, P0: float, u_max: float, q_r, *, k_shift: int = 0, fold_margin: float = 0.0,
+                 tol: float = 1e-9, margin: float = 0.0, slide_band: float = 1e-7):
         P0, u_max, _, q_r, fold_margin = check_problem(P0, u_max, q_r, q_r, fold_margin)
-        self.canonical = Canonical(body, P0, u_max, q_r[0], q_r[1] + TWO_PI * int(k_shift), fold_margin)
+        tol = float(tol)
+        if not _number(margin) or not 0.0 <= margin < 1.0:
+            raise ParameterError("margin", margin, "must lie in [0, 1) (switching lines of a model 1 + margin times faster)")
+        if not _number(slide_band) or not tol < slide_band < math.inf:
+            raise ParameterError("slide_band", slide_band,
+                                 f"must be finite and > tol = {tol!r} rad (the hysteresis of the sliding correction)")
+        margin, slide_band = float(margin), float(slide_band)
+        P0_line = P0 if margin == 0.0 else P0 * (1.0 + margin)
+        self.canonical = Canonical(body, P0_line, u_max, q_r[0], q_r[1] + TWO_PI * int(k_shift), fold_margin)
         self.k_shift = int(k_shift)
-        self.tol = float(tol)
+        self.tol = tol
+        self.margin = margin
+        self.slide_band = slide_band
 
     @classmethod
-    def for_solution(cls, solution: Solution, tol: float = 1e-9) -> "FeedbackLaw":
+    def for_solution(cls, solution: Solution, tol: float = 1e-9, *, margin: float = 0.0, slide_band: float = 1e-7) -> "FeedbackLaw":
         c = solution.canonical
-        return cls(c.body, c.P0, c.u_max, solution.q_r, k_shift=solution.k_shift, fold_margin=c.fold_margin, tol=tol)
+        return cls(c.body, c.P0, c.u_max, solution.q_r, k_shift=solution.k_shift, fold_margin=c.fold_margin, tol=tol,
+                   margin=margin, slide_band=slide_band)
+
+    def plan(self, x1: float, x2: float, direction: int = 0) -> Plan:
+        """The time-optimal structure from ``(x1, x2)`` (:func:`controller.law.plan`), with the first
+        arc's direction kept once chosen (``direction`` != 0): a feedback law does not reverse the
+        joint because the state wandered across the A/B boundary (Theorem 1-3)."""
+        c = self.canonical
+        p = plan(c, x1, x2)
+        if direction == 0 or p.direction == direction:
+            return p
+        gn0 = c.sign * c.g(x1)
+        return _candidate(c, x1, min(c.sign * x2, -abs(gn0) / c.u_max), gn0, direction)[1]
 
     def decide(self, q, phase: Phase = Phase.FIRST_ARC, direction: int = 0) -> Decision:
         """The control for the measured posture ``q = (psi, theta)`` given the law's memory."""
@@ -93,7 +141,7 @@ class FeedbackLaw:
                 d = 1 if x1 > 0 else -1
                 sf = max(x2n + d * gn_over_um, d * (x1 - (c.x1_max if d > 0 else c.x1_min)))
                 return self._second_arc(x1, x, d, sf)
-            p = plan(c, x1, x2)
+            p = self.plan(x1, x2, direction)
             d = p.direction
             edge = c.x1_max if d > 0 else c.x1_min
             to_line = x2n + d * gn_over_um
@@ -118,8 +166,15 @@ class FeedbackLaw:
         return Decision(0.0, Phase.SINGULAR, d, sf, t_sw, -d * um, t_sw + abs(x1) / um, x)
 
     def _second_arc(self, x1, x, d, sf):
-        um = self.canonical.u_max
+        c = self.canonical
+        um = c.u_max
         if -d * x1 >= -self.tol:
             return Decision(0.0, Phase.ARRIVED, d, sf, math.inf, 0.0, 0.0, x)
         t_arr = d * x1 / um
+        below = -(c.sign * x[1] + d * c.sign * c.g(x1) / um)  # depth under line I (d = +1) / II (d = -1)
+        if below > self.slide_band:
+            # the sliding correction: back to the first arc's control until on the line again
+            p = self.plan(x1, x[1], d)
+            u_next = 0.0 if p.singular else -d * um
+            return Decision(d * um, Phase.FIRST_ARC, d, sf, p.t_first, u_next, p.T, x)
         return Decision(-d * um, Phase.SECOND_ARC, d, sf, t_arr, 0.0, t_arr, x)

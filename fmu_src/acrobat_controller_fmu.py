@@ -9,6 +9,13 @@ isolation). Two modes (Boolean parameter ``feedback``):
   instant (``controller.FeedbackLaw``: switching lines I/II (28)-(36) and the singular line),
   with the law's memory (phase, direction of the first arc) committed at each doStep.
 
+Robustness (docs/robustness): ``robust_margin`` gives the feedback law switching lines of a
+model ``1 + robust_margin`` times faster (``controller.FeedbackLaw``'s ``margin``; the law's
+sliding correction on the last arc is always on), and ``noise_std``/``noise_seed``/
+``noise_period`` add sensor noise to the measured ``psi, theta`` here, at the controller's input:
+the plant's outputs stay the truth that results and arrival errors are taken from, and the noise
+is a function of (seed, time), so a rollback or a restored FMU state replays it exactly.
+
 All outputs are computed from the inputs when they are read (direct feedthrough of ``psi``,
 ``theta``): the command applied over ``[t, t + h]`` is the one for the state at ``t``, with no
 hidden one-step delay. After arrival ``u = 0`` is held (only ``psi`` can be settled; ``theta``
@@ -88,6 +95,18 @@ _VARIABLES = (
     _out("t_switch_3", "s",
          "Time of the third upcoming change of u (after t_switch_2); equals t_switch_2 if there is none"),
     _out("u_after_3", "rad/s", "Joint rate from t_switch_3 on (equals u_after_2 if there is no third change)"),
+    # robustness (docs/robustness): appended last, so that every earlier value reference stays
+    _param("robust_margin", "1",
+           "Feedback only: switching lines of a model 1 + robust_margin times faster, so that a plant up to that much "
+           "faster than the model stays correctable (0: the time-optimal law exactly); in [0, 1)", 0.0, min=0.0, max=1.0),
+    _param("noise_std", "rad",
+           "Sensor noise added to the measured psi and theta (independent, standard deviation at the noise knots); >= 0",
+           0.0, min=0.0),
+    Var("noise_seed", "parameter", "fixed", "Integer", "1",
+        "Seed of the sensor noise: the noise is a function of (noise_seed, time), so a rollback replays it", 0),
+    _param("noise_period", "s",
+           "Sensor noise: independent Gaussian values every noise_period, linearly interpolated in between; > 0",
+           1e-3, min=0.0),
 )
 
 #: how many upcoming changes of u the controller announces (t_next_switch/u_next, t_switch_2/u_after_2,
@@ -95,8 +114,39 @@ _VARIABLES = (
 N_ANNOUNCED = 3
 
 _BODY = ("M", "L", "J_L", "m", "l", "J_l")
-_PROBLEM = _BODY + ("P0", "u_max", "psi_r", "theta_r", "fold_margin", "target_modulo")
+_PROBLEM = _BODY + ("P0", "u_max", "psi_r", "theta_r", "fold_margin", "target_modulo", "feedback", "robust_margin")
 _OUTPUT_NAMES = tuple(v.name for v in _VARIABLES if v.causality == "output")
+
+
+def _unit_normal(seed: int, channel: int, k: int) -> float:
+    """A standard normal value that is a pure function of ``(seed, channel, k)`` (SplitMix64, Box-Muller)."""
+    z = (seed * 0x9E3779B97F4A7C15 + channel * 0xD1B54A32D192ED03 + k * 0x94D049BB133111EB) & 0xFFFFFFFFFFFFFFFF
+    out = []
+    for _ in range(2):
+        z = (z + 0x9E3779B97F4A7C15) & 0xFFFFFFFFFFFFFFFF
+        x = ((z ^ (z >> 30)) * 0xBF58476D1CE4E5B9) & 0xFFFFFFFFFFFFFFFF
+        x = ((x ^ (x >> 27)) * 0x94D049BB133111EB) & 0xFFFFFFFFFFFFFFFF
+        out.append(((x ^ (x >> 31)) >> 11) * 2.0**-53)
+    return math.sqrt(-2.0 * math.log(1.0 - out[0])) * math.cos(2.0 * PI * out[1])
+
+
+def _sensor_noise(values, t: float, channel: int) -> float:
+    """The noise on one measured angle at time ``t``: knots every ``noise_period`` (independent
+    N(0, noise_std^2)), linear in between, so it is continuous in t (a switching function built on
+    it can be bracketed) and the same on every replay of a step."""
+    s = t / values["noise_period"]
+    k = math.floor(s)
+    f = s - k
+    seed = int(values["noise_seed"])
+    a, b = _unit_normal(seed, channel, k), _unit_normal(seed, channel, k + 1)
+    return values["noise_std"] * ((1.0 - f) * a + f * b)
+
+
+def _measured(values, t: float) -> tuple[float, float]:
+    """The posture the controller sees: the inputs ``psi, theta`` plus the sensor noise (if any)."""
+    if values["noise_std"] == 0.0:
+        return values["psi"], values["theta"]
+    return values["psi"] + _sensor_noise(values, t, 0), values["theta"] + _sensor_noise(values, t, 1)
 
 
 def _direction(solution) -> int:
@@ -138,7 +188,7 @@ def _feedback_changes(law, decision, t):
     if phase == Phase.FIRST_ARC:
         arrival = (t + decision.time_to_arrival, 0.0)
         if decision.u_next == 0.0:  # the first arc ends at the singular line: u = 0, then the second arc
-            p = _controller.plan(law.canonical, *decision.x)  # the plan decide() used (deterministic)
+            p = law.plan(*decision.x, decision.direction)  # the plan decide() used (deterministic)
             return _padded([first, (t + p.t_first + p.t_singular, -decision.direction * um), arrival])
         return _padded([first, arrival])
     if phase == Phase.SINGULAR:
@@ -147,7 +197,7 @@ def _feedback_changes(law, decision, t):
 
 
 #: controller.solve's argument names -> this FMU's variable names (for error messages)
-_FIELD_NAMES = {"q0[0]": "psi", "q0[1]": "theta", "q_r[0]": "psi_r", "q_r[1]": "theta_r"}
+_FIELD_NAMES = {"q0[0]": "psi", "q0[1]": "theta", "q_r[0]": "psi_r", "q_r[1]": "theta_r", "margin": "robust_margin"}
 
 
 class _fmu_names:
@@ -190,7 +240,10 @@ class AcrobatController(support.AcrobatSlave):
                     body, values["P0"], values["u_max"], q0, q_r,
                     target="modulo" if values["target_modulo"] else "nearest", fold_margin=values["fold_margin"],
                 )
-            hit = (solution, _controller.FeedbackLaw.for_solution(solution))
+                # the robustness margin is the feedback law's; the schedule's outputs keep the optimal lines
+                margin = values["robust_margin"] if values["feedback"] else 0.0
+                law = _controller.FeedbackLaw.for_solution(solution, margin=margin)
+            hit = (solution, law)
             if len(cache) > 8:
                 cache.clear()
             cache[key] = hit
@@ -201,6 +254,13 @@ class AcrobatController(support.AcrobatSlave):
         with _fmu_names():
             body, q_r = self._problem(values)
             _controller.canonical.check_problem(values["P0"], values["u_max"], (0.0, 0.0), q_r, values["fold_margin"])
+        margin = values["robust_margin"]
+        if not 0.0 <= margin < 1.0:  # NaN too
+            raise _controller.ParameterError("robust_margin", margin, "must lie in [0, 1)")
+        if not 0.0 <= values["noise_std"] < math.inf:
+            raise _controller.ParameterError("noise_std", values["noise_std"], "must be finite and >= 0 (rad)")
+        if not 0.0 < values["noise_period"] < math.inf:
+            raise _controller.ParameterError("noise_period", values["noise_period"], "must be finite and > 0 (s)")
 
     def rebuild_cache(self, values, internal):
         return {}
@@ -222,7 +282,7 @@ class AcrobatController(support.AcrobatSlave):
 
     def _evaluate(self, values, internal):
         t = internal["t"]
-        q = (values["psi"], values["theta"])
+        q = _measured(values, t)
         if internal["frozen"]:
             q0, t_start = internal["q_start"], internal["t_start"]
         else:
@@ -278,7 +338,7 @@ class AcrobatController(support.AcrobatSlave):
         new = dict(internal)
         if not internal["frozen"]:
             new["frozen"] = True
-            new["q_start"] = (float(values["psi"]), float(values["theta"]))
+            new["q_start"] = tuple(float(v) for v in _measured(values, t))
             new["t_start"] = t
             self.event(
                 f"t = {t!r} s: plan from psi = {values['psi']!r}, theta = {values['theta']!r} rad: case {solution.case}, "
