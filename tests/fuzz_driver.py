@@ -213,6 +213,16 @@ class Run:
     def op_note(self, *text):
         """No FMI call: a marker the parent uses to find a block of calls (a state round trip)."""
 
+    def op_selfTestCrash(self):
+        """Not FMI: dereference NULL (SIGSEGV), so the parent's test can check that it sees a crash."""
+        ctypes.string_at(0)
+
+    def op_selfTestHang(self, seconds):
+        """Not FMI: sleep, so the parent's test can check its timeout."""
+        import time
+
+        time.sleep(seconds)
+
     def op_reinstantiate(self):
         """Free this instance (and its states) and instantiate again, as a host that runs twice."""
         self.free_all()

@@ -80,8 +80,8 @@ def _how(returncode: int | None) -> str:
 class Worker:
     """``fuzz_driver.py FMU --serve`` as a child: one sequence per line in, one result line out."""
 
-    def __init__(self, fmu: Path):
-        self.fmu = fmu
+    def __init__(self, fmu: Path, timeout: float = TIMEOUT):
+        self.fmu, self.timeout = fmu, timeout
         self.proc: subprocess.Popen | None = None
         self.served = 0
         self.history: list[list] = []  # sequences this child ran, for a crash that needs them
@@ -109,12 +109,12 @@ class Worker:
             pass
         with selectors.DefaultSelector() as sel:
             sel.register(self.proc.stdout, selectors.EVENT_READ)
-            ready = sel.select(TIMEOUT)
+            ready = sel.select(self.timeout)
         line = self.proc.stdout.readline() if ready else ""
         if not line:
             returncode = self.proc.poll() if ready else None
             if returncode is None and ready:
-                returncode = self.proc.wait(timeout=TIMEOUT)
+                returncode = self.proc.wait(timeout=self.timeout)
             if returncode is None:
                 self.proc.kill()
                 self.proc.wait()
@@ -131,7 +131,7 @@ class Worker:
         if self.proc is not None:
             self.proc.stdin.close()
             try:
-                self.proc.wait(timeout=TIMEOUT)
+                self.proc.wait(timeout=self.timeout)
             except subprocess.TimeoutExpired:
                 self.proc.kill()
                 self.proc.wait()
@@ -335,6 +335,22 @@ def test_random_fmi_call_sequences_never_crash_and_explain_every_refusal(built_f
     tally["seconds"] = time.perf_counter() - started
     print(f"\n{name}: {json.dumps(tally)}")
     assert tally["sequences"] >= MAX_EXAMPLES // 2  # the fuzz really ran (hypothesis may stop early on a small space)
+
+
+def test_the_harness_sees_a_crash_and_a_hang(built_fmus):  # noqa: F811
+    """The checks above can fail: a child that segfaults or hangs is reported, not lost (the driver's
+    selfTest ops are not FMI calls)."""
+    fmu = built_fmus["AcrobatPlant"]
+    worker = Worker(fmu, timeout=3.0)
+    assert not problems(worker.run(INIT + _steps(1)))
+    with pytest.raises(ChildDied, match="killed by SIGSEGV") as died:
+        worker.run(INIT + [["selfTestCrash"]])
+    assert len(died.value.args[1]) == 1  # the sequence that ran before in that child
+    with pytest.raises(ChildDied, match="hung"):
+        worker.run([["selfTestHang", 30.0]])
+    assert worker.proc is None
+    results, done = run_alone(fmu, [INIT, [["selfTestCrash"]], INIT])
+    assert done.returncode == -signal.SIGSEGV and len(results) == 1  # the lines before the crash survive
 
 
 # ------------------------------------------------------------ parameters and inputs set by another tool
