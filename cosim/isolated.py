@@ -91,6 +91,8 @@ def simulate_isolated(system: System, *, max_wall_time: float | None = None, gra
                     err = MasterError(info.pop("message"), **info)
                     err.result = result
                     raise err
+                elif kind == "config":  # pragma: no cover - the check above refuses these first
+                    raise ConfigurationError(*msg[1])
                 elif kind == "exception":
                     raise RuntimeError(f"the simulation process failed: {msg[1]}")
             elif time.monotonic() > deadline:
@@ -163,6 +165,8 @@ def _child(fd_in: int, fd_out: int) -> None:  # pragma: no cover - runs in the c
             conn.send(("failed", info, e.result))
         else:
             conn.send(("done", result))
+    except ConfigurationError as e:  # e.g. a file changed since the parent's check
+        conn.send(("config", (e.field, e.value, e.allowed)))
     except BaseException as e:
         conn.send(("exception", f"{type(e).__name__}: {e}"))
     finally:

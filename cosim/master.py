@@ -128,6 +128,22 @@ def _number(field: str, value, *, positive=False, allow_none=False):
     return float(value)
 
 
+def _check_parameter(unit: Unit, var: str, value, field: str) -> None:
+    """The refusals of ``Unit.set_value`` before any FMU is instantiated (no FMI call here)."""
+    v = unit.variable(var, field)
+    if v.causality not in ("parameter", "input") or v.variability == "constant":
+        raise ConfigurationError(field, f"{unit.name}.{var}", f"causality {v.causality}, variability {v.variability}: "
+                                                             "only parameters and inputs can be set")
+    kind = unit.kind(var)
+    shown = f"{unit.name}.{var} = {value!r}"
+    if kind == "Real" and (isinstance(value, str) or not math.isfinite(float(value))):
+        raise ConfigurationError(field, shown, "Real needs a finite number")
+    if kind == "Integer" and (isinstance(value, str) or not math.isfinite(float(value)) or float(value) != int(value)):
+        raise ConfigurationError(field, shown, "Integer needs a whole number")
+    if kind == "Boolean" and isinstance(value, str) and value.lower() not in ("true", "false", "1", "0"):
+        raise ConfigurationError(field, shown, "Boolean needs true or false")
+
+
 def exact_step(t: float, t_end: float) -> float:
     """A step h > 0 with ``t + h == t_end`` in floating point whenever such an h exists."""
     h = t_end - t
@@ -188,8 +204,8 @@ class Master:
         self.units = [Unit(c.name, c.fmu_path, log_lines, router, validate) for c in system.components]
         self.by_name = {u.name: u for u in self.units}
         for c in system.components:
-            for p in c.parameters:
-                self.by_name[c.name].variable(p, f"{c.name}.parameters")
+            for p, value in c.parameters.items():
+                _check_parameter(self.by_name[c.name], p, value, f"{c.name}.parameters")
         conns = []
         for c in system.connections:
             su, du = self.by_name[c.src_comp], self.by_name[c.dst_comp]

@@ -113,6 +113,37 @@ def test_fmu_for_another_platform_names_what_it_has_and_what_is_needed(fmus, tmp
     assert f"has binaries for {', '.join(platforms)};" in err.allowed
 
 
+def test_fmu_with_a_malformed_or_foreign_model_description(fmus, tmp_path):
+    md = zipfile.ZipFile(fmus["gain"]).read("modelDescription.xml").decode()
+    for name, text, allowed in (
+        ("cut", md[: len(md) // 2], "not a readable FMU"),
+        ("fmi1", md.replace('fmiVersion="2.0"', 'fmiVersion="1.0"'), "fails fmpy's validation"),  # FMI 1.0 schema
+    ):
+        bad = copy_zip(fmus["gain"], tmp_path / f"{name}.fmu", rename=lambda n: None if n == "modelDescription.xml" else n,
+                       extra=[("modelDescription.xml", text)])
+        assert allowed in refusal(lambda: run_one(bad)).allowed
+
+
+def test_bad_parameter_values_are_refused_before_any_fmu_is_instantiated(fmus, tmp_path, monkeypatch):
+    """The faults FMU appends every call it gets (setup_experiment first) to COSIM_TEST_CALL_LOG:
+    no file means no instance was created. Before the fix these refusals came from fmi2Set* inside
+    the run, after every FMU had been instantiated."""
+    from pythonfmu.builder import FmuBuilder
+
+    faults = FmuBuilder.build_FMU(FMU_SRC / "cosim_test_faults.py", dest=tmp_path,
+                                  project_files=[FMU_SRC / "cosim_testkit.py"])
+    log = tmp_path / "calls.log"
+    monkeypatch.setenv("COSIM_TEST_CALL_LOG", str(log))
+    for params, value, allowed in (({"t_fail": "soon"}, "f.t_fail = 'soon'", "Real needs a finite number"),
+                                   ({"t_fail": float("inf")}, "f.t_fail = inf", "Real needs a finite number"),
+                                   ({"y": 1.0}, "f.y", "only parameters and inputs can be set")):
+        err = refusal(lambda: simulate(System([Component("f", faults, params)]), stop_time=1.0, step_size=0.1))
+        assert (err.field, err.value) == ("f.parameters", value) and allowed in err.allowed
+    assert not log.exists()
+    r = simulate(System([Component("f", faults, {"t_fail": 2.0})]), stop_time=1.0, step_size=0.1)
+    assert r.success and log.read_text().splitlines()[0] == "f setup_experiment"  # the log does work
+
+
 def test_fmpy_extract_rewrites_dotdot_entries_inside_the_folder(fmus, tmp_path):
     """The reference behaviour the master's own check replaces (fmpy 0.3.32 on Python 3.11):
     fmpy.extract refuses an absolute entry, and passes '..' entries to zipfile, which strips the
@@ -281,6 +312,8 @@ def bad_files(fmus, tmp_path) -> dict[str, Path]:
     win = copy_zip(fmus["gain"], tmp_path / "win.fmu", rename=lambda n: None if "linux64" in n else n)
     files["other platform"] = write_ssp(System([Component("g", win)]), tmp_path / "win.ssp", stop_time=1.0)
     files["no stop time"] = write_ssp(System([Component("g", fmus["gain"])]), tmp_path / "nostop.ssp")
+    files["parameter on an output"] = ssd_variant(good, tmp_path / "output.ssp",
+                                                  lambda t: t.replace('name="t_on"', 'name="v"'))
     return files
 
 
@@ -295,6 +328,7 @@ CLI_DOORS = [  # (file, extra args, the field named, a piece of what is allowed)
     ("algebraic loop", (), "connections", "algebraic loop"),
     ("other platform", (), "g.fmu_path", "needs binaries/linux64/CosimTestGain.so; the FMU has binaries for win64"),
     ("no stop time", (), "--stop-time", "no DefaultExperiment stopTime"),
+    ("parameter on an output", (), "src.parameters", "only parameters and inputs can be set"),
     ("good", ("--step", "0"), "--step", "> 0"),
     ("good", ("--stop-time", "nan"), "--stop-time", "finite"),
     ("good", ("--max-wall-time", "-1"), "--max-wall-time", "> 0"),
