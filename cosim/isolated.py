@@ -12,9 +12,11 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
+import tempfile
 import time
 from multiprocessing.connection import Connection as Pipe
 from typing import Any
@@ -52,8 +54,11 @@ def simulate_isolated(system: System, *, max_wall_time: float | None = None, gra
     wall0 = time.perf_counter()
     # a fresh interpreter started with -c (not multiprocessing's spawn, which re-imports the
     # caller's __main__ and fails in a script without the `if __name__ == "__main__"` guard)
+    # the child's temporary files (FMU extraction folders) go to a folder of ours, removed at the
+    # end: a killed child cannot clean up after itself
+    scratch = tempfile.mkdtemp(prefix="cosim_isolated_")
     proc = subprocess.Popen([sys.executable, "-c", _BOOT, str(down_r), str(up_w), json.dumps(sys.path)],
-                            pass_fds=(down_r, up_w), stdin=subprocess.DEVNULL)
+                            pass_fds=(down_r, up_w), stdin=subprocess.DEVNULL, env={**os.environ, "TMPDIR": scratch})
     os.close(down_r)
     os.close(up_w)
     receiver = Pipe(up_r, True, False)
@@ -119,6 +124,7 @@ def simulate_isolated(system: System, *, max_wall_time: float | None = None, gra
         if proc.poll() is None:
             _kill(proc)
         receiver.close()
+        shutil.rmtree(scratch, ignore_errors=True)
 
 
 def _kill(proc) -> None:

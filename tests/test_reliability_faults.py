@@ -187,9 +187,14 @@ def test_a_slow_fmu_is_stopped_by_the_wall_clock_budget_at_a_step_boundary(fmus,
     np.testing.assert_allclose(e.result.samples["plant.y"], clock_integral(t), rtol=0, atol=1e-14)
 
 
-def test_a_hung_dostep_is_killed_and_the_rows_so_far_are_kept(fmus):
+def test_a_hung_dostep_is_killed_and_the_rows_so_far_are_kept(fmus, tmp_path, monkeypatch):
     """A doStep that never returns cannot be interrupted in-process; simulate_isolated runs the
-    master in a child process and kills it ``grace`` s after the budget."""
+    master in a child process and kills it ``grace`` s after the budget; the child's extraction
+    folders (in a scratch TMPDIR of the parent's) are removed."""
+    import tempfile
+
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
+    monkeypatch.setenv("TMPDIR", str(tmp_path))  # without the scratch folder the child would extract here
     t0 = time.perf_counter()
     with pytest.raises(MasterError) as info:
         simulate_isolated(fault_system(fmus, 6), stop_time=1.0, step_size=H, max_wall_time=1.0, grace=1.0)
@@ -201,6 +206,7 @@ def test_a_hung_dostep_is_killed_and_the_rows_so_far_are_kept(fmus):
     # rows are streamed at every progress report (each 1 % of simulated time): all up to 0.5 s
     np.testing.assert_allclose(t, np.arange(51) * H, rtol=0, atol=1e-15)
     np.testing.assert_allclose(e.result.samples["plant.y"], clock_integral(t), rtol=0, atol=1e-14)
+    assert list(tmp_path.iterdir()) == []  # nothing left behind by the killed child
     # and this process goes on
     r = simulate(good_system(fmus), stop_time=1.0, step_size=0.01)
     assert r.samples["plant.y"][-1] == pytest.approx(GOOD_Y1, rel=1e-12)
