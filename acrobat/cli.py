@@ -216,6 +216,7 @@ def _add_cosim(sub) -> None:
 
 def _run_cosim(args: argparse.Namespace) -> int:
     import json
+    import tempfile
 
     import cosim
     from cosim.ssp import read_default_experiment
@@ -225,23 +226,24 @@ def _run_cosim(args: argparse.Namespace) -> int:
     step = _option("step", args.step, pf.positive) or 0.01
     stop = _option("stop-time", args.stop_time, pf.positive)
     max_wall = _option("max-wall-time", args.max_wall_time, pf.positive)
-    try:
-        system = cosim.read_ssp(args.ssp)
-        start, file_stop = read_default_experiment(args.ssp)
-        start = start or 0.0
-        if stop is None and file_stop is None:
-            raise ProblemError("--stop-time", None, "needed: the SSP file has no DefaultExperiment stopTime")
-        stop = stop if stop is not None else file_stop
-        if stop <= start:
-            raise ProblemError("--stop-time", stop, f"must be > the start time {start!r} s")
-        progress = _Progress(sys.stderr.isatty() and (stop - start) / step > 20_000)
+    with tempfile.TemporaryDirectory(prefix="acrobat_cosim_") as unzipped:  # the FMUs, removed afterwards
         try:
-            result, failure = cosim.simulate_isolated(system, start_time=start, stop_time=stop, step_size=step,
-                                                      max_wall_time=max_wall, progress=progress), None
-        except cosim.MasterError as err:
-            result, failure = err.result, err
-    except cosim.ConfigurationError as err:  # bad input: the same one line and exit status 2 as a problem file
-        raise ProblemError(err.field, err.value, err.allowed) from err
+            system = cosim.read_ssp(args.ssp, extract_to=unzipped)
+            start, file_stop = read_default_experiment(args.ssp)
+            start = start or 0.0
+            if stop is None and file_stop is None:
+                raise ProblemError("--stop-time", None, "needed: the SSP file has no DefaultExperiment stopTime")
+            stop = stop if stop is not None else file_stop
+            if stop <= start:
+                raise ProblemError("--stop-time", stop, f"must be > the start time {start!r} s")
+            progress = _Progress(sys.stderr.isatty() and (stop - start) / step > 20_000)
+            try:
+                result, failure = cosim.simulate_isolated(system, start_time=start, stop_time=stop, step_size=step,
+                                                          max_wall_time=max_wall, progress=progress), None
+            except cosim.MasterError as err:
+                result, failure = err.result, err
+        except cosim.ConfigurationError as err:  # bad input: the same one line and exit status 2 as a problem file
+            raise ProblemError(err.field, err.value, err.allowed) from err
     args.out.mkdir(parents=True, exist_ok=True)
     summary = {"ssp": str(args.ssp), "system": system.name, "start_time": start, "stop_time": stop, "step": step,
                **result.summary_dict()}

@@ -285,9 +285,9 @@ def test_ssp_with_an_algebraic_loop_names_it(fmus, tmp_path):
 
 
 # ---------------------------------------------------------------------------------- the command line
-def acrobat(*args):
+def acrobat(*args, env=None):
     return subprocess.run([sys.executable, "-m", "acrobat.cli", *map(str, args)], cwd=ROOT, capture_output=True,
-                          text=True, timeout=120)
+                          text=True, timeout=120, env=env)
 
 
 def bad_files(fmus, tmp_path) -> dict[str, Path]:
@@ -354,9 +354,14 @@ def test_the_good_file_runs_on_the_command_line(fmus, tmp_path):
     events, gets the exact integral; rounding only)."""
     from fmpy.util import read_csv
 
+    import os
+
     files = bad_files(fmus, tmp_path)
-    res = acrobat("cosim", files["good"], "--out", tmp_path / "run")
+    temp = tmp_path / "temp"
+    temp.mkdir()
+    res = acrobat("cosim", files["good"], "--out", tmp_path / "run", env={**os.environ, "TMPDIR": str(temp)})
     assert res.returncode == 0, res.stderr
+    assert list(temp.iterdir()) == []  # the SSP's and the FMUs' extraction folders are removed
     summary = json.loads((tmp_path / "run" / "summary.json").read_text())
     assert {"status", "message", "steps", "rollbacks", "events", "wall_time_s"} <= set(summary)
     assert (summary["status"], summary["steps"], summary["stop_time"], summary["system"]) == ("success", 100, 1.0, "pulse")
