@@ -367,6 +367,8 @@ BAD_PARAMETERS = {
         ("u_max", 0.0), ("u_max", -5.0), ("u_max", math.nan), ("u_max", math.inf),
         ("psi_r", 3.5), ("psi_r", -4.0), ("psi_r", math.nan), ("psi_r", math.inf),
         ("theta_r", math.nan), ("theta_r", math.inf), ("fold_margin", -0.1), ("fold_margin", PI), ("fold_margin", math.nan),
+        ("robust_margin", math.nan), ("robust_margin", -1.0), ("noise_std", -1.0), ("noise_std", math.inf),
+        ("noise_period", 0.0), ("noise_period", math.nan),
     ],
     "AcrobatPlant": [(n, v) for n in BODY for v in BAD_BODY] + [
         ("P0", 0.0), ("P0", -0.0), ("P0", math.nan), ("P0", math.inf),
