@@ -24,6 +24,7 @@ keeps turning with the conserved angular momentum).
 from __future__ import annotations
 
 import math
+import operator
 
 import acrobat_fmu_support as support
 
@@ -116,6 +117,12 @@ N_ANNOUNCED = 3
 _BODY = ("M", "L", "J_L", "m", "l", "J_l")
 _PROBLEM = _BODY + ("P0", "u_max", "psi_r", "theta_r", "fold_margin", "target_modulo", "feedback", "robust_margin")
 _OUTPUT_NAMES = tuple(v.name for v in _VARIABLES if v.causality == "output")
+_problem_key = operator.itemgetter(*_PROBLEM)  # the parameters a plan depends on, as a tuple
+
+
+def _same_time(a: float, b: float) -> bool:
+    """``a`` and ``b`` are the same float, bit for bit (``0.0`` is not ``-0.0``)."""
+    return a == b and (a != 0.0 or math.copysign(1.0, a) == math.copysign(1.0, b))
 
 
 def _unit_normal(seed: int, channel: int, k: int) -> float:
@@ -229,8 +236,9 @@ class AcrobatController(support.AcrobatSlave):
         return body, (values["psi_r"], values["theta_r"])
 
     def _plan(self, values, q0):
-        """``(Solution, FeedbackLaw)`` from ``q0``, cached per (parameters, q0); deterministic."""
-        key = (tuple(values[n] for n in _PROBLEM), tuple(q0))
+        """``(Solution, FeedbackLaw, direction of the first arc)`` from ``q0``, cached per
+        (parameters, q0); deterministic."""
+        key = (_problem_key(values), tuple(q0))
         cache = self._derived
         hit = cache.get(key)
         if hit is None:
@@ -243,7 +251,7 @@ class AcrobatController(support.AcrobatSlave):
                 # the robustness margin is the feedback law's; the schedule's outputs keep the optimal lines
                 margin = values["robust_margin"] if values["feedback"] else 0.0
                 law = _controller.FeedbackLaw.for_solution(solution, margin=margin)
-            hit = (solution, law)
+            hit = (solution, law, _direction(solution))
             if len(cache) > 8:
                 cache.clear()
             cache[key] = hit
@@ -278,7 +286,9 @@ class AcrobatController(support.AcrobatSlave):
         }
 
     def compute_outputs(self, values, internal):
-        return self._evaluate(values, internal)[0]
+        result = self._evaluate(values, internal)
+        self._memo = (internal, result)  # the step from this state reuses it (see step)
+        return result[0]
 
     def _evaluate(self, values, internal):
         t = internal["t"]
@@ -287,14 +297,14 @@ class AcrobatController(support.AcrobatSlave):
             q0, t_start = internal["q_start"], internal["t_start"]
         else:
             q0, t_start = q, t
-        solution, law = self._plan(values, q0)
+        solution, law, first_direction = self._plan(values, q0)
         if not values["feedback"]:
             # absolute times (t < t_start + t_end), as announced: see Solution.arc_index
             phase = solution.phase(t, t_start)
             u = solution.control(t, t_start)
             t_arrival = t_start + solution.T
             changes = _schedule_changes(solution, t, t_start)
-            decision = law.decide(q, phase, _direction(solution))
+            decision = law.decide(q, phase, first_direction)
             direction = decision.direction
         else:
             phase_in = Phase(internal["phase"]) if internal["frozen"] else Phase.FIRST_ARC
@@ -334,7 +344,14 @@ class AcrobatController(support.AcrobatSlave):
         for name in ("psi", "theta"):
             if not math.isfinite(values[name]):
                 raise _controller.ParameterError(name, values[name], "the measured posture must be finite (rad)")
-        outputs, solution, phase, direction = self._evaluate(values, internal)
+        memo = self._memo
+        if (memo is not None and self._outputs is not None and memo[0] is self._internal
+                and _same_time(memo[0]["t"], t)):
+            # the outputs read since the last change of the inputs were computed from this very
+            # state (parameters, inputs, internal state, time): the same evaluation, not redone
+            outputs, solution, phase, direction = memo[1]
+        else:
+            outputs, solution, phase, direction = self._evaluate(values, internal)
         new = dict(internal)
         if not internal["frozen"]:
             new["frozen"] = True

@@ -245,8 +245,10 @@ def _check_plain(internal: dict) -> None:
     """:func:`_plain` for an internal state dict, cheap when every entry is a float, int, bool, str,
     None or a tuple of those (the per-step case); anything else takes the full check (same error)."""
     flat = _FLAT_TYPES
+    if flat.issuperset(map(type, internal.values())):
+        return
     for value in internal.values():
-        if type(value) not in flat and (type(value) is not tuple or not all(type(v) in flat for v in value)):
+        if type(value) not in flat and (type(value) is not tuple or not flat.issuperset(map(type, value))):
             _plain(internal, "internal")
             return
 
@@ -329,6 +331,8 @@ class AcrobatSlave(Fmi2Slave):
             pick = operator.itemgetter(*names) if len(names) > 1 else ((lambda d, n=names[0]: (d[n],)) if names else None)
             self._fast[t] = (self._table[t], out_vrs, frozenset(self._table[t]), self._input_names[t], _PY_TYPES[t],
                              tuple(self._output_vrs[t]), pick)
+        # Real, the type read and written at every step, gets its own get_real/set_real
+        self._real_table, self._real_outputs, self._real_known, self._real_inputs = self._fast["Real"][:4]
 
     # ---- variables ------------------------------------------------------------------------
     def _register(self, spec) -> None:
@@ -436,6 +440,13 @@ class AcrobatSlave(Fmi2Slave):
         call failed: "SystemError: ... returned a result with an exception set"), one beyond 32 bits
         was silently truncated (``k_shift`` for ``theta_r = -1e300``, found by tests/test_fmi_fuzz.py)."""
         try:
+            low, high = _INT32
+            for name in self._output_names["Integer"]:  # the common case first: all in range (or none)
+                value = outputs.get(name, 0)
+                if type(value) is not int or not low <= value <= high:
+                    break
+            else:
+                return
             for name in [n for n in outputs if n in self._specs and self._specs[n].type == "Integer"]:
                 try:
                     value = int(outputs[name])
@@ -691,7 +702,15 @@ class AcrobatSlave(Fmi2Slave):
             self._set(list(vrs)[done:], list(values)[done:], type_)
 
     def get_real(self, vrs):
-        return self._fast_get(vrs, "Real")
+        try:  # _fast_get(vrs, "Real"), written out
+            if self._outputs is None and not self._real_outputs.isdisjoint(vrs):
+                if not self._real_known.issuperset(vrs):
+                    raise LookupError(vrs)
+                self._current_outputs()
+            table = self._real_table
+            return [table[vr] for vr in vrs]
+        except Exception:
+            return self._get(vrs, "Real")
 
     def get_integer(self, vrs):
         return self._fast_get(vrs, "Integer")
@@ -704,7 +723,18 @@ class AcrobatSlave(Fmi2Slave):
         return ["" for _ in vrs]
 
     def set_real(self, vrs, values):
-        self._fast_set(vrs, values, "Real")
+        done = 0
+        try:  # _fast_set(vrs, values, "Real"), written out
+            inputs, table, stored = self._real_inputs, self._real_table, self._values
+            for vr, value in zip(vrs, values):
+                name = inputs[vr]
+                value = float(value)
+                stored[name] = value
+                table[vr] = value
+                self._outputs = None
+                done += 1
+        except Exception:
+            self._set(list(vrs)[done:], list(values)[done:], "Real")
 
     def set_integer(self, vrs, values):
         self._fast_set(vrs, values, "Integer")

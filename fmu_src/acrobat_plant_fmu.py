@@ -25,6 +25,7 @@ import acrobat_fmu_support as support
 _MODULES = globals().get("_MODULES") or support.isolated_import(support.bundle_root(__file__), ("controller", "plant"))
 _plant = _MODULES["plant"]
 _flow = _plant.flow_scalar  # plant.flow for floats (what it calls for them), without the array round trip
+_output_values = _MODULES["plant._outputs"].output_values_scalar  # plant.outputs for floats calls it
 
 _FOLD_SLACK = 1e-12  # rad: psi = +-pi reached by rounding is still the folded posture
 
@@ -114,7 +115,11 @@ class AcrobatPlant(support.AcrobatSlave):
     def compute_outputs(self, values, internal):
         params, body = self._derived
         t = internal["t"] - internal["start_time"]  # time since take-off
-        return _plant.outputs(t, (internal["psi"], internal["theta"]), values["u"], body, params)
+        psi, theta, u = internal["psi"], internal["theta"], values["u"]
+        if type(t) is float and type(psi) is float and type(theta) is float and type(u) is float:
+            # what plant.outputs computes for floats, without its copy into table order
+            return _output_values(t, psi, theta, u, body, params)
+        return _plant.outputs(t, (psi, theta), u, body, params)
 
     def step(self, values, internal, t, h):
         params, body = self._derived
