@@ -14,6 +14,7 @@ class ConfigurationError(ValueError):
     ``allowed`` say why (message "`field` = value: allowed")."""
 
     def __init__(self, field: str, value: object, allowed: str):
+        allowed = " ".join(str(allowed).split())  # one line, also when it quotes a multi-line message (fmpy's)
         self.field, self.value, self.allowed = field, value, allowed
         super().__init__(f"`{field}` = {value!r}: {allowed}")
 

@@ -225,6 +225,11 @@ def test_ssp_malformed_xml_not_zip_or_without_ssd(good_ssp, tmp_path):
     cut = ssd_variant(good_ssp, tmp_path / "cut.ssp", lambda t: t[: len(t) // 2])
     err = refusal(lambda: read_ssp(cut, extract_to=tmp_path / "x"))
     assert err.field == "read_ssp.path" and "not a valid SSP 1.0 file" in err.allowed and "line" in err.allowed
+    # well-formed XML that fails the SSP 1.0 schema: fmpy's message has several lines; ours has one
+    schema = ssd_variant(good_ssp, tmp_path / "schema.ssp", lambda t: t.replace("<ssd:Elements>", "<ssd:Elementz>", 1)
+                         .replace("</ssd:Elements>", "</ssd:Elementz>", 1))
+    err = refusal(lambda: read_ssp(schema, extract_to=tmp_path / "z"))
+    assert "Failed to validate SystemStructure.ssd: ERROR (line" in err.allowed
     garbage = ssd_variant(good_ssp, tmp_path / "garbage.ssp", lambda t: "garbage <<<")
     assert "not a valid SSP 1.0 file" in refusal(lambda: read_ssp(garbage, extract_to=tmp_path / "y")).allowed
     nossd = copy_zip(good_ssp, tmp_path / "nossd.ssp", rename=lambda n: None if n == "SystemStructure.ssd" else n)
