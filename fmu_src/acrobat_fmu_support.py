@@ -35,6 +35,7 @@ import math
 import operator
 import pickle
 import sys
+import threading
 from dataclasses import dataclass
 from pathlib import Path
 from types import ModuleType
@@ -135,19 +136,31 @@ def _owned(name: str, packages: Iterable[str]) -> bool:
     return any(name == p or name.startswith(p + ".") for p in packages)
 
 
+#: One isolated import at a time in the process: the two FMUs' first instantiations in two threads
+#: (two masters at once) stashed each other's half-imported packages (ImportError, fmi2Fatal; reproduced).
+_IMPORT_LOCK = threading.RLock()
+
+
 def isolated_import(root: str | Path, packages: Iterable[str]) -> dict[str, ModuleType]:
     """Import ``packages`` (and their submodules) from ``root`` without touching anyone else's modules.
 
     Any ``sys.modules`` entries with those names (another FMU's ``controller``, the host's own
     ``plant``...) are stashed, ``root`` goes to ``sys.path[0]``, the packages are imported, and then
-    ``sys.modules`` and ``sys.path`` are put back exactly as they were. The returned module objects
+    ``sys.modules`` and ``sys.path`` are put back exactly as they were (only the entry added here is
+    removed, so another thread's change to ``sys.path`` meanwhile stays). The returned module objects
     keep working because every import inside the packages is at module top (checked by a test).
-    Returns ``{dotted name: module}`` for the packages and all submodules they loaded.
+    Returns ``{dotted name: module}`` for the packages and all submodules they loaded. Serialized by
+    a process-wide lock; a host thread importing its own ``controller`` or ``plant`` lazily while an
+    FMU's first instantiation runs may get the bundled copy (the same code).
     """
+    with _IMPORT_LOCK:
+        return _isolated_import(root, packages)
+
+
+def _isolated_import(root: str | Path, packages: Iterable[str]) -> dict[str, ModuleType]:
     packages = tuple(packages)
     root = str(root)
     stashed = {name: sys.modules.pop(name) for name in list(sys.modules) if _owned(name, packages)}
-    path_before = list(sys.path)
     sys.path.insert(0, root)
     importlib.invalidate_caches()
     try:
@@ -158,7 +171,10 @@ def isolated_import(root: str | Path, packages: Iterable[str]) -> dict[str, Modu
         for name in [n for n in sys.modules if _owned(n, packages)]:
             del sys.modules[name]
         sys.modules.update(stashed)
-        sys.path[:] = path_before
+        try:
+            sys.path.remove(root)
+        except ValueError:  # pragma: no cover - someone removed it already
+            pass
         sys.path_importer_cache.pop(root, None)
     for name in packages:
         module_file = getattr(loaded[name], "__file__", None) or ""
