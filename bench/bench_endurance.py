@@ -53,10 +53,11 @@ def _problem():
     return diver_problem()
 
 
-def one_run(fmus: dict, mode: str = "schedule", suffix: str = ""):
+def one_run(fmus: dict, mode: str = "schedule", suffix: str = "", reverse: bool = False):
     """``(samples, logs)`` of one co-simulation of the diver, exactly as ``simulate_problem`` runs it
     (same system, step, events, record order), with the components named ``controller<suffix>`` and
-    ``plant<suffix>`` so that runs side by side can be told apart; ``logs`` is each unit's log."""
+    ``plant<suffix>`` so that runs side by side can be told apart; ``logs`` is each unit's log.
+    ``reverse``: the plant listed (so instantiated) first, the same result."""
     from cosim import Component, Connection, Master, System
 
     from acrobat.problem import solve_problem
@@ -66,7 +67,8 @@ def one_run(fmus: dict, mode: str = "schedule", suffix: str = ""):
     solution = solve_problem(problem)
     base = acrobat_system(problem, fmus, mode=mode)
     name = {"controller": f"controller{suffix}", "plant": f"plant{suffix}"}
-    system = System(tuple(Component(name[c.name], c.fmu_path, dict(c.parameters)) for c in base.components),
+    components = base.components[::-1] if reverse else base.components
+    system = System(tuple(Component(name[c.name], c.fmu_path, dict(c.parameters)) for c in components),
                     tuple(Connection(name[c.src_comp], c.src_var, name[c.dst_comp], c.dst_var) for c in base.connections),
                     name="acrobat")
     ctrl, plant = name["controller"], name["plant"]
@@ -168,8 +170,9 @@ def endurance(fmus: dict, runs: int, mode: str = "schedule", trace_points: int =
 
 def threaded(fmus: dict, threads: int, runs_per_thread: int, mode: str = "schedule") -> dict:
     """``threads`` threads of this process each running ``runs_per_thread`` co-simulations at once
-    (started together, before any run in this process when called first), then one run alone; every
-    run's samples and every unit's log compared with the lone run's."""
+    (started together, before any run in this process when called first; odd threads instantiate
+    the plant first, so both FMUs' first instantiations run at the same time), then one run alone;
+    every run's samples and every unit's log compared with the lone run's."""
     cwd = os.getcwd()
     barrier = threading.Barrier(threads)
     out: dict[int, list] = {}
@@ -177,7 +180,7 @@ def threaded(fmus: dict, threads: int, runs_per_thread: int, mode: str = "schedu
     def work(k: int) -> None:
         try:
             barrier.wait(60)
-            out[k] = [one_run(fmus, mode, suffix=f"_{k}") for _ in range(runs_per_thread)]
+            out[k] = [one_run(fmus, mode, suffix=f"_{k}", reverse=k % 2 == 1) for _ in range(runs_per_thread)]
         except BaseException as e:  # reported, not swallowed: the caller asserts on it
             out[k] = [f"{type(e).__name__}: {e}"]
 
