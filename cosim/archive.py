@@ -25,6 +25,9 @@ def open_archive(path: Path, field: str, what: str) -> zipfile.ZipFile:
                                                    f"({e})") from None
     except OSError as e:
         raise ConfigurationError(field, str(path), f"cannot be read: {e.strerror or e}") from None
+    except Exception as e:  # a damaged header: zipfile raises NotImplementedError, ValueError, ... (found by fuzzing)
+        raise ConfigurationError(field, str(path), f"damaged zip archive ({type(e).__name__}: {e}); copy or rebuild "
+                                                   "it") from None
     for name in zf.namelist():
         problem = unsafe_entry(name)
         if problem:

@@ -88,6 +88,17 @@ def test_fmu_with_a_damaged_member(fmus, tmp_path):
     assert run_one(stored).success  # the stored copy itself is fine
 
 
+def test_fmu_with_a_damaged_central_directory(fmus, tmp_path):
+    """'version needed to extract' = 7.1 in the first central directory record: zipfile raised
+    NotImplementedError, which escaped as a bare exception (found by flipping bytes of an FMU)."""
+    raw = bytearray(fmus["gain"].read_bytes())
+    at = raw.index(b"PK\x01\x02") + 6
+    raw[at:at + 2] = (71).to_bytes(2, "little")
+    (tmp_path / "version.fmu").write_bytes(bytes(raw))
+    err = refusal(lambda: run_one(tmp_path / "version.fmu"))
+    assert "damaged zip archive (NotImplementedError: zip file version 7.1)" in err.allowed
+
+
 def test_fmu_without_model_description(fmus, tmp_path):
     bad = copy_zip(fmus["gain"], tmp_path / "nomd.fmu", rename=lambda n: None if n == "modelDescription.xml" else n)
     err = refusal(lambda: run_one(bad))
