@@ -1,6 +1,6 @@
 """Robustness study: the arrival error of the schedule and of the feedback law when the plant is not the model.
 
-    python bench/robustness.py [--out docs/robustness] [--fmu-dir DIR] [--quick]
+    python bench/robustness.py [--out docs/robustness] [--fmu-dir DIR] [--quick] [--json FILE]
 
 Every run is the paper's diver example (section III-B: P0 = 170, u_max = 5, q0 = (0, pi/2),
 q_r = (0, 7 pi/2)) through the two FMUs and the event master (:mod:`cosim`, as
@@ -19,8 +19,8 @@ a model ``1 + MARGIN`` times faster, see :func:`required_margin`). The arrival e
 ``max(|psi - psi_r|, |theta - theta_r|)`` of the plant (the truth, noise-free) at the first row
 whose controller phase is ARRIVED, as ``acrobat simulate`` reports it.
 
-Writes ``arrival_errors.png``, ``noise.png``, ``steps.png``, ``results.md`` (the tables) and
-``results.json`` into ``--out``.
+Writes ``arrival_errors.png``, ``noise.png``, ``steps.png``, ``sliding.png`` and ``results.md`` (the
+tables) into ``--out`` (every run's numbers also to ``--json FILE``). About 1 min on one core.
 """
 from __future__ import annotations
 
@@ -313,11 +313,48 @@ def plot_steps(rows, path: Path) -> Path:
     return path
 
 
+def plot_sliding(fmus, path: Path, case: Case | None = None, step: float = 0.01) -> Path:
+    """The ride along line II for one case: ``x2 - line_II(x1)`` of the controller's model (paper's
+    body, (24)) against time, and the command u, for the three configurations."""
+    from controller import Canonical
+
+    case = case or body_case("l", 1.1)
+    problem = diver_problem()
+    solution = solve_problem(problem)
+    c = solution.canonical
+    fig = _figure(8, 6)
+    ax, axu = fig.add_subplot(2, 1, 1), fig.add_subplot(2, 1, 2)
+    for label, mode, margin in CONFIGS:
+        summary, result = simulate_case(case, fmus, mode=mode, step=step, margin=margin, problem=problem)
+        smp = result.samples
+        t, x1, x2 = smp["time"], smp["controller.x1"], smp["controller.x2"]
+        keep = (t > 0.55) & (smp["controller.phase"] != 4)
+        ax.plot(t[keep], x2[keep] - c.line_II(x1[keep]), color=COLORS[label], lw=1, label=label)
+        axu.step(t[keep], smp["controller.u"][keep], where="post", color=COLORS[label], lw=0.8, label=label)
+        if margin:
+            cm = Canonical(c.body, c.P0 * (1 + margin), c.u_max, c.psi_r, c.theta_t, c.fold_margin)
+            ax.plot(t[keep], cm.line_II(x1[keep]) - c.line_II(x1[keep]), color=COLORS[label], lw=0.8, ls=":",
+                    label=f"line II of the margin {margin:g} model")
+    ax.axhline(0.0, color="black", lw=0.6)
+    ax.set_ylim(-0.7, 0.1)
+    ax.set_ylabel("x2 - line II (rad), model (6), (24)")
+    ax.set_title(f"Plant {case.label}, h = {step * 1e3:g} ms: the ride along switching line II")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7)
+    axu.set_xlabel("t (s)")
+    axu.set_ylabel("u (rad/s)")
+    axu.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    return path
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default=str(ROOT / "docs" / "robustness"))
     ap.add_argument("--fmu-dir", default=str(ROOT / "build" / "fmus"))
     ap.add_argument("--quick", action="store_true", help="two body cases, one P0 case, one noise seed (a smoke run)")
+    ap.add_argument("--json", default=None, help="also write every run's numbers to this JSON file")
     args = ap.parse_args(argv)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -331,10 +368,12 @@ def main(argv=None) -> int:
     rows = run_grid([NOMINAL] + cases + ncases, fmus)
     sweep = [c for c in cases if c.label in SWEEP_CASES]
     rows += [r for r in run_grid(sweep, fmus, steps=tuple(h for h in STEP_SWEEP if h not in STEPS))]
-    (out / "results.json").write_text(json.dumps(rows, indent=1, default=float) + "\n")
+    if args.json:
+        Path(args.json).write_text(json.dumps(rows, indent=1, default=float) + "\n")
     plot_mismatch(rows, [NOMINAL] + cases, out / "arrival_errors.png")
     plot_noise(rows, out / "noise.png")
     plot_steps(rows, out / "steps.png")
+    plot_sliding(fmus, out / "sliding.png")
     text = ["# Robustness study: tables", "",
             f"Written by `python bench/robustness.py` ({time.perf_counter() - wall:.0f} s). Arrival error in rad "
             "(plant posture at the first ARRIVED row against q_r); 'margin needed' is `required_margin` of "

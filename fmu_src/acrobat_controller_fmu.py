@@ -106,8 +106,8 @@ _VARIABLES = (
     Var("noise_seed", "parameter", "fixed", "Integer", "1",
         "Seed of the sensor noise: the noise is a function of (noise_seed, time), so a rollback replays it", 0),
     _param("noise_period", "s",
-           "Sensor noise: independent Gaussian values every noise_period, linearly interpolated in between; > 0",
-           1e-3, min=0.0),
+           "Sensor noise: independent Gaussian values every noise_period, linearly interpolated in between; >= 1e-9",
+           1e-3, min=1e-9),
 )
 
 #: how many upcoming changes of u the controller announces (t_next_switch/u_next, t_switch_2/u_after_2,
@@ -267,8 +267,8 @@ class AcrobatController(support.AcrobatSlave):
             raise _controller.ParameterError("robust_margin", margin, "must lie in [0, 1)")
         if not 0.0 <= values["noise_std"] < math.inf:
             raise _controller.ParameterError("noise_std", values["noise_std"], "must be finite and >= 0 (rad)")
-        if not 0.0 < values["noise_period"] < math.inf:
-            raise _controller.ParameterError("noise_period", values["noise_period"], "must be finite and > 0 (s)")
+        if not 1e-9 <= values["noise_period"] < math.inf:
+            raise _controller.ParameterError("noise_period", values["noise_period"], "must be finite and >= 1e-9 (s)")
 
     def rebuild_cache(self, values, internal):
         return {}

@@ -203,3 +203,37 @@ def test_sensor_noise_limits_both_modes_to_a_few_noise_stds(built_fmus):
         feedback = run(built_fmus, case, "feedback", h, MARGIN)[0]
         assert 1e-3 < schedule < 2e-2
         assert 2e-4 < feedback < 5e-3
+
+
+# --- the controller FMU's new parameters (slave class, no binary) ----------------------------------
+
+BAD_ROBUSTNESS_PARAMETERS = [
+    ("robust_margin", -0.1, "[0, 1)"), ("robust_margin", 1.0, "[0, 1)"), ("robust_margin", math.nan, "[0, 1)"),
+    ("noise_std", -1e-3, ">= 0"), ("noise_std", math.inf, ">= 0"),
+    ("noise_period", 0.0, ">= 1e-9"), ("noise_period", math.nan, ">= 1e-9"),
+]
+
+
+@pytest.mark.parametrize("name, value, allowed", BAD_ROBUSTNESS_PARAMETERS, ids=[f"{n}={v}" for n, v, _ in BAD_ROBUSTNESS_PARAMETERS])
+def test_bad_robustness_parameter_is_logged_and_refused(name, value, allowed):
+    from fmu_fixtures import Slave, slave_classes
+
+    s = Slave(slave_classes()[0], **{name: value}).init()
+    errors = s.messages(status=3)
+    assert len(errors) == 1 and f"`{name}`" in errors[0].msg and allowed in errors[0].msg, [m.msg for m in s.fmu.log_queue]
+    assert s.step(0.0, 0.01) is False
+
+
+def test_controller_fmu_noise_is_added_to_the_measurement_and_replayable():
+    from fmu_fixtures import Slave, slave_classes
+
+    cls = slave_classes()[0]
+    clean = Slave(cls, feedback=True, psi=0.1, theta=1.0).init()
+    noisy = Slave(cls, feedback=True, psi=0.1, theta=1.0, noise_std=1e-3, noise_seed=7).init()
+    again = Slave(cls, feedback=True, psi=0.1, theta=1.0, noise_std=1e-3, noise_seed=7).init()
+    other = Slave(cls, feedback=True, psi=0.1, theta=1.0, noise_std=1e-3, noise_seed=8).init()
+    x1_clean = clean.get("x1")
+    assert x1_clean == 0.1  # no noise: x1 = psi - psi_r (6), bit for bit
+    dx = noisy.get("x1") - x1_clean
+    assert 0 < abs(dx) < 5e-3  # one N(0, 1e-3^2) value at the first knot
+    assert again.get("x1") == noisy.get("x1") and other.get("x1") != noisy.get("x1")
