@@ -11,7 +11,8 @@ Repeated runs in one process (measured with the acrobat FMUs, tests/test_enduran
     again cost about 60 % of a short run (rmdir is slow on overlay file systems). So each FMU file
     (path, size, mtime, inode) is checked, read and extracted once per process (:func:`prepare`)
     and its folder is shared by every instance and removed at interpreter exit
-    (:func:`clear_cache` removes it earlier). Every instance's messages go through one
+    (:func:`clear_cache` removes it earlier); a rewritten file's older folder, and beyond
+    ``MAX_PREPARED`` files the oldest, go as soon as no instance uses them. Every instance's messages go through one
     process-wide logger callback and are routed by ``componentEnvironment``: fmpy's native logger
     proxy (``addLoggerProxy``) keeps a single global target, the callback of the instance created
     last (measured), so per-instance callbacks would mix the logs of concurrent masters and call
@@ -72,7 +73,12 @@ class Prepared:
         self.path, self.entries, self.md = path, entries, md
         self.unzipdir: str | None = None
         self.owner = 0  # pid of the process that extracted it (a forked child must not remove it at exit)
+        self.users = 0  # live instances working in the folder
+        self.retired = False  # out of the cache: the folder goes when its last instance is freed
 
+
+#: FMU files kept prepared at once; beyond, the oldest without a live instance is removed.
+MAX_PREPARED = 16
 
 _CACHE: dict[tuple, Prepared] = {}
 _CACHE_LOCK = threading.Lock()   # the cache and the extraction
@@ -98,8 +104,43 @@ def prepare(path: Path, validate: bool, check) -> Prepared:
     if hit is not None:
         return hit
     entries, md = check(path)
+    if key is None:
+        return Prepared(path, entries, md)
+    doomed = []
     with _CACHE_LOCK:
-        return _CACHE.setdefault(key, Prepared(path, entries, md)) if key is not None else Prepared(path, entries, md)
+        prep = _CACHE.get(key)
+        if prep is None:
+            prep = _CACHE[key] = Prepared(path, entries, md)
+            # an older version of the same file (rewritten, rebuilt) is not needed any more
+            for k in [k for k in _CACHE if k[0] == key[0] and k[4] == key[4] and k != key]:
+                doomed.append(_retire(_CACHE.pop(k)))
+            while len(_CACHE) > MAX_PREPARED:
+                old = next((k for k, p in _CACHE.items() if p.users == 0 and k != key), None)
+                if old is None:
+                    break
+                doomed.append(_retire(_CACHE.pop(old)))
+    for d in doomed:
+        if d:
+            shutil.rmtree(d, ignore_errors=True)
+    return prep
+
+
+def _retire(prep: Prepared) -> str | None:
+    """(Under the lock.) Mark ``prep`` out of the cache; its folder if it can be removed now."""
+    prep.retired = True
+    if prep.users == 0 and prep.unzipdir and prep.owner == os.getpid():
+        folder, prep.unzipdir = prep.unzipdir, None
+        return folder
+    return None
+
+
+def _release(prep: Prepared) -> None:
+    """One instance less in ``prep``'s folder; a retired folder goes with its last instance."""
+    with _CACHE_LOCK:
+        prep.users -= 1
+        folder = _retire(prep) if prep.retired else None
+    if folder:
+        shutil.rmtree(folder, ignore_errors=True)
 
 
 def _extract(prep: Prepared, name: str) -> str:
@@ -113,6 +154,7 @@ def _extract(prep: Prepared, name: str) -> str:
                 shutil.rmtree(unzipdir, ignore_errors=True)
                 raise
             prep.unzipdir, prep.owner = unzipdir, os.getpid()
+        prep.users += 1
         return prep.unzipdir
 
 
@@ -241,6 +283,7 @@ class Unit:
     # -- life cycle --------------------------------------------------------------------------
     def instantiate(self, start_time: float, stop_time: float | None, parameters: dict) -> None:
         self.unzipdir = _extract(self._prepared, self.name)
+        self._holding = True
         with _LOAD_LOCK:
             self.slave = FMU2Slave(guid=self.md.guid, unzipDirectory=self.unzipdir,
                                    modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=self.name)
@@ -320,6 +363,7 @@ class Unit:
     def close(self) -> None:
         """Terminate and free as the FMI 2.0 state machine allows after the worst status seen."""
         if not self.instantiated:
+            self._release()
             return
         self.instantiated = False
         if self.status >= 4:  # Fatal: no further call, not even fmi2FreeInstance
@@ -334,7 +378,13 @@ class Unit:
             self.slave.freeInstance()
         except Exception as e:  # pragma: no cover
             self.log.append(f"[fmi2FreeInstance] {e}")
-        _UNITS.pop(self._env, None)  # the folder stays: shared, removed by clear_cache / at exit
+        _UNITS.pop(self._env, None)
+        self._release()  # the folder stays while cached (shared; removed by clear_cache / at exit)
+
+    def _release(self) -> None:
+        if getattr(self, "_holding", False):
+            self._holding = False
+            _release(self._prepared)
 
     # -- prebuilt fast calls -------------------------------------------------------------------
     def getter(self, kind: str, vrs: Iterable[int]):

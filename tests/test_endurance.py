@@ -129,6 +129,7 @@ def test_extraction_is_shared_refreshed_when_the_file_changes_and_cleared(fmus, 
     Path(plant).write_bytes(data)
     assert run() == reference["schedule"]
     assert folders()[plant] != first[plant]
+    assert not os.path.exists(first[plant]), "the older version's folder is removed"
     # ... and a damaged one is refused, not run from the old folder
     os.remove(plant)
     Path(plant).write_bytes(data[: len(data) // 2])
@@ -167,3 +168,21 @@ def test_a_forked_child_leaves_the_parents_extraction_alone(fmus, reference):
     assert out.returncode == 0, out.stderr[-2000:]
     child_folders = out.stdout.split()
     assert len(child_folders) == 2 and not any(os.path.exists(d) for d in child_folders)
+
+
+def test_at_most_max_prepared_files_stay_extracted(fmus, reference, tmp_path, monkeypatch):
+    from cosim import fmu as cosim_fmu
+
+    cosim_fmu.clear_cache()
+    monkeypatch.setattr(cosim_fmu, "MAX_PREPARED", 2)
+    seen = []
+    for k in range(3):  # three copies of the pair in three folders: six files
+        folder = tmp_path / f"copy{k}"
+        folder.mkdir()
+        copies = {n: str(shutil.copy2(v, folder / Path(v).name)) for n, v in fmus.items()}
+        assert be.digest(simulate_problem(diver_problem(), copies).result.samples) == reference["schedule"]
+        seen += [p.unzipdir for p in cosim_fmu._CACHE.values()]
+        assert len(cosim_fmu._CACHE) <= 2
+    live = {p.unzipdir for p in cosim_fmu._CACHE.values()}
+    assert len(live) == 2 and all(os.path.isdir(d) for d in live)
+    assert not any(os.path.exists(d) for d in set(seen) - live), "evicted folders are removed"
