@@ -33,8 +33,9 @@ class MasterError(RuntimeError):
     """A simulation that stopped early.
 
     Attributes: ``status`` ('discard', 'error', 'fatal', 'terminated', 'timeout', 'event',
-    'non-finite': a NaN or infinite output on a connection; 'crash': the process running an
-    isolated simulation died, see :func:`cosim.simulate_isolated`),
+    'non-finite': a NaN or infinite output on a connection; with :func:`cosim.simulate_isolated`
+    also 'crash' (the child process died), 'interrupted' (Ctrl-C), 'exception' (any other error
+    in the child)),
     ``component`` (instance name or None), ``function`` (FMI function or None), ``time``
     (communication point where it happened), ``log`` (the FMU's last log lines), ``result``
     (a :class:`cosim.Result` with everything computed before the failure, or None).

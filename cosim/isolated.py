@@ -17,6 +17,7 @@ import signal
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from multiprocessing.connection import Connection as Pipe
 from typing import Any
@@ -75,7 +76,15 @@ def simulate_isolated(system: System, *, max_wall_time: float | None = None, gra
     deadline = time.monotonic() + STARTUP_TIMEOUT_S
     try:
         while True:
-            if receiver.poll(min(max(deadline - time.monotonic(), 0.0), 0.25)):
+            try:
+                ready = receiver.poll(min(max(deadline - time.monotonic(), 0.0), 0.25))
+            except KeyboardInterrupt:  # Ctrl-C (where the parent waits): stop the child, keep what it sent
+                _kill(proc)
+                raise MasterError(f"interrupted (Ctrl-C) at t ~ {last_t!r} s of {t_stop!r} s; the simulation process "
+                                  "was stopped; rows up to the last progress report kept", status="interrupted",
+                                  time=last_t, result=_partial(names, rows, events, "interrupted", wall0,
+                                                               counters)) from None
+            if ready:
                 try:
                     msg = receiver.recv()
                 except (EOFError, OSError):
@@ -99,7 +108,8 @@ def simulate_isolated(system: System, *, max_wall_time: float | None = None, gra
                 elif kind == "config":  # pragma: no cover - the check above refuses these first
                     raise ConfigurationError(*msg[1])
                 elif kind == "exception":
-                    raise RuntimeError(f"the simulation process failed: {msg[1]}")
+                    raise MasterError(f"the simulation process failed: {msg[1]}", status="exception", time=last_t,
+                                      result=_partial(names, rows, events, "exception", wall0, counters))
             elif time.monotonic() > deadline:
                 _kill(proc)
                 partial = _partial(names, rows, events, "timeout", wall0, counters)
@@ -144,6 +154,17 @@ _BOOT = ("import json, sys; sys.path[:] = json.loads(sys.argv[3]); "
 
 
 def _child(fd_in: int, fd_out: int) -> None:  # pragma: no cover - runs in the child
+    # Ctrl-C is the parent's to handle (it stops this process and keeps the rows); a parent that
+    # dies without doing so (SIGKILL) must not leave this process running, hung FMU or not
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    parent = os.getppid()
+
+    def orphan_watch():
+        while os.getppid() == parent:
+            time.sleep(0.5)
+        os._exit(3)
+
+    threading.Thread(target=orphan_watch, name="cosim-orphan-watch", daemon=True).start()
     with Pipe(fd_in, True, False) as job:
         plain, options, max_wall_time = job.recv()
     conn = Pipe(fd_out, False, True)

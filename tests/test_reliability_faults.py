@@ -276,3 +276,79 @@ def test_a_stopped_generic_run_writes_its_results_and_says_why(fmus, tmp_path, m
     np.testing.assert_allclose(table["plant.y"], clock_integral(table["time"]), rtol=0, atol=1e-14)
     if mode == 6:
         assert wall < 1.0 + 2.0 + 10.0  # budget + the command's 2 s grace + two interpreters' start-up
+
+
+def wait_for(predicate, timeout=60.0, what="condition"):
+    t_end = time.monotonic() + timeout
+    while not predicate():
+        assert time.monotonic() < t_end, f"timed out waiting for {what}"
+        time.sleep(0.05)
+
+
+def test_ctrl_c_on_the_command_line_keeps_the_results(fmus, tmp_path):
+    """SIGINT to `acrobat cosim` while a slow FMU runs (0.2 s per step past t_fail): the child is
+    stopped, the rows streamed so far are written with status 'interrupted', exit status 1."""
+    import os
+    import signal
+
+    from fmpy.util import read_csv
+
+    from cosim import write_ssp
+
+    ssp = write_ssp(fault_system(fmus, 5, delay=0.2), tmp_path / "slow.ssp", stop_time=1.0)
+    log = tmp_path / "calls.log"
+    proc = subprocess.Popen([sys.executable, "-m", "acrobat.cli", "cosim", str(ssp), "--out", str(tmp_path / "out"),
+                             "--step", str(H)], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env={**os.environ, "COSIM_TEST_CALL_LOG": str(log)})
+    try:
+        wait_for(lambda: log.exists() and "do_step 0.5 " in log.read_text(), what="the first slow step")
+        time.sleep(0.3)  # a slow step or two streamed
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 1, err
+    assert err.strip().splitlines()[-1].startswith("acrobat cosim: error: ") and "interrupted (Ctrl-C)" in err
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert summary["status"] == "interrupted" and summary["steps"] >= 50
+    table = read_csv(tmp_path / "out" / "results.csv")
+    assert T_FAIL <= table["time"][-1] < 1.0
+    np.testing.assert_allclose(table["time"], np.arange(len(table)) * H, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(table["plant.y"], clock_integral(table["time"]), rtol=0, atol=1e-14)
+
+
+def test_a_killed_parent_leaves_no_hung_child(fmus, tmp_path):
+    """SIGKILL to a process waiting in simulate_isolated on a hung doStep: the child notices it is
+    orphaned and exits within about a second (it would otherwise sleep for an hour)."""
+    import os
+    import signal
+
+    script = textwrap.dedent(f"""
+        import sys
+        sys.path.insert(0, {str(ROOT)!r})
+        from cosim import System, Component, Connection, simulate_isolated
+        simulate_isolated(System([Component("f", {str(fmus["faults"])!r}, {{"t_fail": 0.5, "mode": 6.0}})]),
+                          stop_time=1.0, step_size=0.01)
+    """)
+    log = tmp_path / "calls.log"
+    parent = subprocess.Popen([sys.executable, "-c", script], env={**os.environ, "COSIM_TEST_CALL_LOG": str(log)})
+    try:
+        wait_for(lambda: log.exists() and "do_step 0.5 " in log.read_text(), what="the hung step")
+        children = Path(f"/proc/{parent.pid}/task/{parent.pid}/children").read_text().split()
+        assert len(children) == 1
+        child = int(children[0])
+        parent.send_signal(signal.SIGKILL)
+        parent.wait(10)
+
+        def gone():
+            try:
+                state = Path(f"/proc/{child}/stat").read_text().rsplit(")", 1)[1].split()[0]
+            except FileNotFoundError:
+                return True
+            return state in ("Z", "X")  # exited (a zombie waits for its new parent to reap it)
+
+        wait_for(gone, timeout=10.0, what="the orphaned child to exit")
+    finally:
+        if parent.poll() is None:
+            parent.kill()
