@@ -164,6 +164,13 @@ def test_a_non_finite_output_on_a_connection_stops_the_run_naming_it(fmus, tmp_p
     assert_the_same_process_runs_a_good_simulation(out)
 
 
+@pytest.mark.parametrize("skip_unchanged_inputs", [True, False])
+def test_the_non_finite_check_holds_for_both_input_policies(fmus, skip_unchanged_inputs):
+    with pytest.raises(MasterError) as info:
+        simulate(fault_system(fmus, 3), stop_time=1.0, step_size=H, skip_unchanged_inputs=skip_unchanged_inputs)
+    assert info.value.status == "non-finite" and len(info.value.result.samples) == 51
+
+
 def test_a_non_finite_recorded_output_that_drives_nothing_is_recorded(fmus):
     """Only connections are guarded: an output nobody reads is data, recorded as it is."""
     r = simulate(System([Component("f", fmus["faults"], {"t_fail": T_FAIL, "mode": 3.0})]), stop_time=1.0,
