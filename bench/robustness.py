@@ -59,8 +59,10 @@ BODY_FACTORS = (0.9, 1.1)
 P0_FACTORS = (0.95, 1.05)
 NOISE_LEVELS = (1e-4, 1e-3, 1e-2)  # rad
 NOISE_SEEDS = (0, 1, 2, 3, 4)
-#: configurations: (label, mode, robust_margin)
-CONFIGS = (("schedule", "schedule", 0.0), ("feedback", "feedback", 0.0), (f"feedback, margin {MARGIN:g}", "feedback", MARGIN))
+#: configurations: (label, mode, robust_margin, robust_settle)
+CONFIGS = (("schedule", "schedule", 0.0, False), ("feedback", "feedback", 0.0, False),
+           (f"feedback, margin {MARGIN:g}", "feedback", MARGIN, False),
+           (f"feedback, margin {MARGIN:g}, settle", "feedback", MARGIN, True))
 
 
 @dataclass(frozen=True)
@@ -120,12 +122,12 @@ def case_margin(case: Case, problem: Problem) -> float:
                            problem.P0 if case.plant_P0 is None else case.plant_P0, problem.u_max)
 
 
-def simulate_case(case: Case, fmus, *, mode: str, step: float, margin: float = 0.0, problem: Problem | None = None,
-                  state_saving: str = "predict"):
+def simulate_case(case: Case, fmus, *, mode: str, step: float, margin: float = 0.0, settle: bool = False,
+                  problem: Problem | None = None, state_saving: str = "predict"):
     """One co-simulation of ``case`` (event master), returns ``(summary, cosim.Result)``.
 
     The same system and master call as ``acrobat.simulation.simulate_problem``, with the controller
-    FMU's ``robust_margin``, ``noise_std`` and ``noise_seed`` set (simulate_problem has no argument
+    FMU's ``robust_margin``, ``robust_settle``, ``noise_std`` and ``noise_seed`` set (simulate_problem has no argument
     for controller parameters that are not in the problem file)."""
     from cosim import Component, System, simulate
 
@@ -134,7 +136,7 @@ def simulate_case(case: Case, fmus, *, mode: str, step: float, margin: float = 0
         problem = dataclasses.replace(problem, plant_body=case.plant_body)
     solution = solve_problem(problem)
     system = acrobat_system(problem, fmus, mode=mode, plant_P0=case.plant_P0)
-    extra = {"robust_margin": float(margin), "noise_std": float(case.noise_std), "noise_seed": int(case.noise_seed)}
+    extra = {"robust_margin": float(margin), "robust_settle": bool(settle), "noise_std": float(case.noise_std), "noise_seed": int(case.noise_seed)}
     components = tuple(
         Component(c.name, c.fmu_path, {**c.parameters, **extra}) if c.name == "controller" else c for c in system.components
     )
@@ -163,11 +165,12 @@ def run_grid(cases, fmus, *, steps=STEPS, configs=CONFIGS, log=print) -> list[di
     rows = []
     problem = diver_problem()
     for case in cases:
-        for label, mode, margin in configs:
+        for label, mode, margin, settle in configs:
             for h in steps:
-                s, _ = simulate_case(case, fmus, mode=mode, step=h, margin=margin, problem=problem)
+                s, _ = simulate_case(case, fmus, mode=mode, step=h, margin=margin, settle=settle, problem=problem)
                 row = {
                     "family": case.family, "case": case.label, "config": label, "mode": mode, "margin": margin,
+                    "settle": settle,
                     "step": h, "arrival_error": arrival_error(s), "arrival_time": s["arrival_time"],
                     "steps": s["steps"], "rollbacks": s["rollbacks"], "wall_s": s["wall_time_total_s"],
                     "noise_std": case.noise_std, "seed": case.noise_seed, "required_margin": case_margin(case, problem),
@@ -192,9 +195,10 @@ def _fmt(x: float) -> str:
 
 
 def mismatch_table(rows, cases) -> str:
-    fb, fbm = CONFIGS[1][0], CONFIGS[2][0]
+    fb, fbm, fbs = CONFIGS[1][0], CONFIGS[2][0], CONFIGS[3][0]
     head = ("| plant | margin needed | schedule 10 ms | schedule 1 ms | feedback 10 ms | feedback 1 ms | "
-            f"margin {MARGIN:g} 10 ms | margin {MARGIN:g} 1 ms | gain (schedule / margin {MARGIN:g}) | T margin {MARGIN:g} 1 ms |")
+            f"margin {MARGIN:g} 10 ms | margin {MARGIN:g} 1 ms | gain (schedule / margin {MARGIN:g}) | T margin {MARGIN:g} 1 ms | "
+            f"margin {MARGIN:g} + settle 10 ms | 1 ms | T settle 1 ms |")
     lines = [head, "|" + "|".join(["---"] * (head.count("|") - 1)) + "|"]
     for c in cases:
         need = next(r["required_margin"] for r in rows if r["case"] == c.label)
@@ -203,17 +207,19 @@ def mismatch_table(rows, cases) -> str:
         fm = [_get(rows, c.label, fbm, h) for h in STEPS]
         gain = min(s / f for s, f in zip(sc, fm))
         T = _get(rows, c.label, fbm, STEPS[-1], "arrival_time")
+        fs = [_get(rows, c.label, fbs, h) for h in STEPS]
+        Ts = _get(rows, c.label, fbs, STEPS[-1], "arrival_time")
         lines.append(f"| {c.label} | {need:+.3f} | {_fmt(sc[0])} | {_fmt(sc[1])} | {_fmt(f0[0])} | {_fmt(f0[1])} | "
-                     f"{_fmt(fm[0])} | {_fmt(fm[1])} | {gain:.0f}x | {T:.4f} s |")
+                     f"{_fmt(fm[0])} | {_fmt(fm[1])} | {gain:.0f}x | {T:.4f} s | {_fmt(fs[0])} | {_fmt(fs[1])} | {Ts:.4f} s |")
     return "\n".join(lines)
 
 
 def noise_table(rows) -> str:
-    head = "| noise std | " + " | ".join(f"{label} {h * 1e3:g} ms" for label, _, _ in CONFIGS for h in STEPS) + " |"
+    head = "| noise std | " + " | ".join(f"{label} {h * 1e3:g} ms" for label, *_ in CONFIGS for h in STEPS) + " |"
     lines = [head, "|" + "|".join(["---"] * (head.count("|") - 1)) + "|"]
     for std in NOISE_LEVELS:
         cells = []
-        for label, _, _ in CONFIGS:
+        for label, *_ in CONFIGS:
             for h in STEPS:
                 e = [r["arrival_error"] for r in rows if r["family"] == "noise" and r["noise_std"] == std
                      and r["config"] == label and r["step"] == h]
@@ -231,7 +237,8 @@ def _figure(width, height):
     return fig
 
 
-COLORS = {"schedule": "#7f7f7f", "feedback": "#1f77b4", f"feedback, margin {MARGIN:g}": "#d62728"}
+COLORS = {"schedule": "#7f7f7f", "feedback": "#1f77b4", f"feedback, margin {MARGIN:g}": "#d62728",
+          f"feedback, margin {MARGIN:g}, settle": "#2ca02c"}
 
 
 def plot_mismatch(rows, cases, path: Path) -> Path:
@@ -239,13 +246,13 @@ def plot_mismatch(rows, cases, path: Path) -> Path:
     ax = fig.add_subplot(1, 1, 1)
     labels = [c.label for c in cases]
     x = np.arange(len(labels))
-    width = 0.13
+    width = 0.1
     k = 0
-    for label, _, _ in CONFIGS:
+    for label, *_ in CONFIGS:
         for h in STEPS:
             y = [_get(rows, c, label, h) for c in labels]
             hatch = "" if h == STEPS[0] else "//"
-            ax.bar(x + (k - 2.5) * width, y, width, color=COLORS[label], hatch=hatch, edgecolor="white", linewidth=0.3,
+            ax.bar(x + (k - 3.5) * width, y, width, color=COLORS[label], hatch=hatch, edgecolor="white", linewidth=0.3,
                    label=f"{label}, h = {h * 1e3:g} ms")
             k += 1
     ax.set_yscale("log")
@@ -253,7 +260,7 @@ def plot_mismatch(rows, cases, path: Path) -> Path:
     ax.set_ylabel("arrival error max(|psi - psi_r|, |theta - theta_r|) (rad)")
     ax.set_title("Diver (III-B), controller with the paper's model, plant off by one parameter: arrival error")
     ax.grid(axis="y", which="both", alpha=0.3)
-    ax.legend(fontsize=8, ncol=3, loc="lower left")
+    ax.legend(fontsize=7, ncol=4, loc="lower left")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     return path
@@ -263,7 +270,7 @@ def plot_noise(rows, path: Path) -> Path:
     fig = _figure(7.5, 4.8)
     ax = fig.add_subplot(1, 1, 1)
     stds = np.array(NOISE_LEVELS)
-    for label, _, _ in CONFIGS:
+    for label, *_ in CONFIGS:
         for h, style in zip(STEPS, ("-o", "--s")):
             med, lo, hi = [], [], []
             for std in NOISE_LEVELS:
@@ -295,7 +302,7 @@ def plot_steps(rows, path: Path) -> Path:
     ax = fig.add_subplot(1, 1, 1)
     markers = ("o", "s", "^", "v")
     for case, marker in zip(SWEEP_CASES, markers):
-        for label, _, _ in CONFIGS:
+        for label, *_ in CONFIGS:
             y = [_get(rows, case, label, h) for h in STEP_SWEEP]
             ax.plot(np.array(STEP_SWEEP) * 1e3, y, marker=marker, color=COLORS[label],
                     ls="-" if label != "schedule" else ":", label=f"{case}: {label}")
@@ -324,14 +331,14 @@ def plot_sliding(fmus, path: Path, case: Case | None = None, step: float = 0.01)
     c = solution.canonical
     fig = _figure(8, 6)
     ax, axu = fig.add_subplot(2, 1, 1), fig.add_subplot(2, 1, 2)
-    for label, mode, margin in CONFIGS:
-        summary, result = simulate_case(case, fmus, mode=mode, step=step, margin=margin, problem=problem)
+    for label, mode, margin, settle in CONFIGS:
+        summary, result = simulate_case(case, fmus, mode=mode, step=step, margin=margin, settle=settle, problem=problem)
         smp = result.samples
         t, x1, x2 = smp["time"], smp["controller.x1"], smp["controller.x2"]
         keep = (t > 0.55) & (smp["controller.phase"] != 4)
         ax.plot(t[keep], x2[keep] - c.line_II(x1[keep]), color=COLORS[label], lw=1, label=label)
         axu.step(t[keep], smp["controller.u"][keep], where="post", color=COLORS[label], lw=0.8, label=label)
-        if margin:
+        if margin and not settle:
             cm = Canonical(c.body, c.P0 * (1 + margin), c.u_max, c.psi_r, c.theta_t, c.fold_margin)
             ax.plot(t[keep], cm.line_II(x1[keep]) - c.line_II(x1[keep]), color=COLORS[label], lw=0.8, ls=":",
                     label=f"line II of the margin {margin:g} model")

@@ -87,10 +87,16 @@ class FeedbackLaw:
       margin makes the correctable side the one that happens for plants up to ``margin`` faster
       than the model. ``margin = 0`` is the time-optimal law exactly; ``margin > 0`` rides a line
       below the optimal one and arrives O(h) off even without mismatch.
+    * ``settle`` (off by default): where the last arc reaches ``x1 = 0`` with ``x2`` still short
+      of 0 by more than ``slide_band`` (the drift since the last correction), hold ``u = 0`` until
+      ``x2`` reaches 0: the trivial singular arc ``x1 = 0, u = 0`` of section IV-A (Fig. 8(c)),
+      reported as phase SINGULAR with direction 0. Both conditions are model-free (6), so the
+      arrival is exact (to the event location) at any step, for the price of
+      ``|x2|/|p(0)|`` seconds, O(h). A state that arrives *past* the target cannot settle.
     """
 
     def __init__(self, body: Body, P0: float, u_max: float, q_r, *, k_shift: int = 0, fold_margin: float = 0.0,
-                 tol: float = 1e-9, margin: float = 0.0, slide_band: float = 1e-7):
+                 tol: float = 1e-9, margin: float = 0.0, slide_band: float = 1e-7, settle: bool = False):
         P0, u_max, _, q_r, fold_margin = check_problem(P0, u_max, q_r, q_r, fold_margin)
         tol = float(tol)
         if not _number(margin) or not 0.0 <= margin < 1.0:
@@ -98,6 +104,8 @@ class FeedbackLaw:
         if not _number(slide_band) or not tol < slide_band < math.inf:
             raise ParameterError("slide_band", slide_band,
                                  f"must be finite and > tol = {tol!r} rad (the hysteresis of the sliding correction)")
+        if not isinstance(settle, bool):
+            raise ParameterError("settle", settle, "must be True or False")
         margin, slide_band = float(margin), float(slide_band)
         P0_line = P0 if margin == 0.0 else P0 * (1.0 + margin)
         self.canonical = Canonical(body, P0_line, u_max, q_r[0], q_r[1] + TWO_PI * int(k_shift), fold_margin)
@@ -105,12 +113,14 @@ class FeedbackLaw:
         self.tol = tol
         self.margin = margin
         self.slide_band = slide_band
+        self.settle = settle
 
     @classmethod
-    def for_solution(cls, solution: Solution, tol: float = 1e-9, *, margin: float = 0.0, slide_band: float = 1e-7) -> "FeedbackLaw":
+    def for_solution(cls, solution: Solution, tol: float = 1e-9, *, margin: float = 0.0, slide_band: float = 1e-7,
+                     settle: bool = False) -> "FeedbackLaw":
         c = solution.canonical
         return cls(c.body, c.P0, c.u_max, solution.q_r, k_shift=solution.k_shift, fold_margin=c.fold_margin, tol=tol,
-                   margin=margin, slide_band=slide_band)
+                   margin=margin, slide_band=slide_band, settle=settle)
 
     def plan(self, x1: float, x2: float, direction: int = 0) -> Plan:
         """The time-optimal structure from ``(x1, x2)`` (:func:`controller.law.plan`), with the first
@@ -161,6 +171,9 @@ class FeedbackLaw:
         to_line = x2n + d * gn_over_um
         if to_line >= -self.tol:
             return self._second_arc(x1, x, d, sf)
+        if d == 0:  # settling at x1 = 0 (see ``settle``): x2 rises at p(x1) (8)
+            t_sw = -to_line / abs(self.canonical.p(x1))
+            return Decision(0.0, Phase.SINGULAR, 0, sf, t_sw, 0.0, t_sw, x)
         t_sw = -to_line / abs(self.canonical.K)  # (38)
         um = self.canonical.u_max
         return Decision(0.0, Phase.SINGULAR, d, sf, t_sw, -d * um, t_sw + abs(x1) / um, x)
@@ -169,6 +182,9 @@ class FeedbackLaw:
         c = self.canonical
         um = c.u_max
         if -d * x1 >= -self.tol:
+            short = -c.sign * x[1]  # x2 still to go at x1 = 0 (the target is x2 = 0)
+            if self.settle and d != 0 and short > self.slide_band:
+                return self._singular(x1, x, 0, -short, 0.0, sf)
             return Decision(0.0, Phase.ARRIVED, d, sf, math.inf, 0.0, 0.0, x)
         t_arr = d * x1 / um
         below = -(c.sign * x[1] + d * c.sign * c.g(x1) / um)  # depth under line I (d = +1) / II (d = -1)

@@ -10,11 +10,12 @@ isolation). Two modes (Boolean parameter ``feedback``):
   with the law's memory (phase, direction of the first arc) committed at each doStep.
 
 Robustness (docs/robustness): ``robust_margin`` gives the feedback law switching lines of a
-model ``1 + robust_margin`` times faster (``controller.FeedbackLaw``'s ``margin``; the law's
-sliding correction on the last arc is always on), and ``noise_std``/``noise_seed``/
-``noise_period`` add sensor noise to the measured ``psi, theta`` here, at the controller's input:
-the plant's outputs stay the truth that results and arrival errors are taken from, and the noise
-is a function of (seed, time), so a rollback or a restored FMU state replays it exactly.
+model ``1 + robust_margin`` times faster and ``robust_settle`` its final settling at ``x1 = 0``
+(``controller.FeedbackLaw``'s ``margin`` and ``settle``; the law's sliding correction on the last
+arc is always on). ``noise_std``/``noise_seed``/``noise_period`` add sensor noise to the measured
+``psi, theta`` here, at the controller's input: the plant's outputs stay the truth that results
+and arrival errors are taken from, and the noise is a function of (seed, time), so a rollback or a
+restored FMU state replays it exactly.
 
 All outputs are computed from the inputs when they are read (direct feedthrough of ``psi``,
 ``theta``): the command applied over ``[t, t + h]`` is the one for the state at ``t``, with no
@@ -108,6 +109,9 @@ _VARIABLES = (
     _param("noise_period", "s",
            "Sensor noise: independent Gaussian values every noise_period, linearly interpolated in between; >= 1e-9",
            1e-3, min=1e-9),
+    Var("robust_settle", "parameter", "fixed", "Boolean", "1",
+        "Feedback only: where x1 reaches 0 with x2 short of the target, hold u = 0 until x2 reaches it (exact arrival "
+        "under model mismatch, O(h) later); false: arrive at x1 = 0", False),
 )
 
 #: how many upcoming changes of u the controller announces (t_next_switch/u_next, t_switch_2/u_after_2,
@@ -115,7 +119,8 @@ _VARIABLES = (
 N_ANNOUNCED = 3
 
 _BODY = ("M", "L", "J_L", "m", "l", "J_l")
-_PROBLEM = _BODY + ("P0", "u_max", "psi_r", "theta_r", "fold_margin", "target_modulo", "feedback", "robust_margin")
+_PROBLEM = _BODY + ("P0", "u_max", "psi_r", "theta_r", "fold_margin", "target_modulo", "feedback", "robust_margin",
+                      "robust_settle")
 _OUTPUT_NAMES = tuple(v.name for v in _VARIABLES if v.causality == "output")
 _problem_key = operator.itemgetter(*_PROBLEM)  # the parameters a plan depends on, as a tuple
 
@@ -249,8 +254,9 @@ class AcrobatController(support.AcrobatSlave):
                     target="modulo" if values["target_modulo"] else "nearest", fold_margin=values["fold_margin"],
                 )
                 # the robustness margin is the feedback law's; the schedule's outputs keep the optimal lines
-                margin = values["robust_margin"] if values["feedback"] else 0.0
-                law = _controller.FeedbackLaw.for_solution(solution, margin=margin)
+                feedback = values["feedback"]
+                law = _controller.FeedbackLaw.for_solution(solution, margin=values["robust_margin"] if feedback else 0.0,
+                                                           settle=bool(values["robust_settle"] and feedback))
             hit = (solution, law, _direction(solution))
             if len(cache) > 8:
                 cache.clear()

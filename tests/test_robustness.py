@@ -7,6 +7,7 @@ III-B; controller with the paper's body and P0, plant off; both FMUs under the e
   arrives at least 10 times closer than the schedule, at 10 ms and at 1 ms;
 * its error falls from 10 ms to 1 ms, and stays under the sampled sliding mode's bound
   ``drift rate x h`` (:func:`drift_bound`);
+* with ``settle`` (hold u = 0 at x1 = 0 until x2 = 0) the arrival is exact to the law's ``tol``;
 * the limits, measured: without the margin a plant that turns faster than the model is not
   corrected (the state leaves the switching line on the side no control can bring back), and
   sensor noise is not averaged away (the error is a few noise stds, at any step).
@@ -113,9 +114,26 @@ def test_margin_scales_the_switching_lines_and_zero_is_the_optimal_law():
     assert law.decide(q_switch, Phase.FIRST_ARC, -1).phase is Phase.SECOND_ARC
 
 
+def test_settle_holds_u_zero_at_x1_zero_until_x2_reaches_the_target():
+    sol = solve(DIVER, P0, U_MAX, Q0, Q_R)
+    law = FeedbackLaw.for_solution(sol, settle=True)
+    psi_r, theta_t = sol.q_target
+    # at x1 = 0 with theta 1e-3 short of the target: u = 0, phase SINGULAR with direction 0, and a
+    # switching function x2 (6) that rises through 0 at the target; the time to it at p(0) (8)
+    dec = law.decide((psi_r, theta_t - 1e-3), Phase.SECOND_ARC, -1)
+    assert (dec.u, dec.phase, dec.direction) == (0.0, Phase.SINGULAR, 0)
+    assert dec.time_to_switch == pytest.approx(1e-3 * DIVER.inertia.total(0.0) / P0, rel=1e-9)
+    held = law.decide((psi_r, theta_t - 1e-3), Phase.SINGULAR, 0)
+    assert held.u == 0.0 and held.switching_function == pytest.approx(-1e-3, rel=1e-6)
+    assert law.decide((psi_r, theta_t), Phase.SINGULAR, 0).phase is Phase.ARRIVED
+    # without settle (the default), or past the target (cannot wait back): arrived at once
+    assert FeedbackLaw.for_solution(sol).decide((psi_r, theta_t - 1e-3), Phase.SECOND_ARC, -1).phase is Phase.ARRIVED
+    assert law.decide((psi_r, theta_t + 1e-3), Phase.SECOND_ARC, -1).phase is Phase.ARRIVED
+
+
 @pytest.mark.parametrize("kwargs, field", [
     ({"margin": -0.1}, "margin"), ({"margin": 1.0}, "margin"), ({"margin": math.nan}, "margin"), ({"margin": "0.1"}, "margin"),
-    ({"slide_band": 1e-10}, "slide_band"), ({"slide_band": math.inf}, "slide_band"),
+    ({"slide_band": 1e-10}, "slide_band"), ({"slide_band": math.inf}, "slide_band"), ({"settle": 1}, "settle"),
 ])
 def test_bad_robustness_parameters_name_the_field(kwargs, field):
     with pytest.raises(ParameterError) as err:
@@ -149,6 +167,18 @@ def test_feedback_with_margin_arrives_10x_closer_than_the_schedule(built_fmus, l
         # the sliding mode's bound: the drift under the line for less than one step
         assert feedback <= drift_bound(case, MARGIN, h), (label, h, feedback, drift_bound(case, MARGIN, h))
     assert errors[0.001] < errors[0.01], (label, errors)
+
+
+@pytest.mark.parametrize("label", list(SUBSET))
+def test_settle_makes_the_arrival_exact_under_mismatch(built_fmus, label):
+    # measured 1.7e-10..7.1e-10 rad at 10 and 1 ms: the law declares the arrival within tol = 1e-9 rad
+    # of x2 = 0 (the master's event tolerance, 1e-12 s, adds ~4e-12 rad); the wait costs < 1 ms
+    case = SUBSET[label]
+    for h in STEPS:
+        err, summary, _ = run(built_fmus, case, "feedback", h, MARGIN, settle=True)
+        assert err <= 2e-9, (label, h, err)
+        plain = run(built_fmus, case, "feedback", h, MARGIN)[1]
+        assert 0.0 <= summary["arrival_time"] - plain["arrival_time"] < 0.3 * h
 
 
 def test_without_margin_only_a_slower_plant_is_corrected(built_fmus):
