@@ -359,3 +359,53 @@ def test_a_killed_parent_leaves_no_hung_child(fmus, tmp_path):
     finally:
         if parent.poll() is None:
             parent.kill()
+
+
+# ---------------------------------------------------------------------------------- fmi2Error
+def test_after_fmi2error_the_instance_only_gets_fmi2freeinstance(fmus):
+    """pythonfmu cannot return fmi2Error (FMI-FIELD-NOTES), so the C functions the generated step
+    code calls are wrapped: from t = 0.5 s on, f's fmi2DoStep (or fmi2GetReal) returns fmi2Error
+    without calling the FMU, and every call on f is recorded. FMI 2.0 (section 4.2.3): after
+    fmi2Error only fmi2FreeInstance (or fmi2Reset) is allowed."""
+    from cosim import Master
+
+    for failing in ("fmi2DoStep", "fmi2GetReal"):
+        calls: list[str] = []
+
+        class Spy(Master):
+            def _codegen(self):
+                super()._codegen()
+                unit = self.by_name["f"]
+                env = self._env
+                for key in list(env):
+                    kind, _, suffix = key.partition("_")
+                    handle = env.get(f"dc_{suffix}" if kind == "d" else f"c_{suffix}")
+                    if kind not in ("d", "f") or handle is not unit.component:
+                        continue
+                    env[key] = self._spy(env[key], "fmi2DoStep" if kind == "d" else env[key].__name__)
+                for name in ("fmi2GetFMUstate", "fmi2SetFMUstate", "fmi2FreeFMUstate"):
+                    unit._fn[name] = self._spy(unit._fn[name], name)
+                for method in ("terminate", "freeInstance"):
+                    real = getattr(unit.slave, method)
+                    setattr(unit.slave, method, lambda real=real, method=method: (calls.append(method), real())[1])
+
+            def _spy(self, fn, name):
+                def call(component, *args):
+                    calls.append(name)
+                    now = args[0] + args[1] if name == "fmi2DoStep" else self._exchange_time[0]
+                    if name == failing and now > T_FAIL + 1e-9:
+                        return 3  # fmi2Error
+                    return fn(component, *args)
+                return call
+
+        system = System([Component("f", fmus["faults"], {"t_fail": 10.0}), Component("plant", fmus["integrator"])],
+                        [Connection("f", "y", "plant", "u")])
+        with pytest.raises(MasterError) as info:
+            Spy(system, stop_time=1.0, step_size=H).run()
+        e = info.value
+        assert (e.status, e.component, e.function) == ("error", "f", failing) and "fmi2Error" in str(e)
+        assert len(e.result.samples) == 51 and e.result.samples["time"][-1] == pytest.approx(T_FAIL, abs=1e-15)
+        last = max(i for i, c in enumerate(calls) if c == failing)
+        assert calls[last + 1:] == ["freeInstance"], (failing, calls[last - 2:])
+        r = simulate(good_system(fmus), stop_time=1.0, step_size=0.01)  # and the process goes on
+        assert r.samples["plant.y"][-1] == pytest.approx(GOOD_Y1, rel=1e-12)
