@@ -33,9 +33,10 @@ class MasterError(RuntimeError):
     """A simulation that stopped early.
 
     Attributes: ``status`` ('discard', 'error', 'fatal', 'terminated', 'timeout', 'event',
-    'non-finite': a NaN or infinite output on a connection; with :func:`cosim.simulate_isolated`
-    also 'crash' (the child process died), 'interrupted' (Ctrl-C), 'exception' (any other error
-    in the child)),
+    'non-finite': a NaN or infinite output on a connection, 'interrupted': Ctrl-C
+    (KeyboardInterrupt), 'exception': any other exception while running, e.g. from the progress
+    callback (it is the ``__cause__``); with :func:`cosim.simulate_isolated` also 'crash': the
+    child process died),
     ``component`` (instance name or None), ``function`` (FMI function or None), ``time``
     (communication point where it happened), ``log`` (the FMU's last log lines), ``result``
     (a :class:`cosim.Result` with everything computed before the failure, or None).

@@ -559,6 +559,21 @@ class Master:
             self._finish(wall0, status=err.status, message=str(err))
             err.result = self.result
             raise
+        except ConfigurationError as err:  # a refusal found while setting up (a parameter value)
+            self._finish(wall0, status="refused", message=str(err))
+            raise
+        except KeyboardInterrupt:  # Ctrl-C: stop like any other early end, with the rows computed so far
+            err = MasterError(f"interrupted (KeyboardInterrupt) at t = {self._t!r} s of {self.t_stop!r} s",
+                              status="interrupted", time=self._t)
+            self._finish(wall0, status=err.status, message=str(err))
+            err.result = self.result
+            raise err from None
+        except Exception as exc:  # e.g. the progress callback raised: the rows are kept all the same
+            err = MasterError(f"stopped by {type(exc).__name__}: {exc} at t = {self._t!r} s", status="exception",
+                              time=self._t)
+            self._finish(wall0, status=err.status, message=str(err))
+            err.result = self.result
+            raise err from exc
         except BaseException:
             self._finish(wall0, status="exception", message="interrupted by an exception")
             raise

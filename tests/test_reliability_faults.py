@@ -409,3 +409,24 @@ def test_after_fmi2error_the_instance_only_gets_fmi2freeinstance(fmus):
         assert calls[last + 1:] == ["freeInstance"], (failing, calls[last - 2:])
         r = simulate(good_system(fmus), stop_time=1.0, step_size=0.01)  # and the process goes on
         assert r.samples["plant.y"][-1] == pytest.approx(GOOD_Y1, rel=1e-12)
+
+
+# ---------------------------------------------------------------------------------- other exceptions
+@pytest.mark.parametrize("exc, status", [(ValueError("the progress bar broke"), "exception"),
+                                         (KeyboardInterrupt(), "interrupted")])
+def test_an_exception_while_running_keeps_the_rows(fmus, exc, status):
+    """A progress callback that raises (or Ctrl-C, which Python delivers as KeyboardInterrupt
+    wherever the master is) used to propagate as it was, and the rows computed so far were lost."""
+    def progress(t, stop):
+        if t >= 0.5:
+            raise exc
+
+    with pytest.raises(MasterError) as info:
+        simulate(good_system(fmus), stop_time=1.0, step_size=H, progress=progress)
+    e = info.value
+    assert e.status == status and e.result.status == status and e.time == pytest.approx(0.5, abs=1e-12)
+    t = e.result.samples["time"]
+    np.testing.assert_allclose(t, np.arange(51) * H, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(e.result.samples["plant.y"], (1 - 2 * H) ** np.arange(51), rtol=1e-12)
+    if status == "exception":
+        assert e.__cause__ is exc and "the progress bar broke" in str(e)
