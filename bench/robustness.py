@@ -242,7 +242,7 @@ COLORS = {"schedule": "#7f7f7f", "feedback": "#1f77b4", f"feedback, margin {MARG
 
 
 def plot_mismatch(rows, cases, path: Path) -> Path:
-    fig = _figure(12, 5.2)
+    fig = _figure(12, 6.2)
     ax = fig.add_subplot(1, 1, 1)
     labels = [c.label for c in cases]
     x = np.arange(len(labels))
@@ -260,7 +260,7 @@ def plot_mismatch(rows, cases, path: Path) -> Path:
     ax.set_ylabel("arrival error max(|psi - psi_r|, |theta - theta_r|) (rad)")
     ax.set_title("Diver (III-B), controller with the paper's model, plant off by one parameter: arrival error")
     ax.grid(axis="y", which="both", alpha=0.3)
-    ax.legend(fontsize=7, ncol=4, loc="lower left")
+    ax.legend(fontsize=7, ncol=4, loc="upper center", bbox_to_anchor=(0.5, -0.22))
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     return path
