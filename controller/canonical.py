@@ -34,12 +34,19 @@ def _finite(name: str, value: object) -> float:
     return v
 
 
+#: |theta| beyond this (rad, ~160,000 turns) is no posture but an overflow waiting to happen (k_shift, T).
+THETA_LIMIT = 1e6
+
+
 def _pair(name: str, value: object) -> tuple[float, float]:
     try:
         psi, theta = value  # type: ignore[misc]
     except (TypeError, ValueError):
         raise ParameterError(name, value, "must be a pair [psi, theta] in rad") from None
-    return _finite(f"{name}[0]", psi), _finite(f"{name}[1]", theta)
+    psi, theta = _finite(f"{name}[0]", psi), _finite(f"{name}[1]", theta)
+    if abs(theta) > THETA_LIMIT:
+        raise ParameterError(f"{name}[1]", theta, f"|theta| must be <= {THETA_LIMIT:g} rad")
+    return psi, theta
 
 
 def _joint_angle(name: str, value: float, fold_margin: float) -> float:
