@@ -635,7 +635,8 @@ class Master:
         steps = res.steps
         try:
             while n < N:
-                if deadline is not None and _time.perf_counter() > deadline:  # every step: a step can be slow
+                # every step (a step can be slow), after the first one (a slow set-up still gives one row past t0)
+                if deadline is not None and t > t0 and _time.perf_counter() > deadline:
                     raise MasterError(f"wall-clock budget max_wall_time = {self.max_wall_time} s used up at t = {t!r} s "
                                       f"of {t_stop!r} s", status="timeout", time=t)
                 t_grid = t0 + (n + 1) * h_grid if n + 1 < N else t_stop

@@ -430,3 +430,14 @@ def test_an_exception_while_running_keeps_the_rows(fmus, exc, status):
     np.testing.assert_allclose(e.result.samples["plant.y"], (1 - 2 * H) ** np.arange(51), rtol=1e-12)
     if status == "exception":
         assert e.__cause__ is exc and "the progress bar broke" in str(e)
+
+
+def test_a_budget_shorter_than_the_set_up_still_takes_one_step(fmus):
+    """The budget counts from the start of the run (instantiation included) and is read before
+    every step but the first: a set-up that used it all up gives exactly one step past t0 (the
+    check every 64 steps it replaced took 64; tests/test_simulate_cli.py relies on a row past t0)."""
+    with pytest.raises(MasterError) as info:
+        simulate(good_system(fmus), stop_time=1.0, step_size=H, max_wall_time=1e-9)
+    e = info.value
+    assert e.status == "timeout" and e.result.steps == 1
+    np.testing.assert_allclose(e.result.samples["time"], [0.0, H], rtol=0, atol=1e-15)
