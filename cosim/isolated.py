@@ -73,6 +73,7 @@ def simulate_isolated(system: System, *, max_wall_time: float | None = None, gra
     events: list = []
     last_t = check.t0
     counters = [0, 0]  # steps, rollbacks at the last report
+    started = False
     deadline = time.monotonic() + STARTUP_TIMEOUT_S
     try:
         while True:
@@ -91,6 +92,7 @@ def simulate_isolated(system: System, *, max_wall_time: float | None = None, gra
                     break  # the child is gone without a last word
                 kind = msg[0]
                 if kind == "started":
+                    started = True
                     deadline = time.monotonic() + (max_wall_time + grace if max_wall_time else float("inf"))
                 elif kind == "rows":
                     _, last_t, new_rows, new_events, counters[0], counters[1] = msg
@@ -113,6 +115,9 @@ def simulate_isolated(system: System, *, max_wall_time: float | None = None, gra
             elif time.monotonic() > deadline:
                 _kill(proc)
                 partial = _partial(names, rows, events, "timeout", wall0, counters)
+                if not started:  # pragma: no cover - an interpreter that cannot even import cosim
+                    raise MasterError(f"the simulation process did not start within {STARTUP_TIMEOUT_S} s and was "
+                                      "killed", status="timeout", time=last_t, result=partial)
                 raise MasterError(
                     f"wall-clock budget max_wall_time = {max_wall_time} s used up and the running step did not "
                     f"return within {grace} s more (a doStep that never returns): the simulation process was "
