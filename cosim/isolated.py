@@ -99,7 +99,14 @@ def simulate_isolated(system: System, *, max_wall_time: float | None = None, gra
                     rows += new_rows
                     events += new_events
                     if progress is not None:
-                        progress(last_t, t_stop)
+                        try:
+                            progress(last_t, t_stop)
+                        except Exception as exc:  # as in-process: the run ends, the rows are kept
+                            _kill(proc)
+                            raise MasterError(f"stopped by {type(exc).__name__}: {exc} at t ~ {last_t!r} s",
+                                              status="exception", time=last_t,
+                                              result=_partial(names, rows, events, "exception", wall0,
+                                                              counters)) from exc
                 elif kind == "done":
                     return msg[1]
                 elif kind == "failed":
@@ -203,6 +210,11 @@ def _child(fd_in: int, fd_out: int) -> None:  # pragma: no cover - runs in the c
         conn.send(("exception", f"{type(e).__name__}: {e}"))
     finally:
         conn.close()
+        for stream in (sys.stdout, sys.stderr):
+            try:
+                stream.flush()
+            except Exception:
+                pass
         os._exit(0)  # no interpreter teardown: after an fmi2Fatal pythonfmu can crash it (FMI-FIELD-NOTES)
 
 

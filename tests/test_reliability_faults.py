@@ -244,6 +244,14 @@ def test_isolated_runs_equal_in_process_runs_and_report_the_same_errors(fmus):
     e = info.value
     assert (e.status, e.component, e.function, e.time) == ("fatal", "f", "fmi2DoStep", T_FAIL)
     assert "about to raise" in str(e) and len(e.result.samples) == 51
+    def broken(t, stop):
+        if t >= 0.5:
+            raise ValueError("the progress bar broke")
+
+    with pytest.raises(MasterError) as info:  # the progress callback runs here; it ends the run as in-process
+        simulate_isolated(good_system(fmus), stop_time=1.0, step_size=H, progress=broken)
+    assert info.value.status == "exception" and isinstance(info.value.__cause__, ValueError)
+    assert len(info.value.result.samples) == 51
     with pytest.raises(ConfigurationError, match="`step_size`"):  # checked here, no child started
         simulate_isolated(good_system(fmus), stop_time=1.0, step_size=-1.0)
     with pytest.raises(ConfigurationError, match="`grace`"):
