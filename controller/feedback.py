@@ -77,16 +77,21 @@ class FeedbackLaw:
       first arc's switching function, a state event); then the last arc goes on. A sampled-data
       sliding mode: each excursion starts at a communication point and ends on the line, so the
       arrival error is the drift over one step, O(h). Re-entries start only where the law is
-      evaluated with the state more than ``slide_band`` under the line, never at the event that
-      ended the last one (there the state is on the line), so a master sees at most one per step:
-      no Zeno cascade, whatever ``h``. Must exceed ``tol`` (the hysteresis) and the rounding of a
-      motion that rides the line exactly, so the nominal motion never re-enters.
+      evaluated with the state more than ``slide_band`` under the line, never at the point that
+      ended the last one (there the state is within ``tol`` of the line), so a master sees at most
+      one per step: no Zeno cascade, whatever ``h``. (The excursion's predicted end is a time
+      event; for a plant slower than the model it comes early, and each re-evaluation shrinks the
+      gap by about ``|p_line - p_plant|/(p_line + p_plant)`` until it is under ``tol``: a few
+      steps, finite. Measured on the diver: 3-4 times the schedule's steps at 10 ms and 1 ms.)
+      Must exceed ``tol`` (the hysteresis) and the rounding of a motion that rides the line
+      exactly, so the nominal motion never re-enters.
     * ``margin`` (>= 0): switching lines of a model turning ``1 + margin`` times faster (``P0``
       scaled, i.e. ``g``, lines I/II and ``K`` scaled by ``1 + margin``). A state *above* the line
       cannot be brought back (``x2`` only grows faster than the line under either control), so the
       margin makes the correctable side the one that happens for plants up to ``margin`` faster
       than the model. ``margin = 0`` is the time-optimal law exactly; ``margin > 0`` rides a line
-      below the optimal one and arrives O(h) off even without mismatch.
+      below the optimal one, arrives O(h) off even without mismatch (unless ``settle``) and
+      later, and shrinks the reachable region to the one under the margin's lines.
     * ``settle`` (off by default): where the last arc reaches ``x1 = 0`` with ``x2`` still short
       of 0 by more than ``slide_band`` (the drift since the last correction), hold ``u = 0`` until
       ``x2`` reaches 0: the trivial singular arc ``x1 = 0, u = 0`` of section IV-A (Fig. 8(c)),
