@@ -759,13 +759,17 @@ class Master:
                               f"t = {t!r} s", status="terminated", component=u.name, function="fmi2DoStep",
                               time=t, log=list(u.log))
         h_new = h / 2.0
+        first = True
         while True:
             if h_new < self.min_step:
                 raise MasterError(f"fmi2DoStep of `{u.name}` kept returning fmi2Discard at t = {t!r} s down to "
                                   f"step {2 * h_new!r} s (min_step = {self.min_step!r} s)", status="discard",
                                   component=u.name, function="fmi2DoStep", time=t, log=list(u.log))
             self.result.events.append(Event(t, "discard", u.name, "", h_new * 2, h_new))
-            u.logger.warning("fmi2Discard for a step of %r s at t = %r s; retrying with %r s", 2 * h_new, t, h_new)
+            # one warning per refused step, the further halvings at debug level (20 lines for one refusal before)
+            u.logger.log(logging.WARNING if first else logging.DEBUG,
+                         "fmi2Discard for a step of %r s at t = %r s; retrying with %r s", 2 * h_new, t, h_new)
+            first = False
             hh = exact_step(t, t + h_new)
             try:
                 self._step_all(t, hh)

@@ -128,8 +128,9 @@ def test_a_discard_that_cannot_be_retried_stops_cleanly(fmus, tmp_path):
     """h_ok = 0: every step past t_fail is refused; the master halves down to min_step, then stops.
     After the last refused doStep the instance gets only the rollback to its last good state and
     fmi2Terminate (allowed after Discard, FMI 2.0 section 4.2.3), no doStep or get/set."""
-    out, calls, _ = run_child(fmus, tmp_path, 1, {"h_ok": 0.0})
+    out, calls, stderr = run_child(fmus, tmp_path, 1, {"h_ok": 0.0})
     assert (out["status"], out["component"], out["function"], out["at"]) == ("discard", "f", "fmi2DoStep", T_FAIL)
+    assert stderr.count("; retrying with") == 1  # the master's warning once, not once per halving (20)
     assert "kept returning fmi2Discard" in out["message"] and "min_step" in out["message"]
     assert "cannot step past t_fail = 0.5" in out["message"]  # the FMU's own reason, from its log
     assert out["result_status"] == "discard" and out["result_message"] == out["message"]
