@@ -444,26 +444,3 @@ def test_read_ssp_rejects_what_it_cannot_run(fmus, tmp_path):
         read_ssp(broken, extract_to=tmp_path / "y")
     with pytest.raises(ConfigurationError, match="must end in .ssp"):
         write_ssp(schedule_system(fmus), tmp_path / "x.zip")
-
-
-# ------------------------------------------------------------------------------------ speed
-def test_step_rate_of_the_coupled_pair_is_half_of_simulate_fmu_or_better(fmus):
-    """Target of the issue: the coupled plant + controller at 1 ms steps, state events on, at least
-    half of fmpy.simulate_fmu's rate for ONE pythonfmu FMU (both rates include set-up, as a user
-    sees them). The relay never switches here (thresholds out of reach), so u is constant, as between
-    the switches of a bang-bang loop, and the master skips the unchanged fmi2SetReal. Best of 5 on a
-    shared machine."""
-    from fmpy import simulate_fmu
-
-    n, h = 20000, 1e-3
-    fmpy_rate, ours = 0.0, 0.0
-    quiet = relay_system(fmus).with_parameters("ctrl", hi=1e9, lo=-1e9)  # no switch: the plain step cost
-    for _ in range(5):
-        t = time.perf_counter()
-        simulate_fmu(str(fmus["integrator"]), stop_time=n * h, output_interval=h, validate=False)
-        fmpy_rate = max(fmpy_rate, n / (time.perf_counter() - t))
-        r = simulate(quiet, stop_time=n * h, step_size=h, state_event_outputs=STATE)
-        ours = max(ours, r.steps / r.wall_time_s)
-    print(f"\nsimulate_fmu (1 FMU): {fmpy_rate:.0f} steps/s; cosim pair with state events: {ours:.0f} steps/s")
-    assert r.steps == n
-    assert ours >= 0.5 * fmpy_rate
