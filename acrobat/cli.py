@@ -279,6 +279,13 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _is_input_error(err: BaseException) -> bool:
+    """A refusal of the input that names it (``field``, ``value``, ``allowed``): ProblemError,
+    controller.ParameterError and cosim.ConfigurationError all are (cosim is not imported here: it
+    loads fmpy, which ``acrobat solve`` does not need)."""
+    return isinstance(err, ValueError) and all(hasattr(err, a) for a in ("field", "value", "allowed"))
+
+
 def _fail(args: argparse.Namespace, err: BaseException, status: int) -> int:
     if getattr(args, "debug", False):
         traceback.print_exception(err)
@@ -287,7 +294,7 @@ def _fail(args: argparse.Namespace, err: BaseException, status: int) -> int:
         source = err.source or getattr(args, "file", None)
         where = f"{source}: " if source and err.field != "FILE" else ""
         line = f"{where}{err}"
-    elif isinstance(err, ParameterError):
+    elif isinstance(err, ParameterError) or _is_input_error(err):
         line = str(err)
     else:
         line = f"{type(err).__name__}: {err}"
@@ -306,6 +313,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_FAILED
     except (ProblemError, ParameterError) as err:
         return _fail(args, err, EXIT_BAD_INPUT)
+    except ValueError as err:
+        if _is_input_error(err):  # cosim.ConfigurationError: a bad FMU or system file
+            return _fail(args, err, EXIT_BAD_INPUT)
+        return _fail(args, err, EXIT_FAILED)
     except Exception as err:  # one line, not a traceback, unless --debug
         return _fail(args, err, EXIT_FAILED)
 

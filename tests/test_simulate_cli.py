@@ -118,3 +118,18 @@ def test_feedback_mode_and_fixed_master_from_the_command_line(tmp_path, fmu_dir)
     # the baseline switches at the first grid point after 0.5939 s: 0.6 s, and arrives late (O(h))
     assert fixed["switch_times"] == pytest.approx([0.6], abs=1e-12)
     assert fixed["arrival_error"] > 1e-3
+
+
+def test_a_damaged_fmu_in_the_fmu_folder_is_bad_input(tmp_path, fmu_dir):
+    import os
+    import shutil
+
+    bad = tmp_path / "fmus"
+    shutil.copytree(fmu_dir, bad)
+    (bad / "AcrobatPlant.fmu").write_bytes(b"not a zip")
+    for f in bad.iterdir():  # newer than the sources: not rebuilt, so the damaged file is used
+        os.utime(f, (f.stat().st_atime, f.stat().st_mtime + 3600))
+    res = acrobat("simulate", "--out", tmp_path / "out", "--fmu-dir", bad)
+    assert res.returncode == 2
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1 and "AcrobatPlant.fmu" in lines[0] and "zip" in lines[0]
