@@ -356,6 +356,40 @@ def plot_sliding(fmus, path: Path, case: Case | None = None, step: float = 0.01)
     return path
 
 
+def family_rows(fmus, cases=None, log=print) -> list[dict]:
+    """The other problems of tests/test_controller.py's FAMILIES (cases A, B, singular, psi_r != 0,
+    P0 < 0, shifted targets), plant ``l`` x0.9 and x1.1, every configuration at both steps."""
+    sys.path.insert(0, str(ROOT / "tests"))
+    from test_controller import FAMILIES
+
+    cases = cases or [body_case("l", 0.9), body_case("l", 1.1)]
+    rows = []
+    for name, P0, u_max, q0, q_r, kind, _ in FAMILIES[1:]:  # [0] is the diver, the study's problem
+        problem = dataclasses.replace(diver_problem(), P0=P0, u_max=u_max, q0=q0, q_r=q_r)
+        for case in cases:
+            for label, mode, margin, settle in CONFIGS:
+                for h in STEPS:
+                    summary, _ = simulate_case(case, fmus, mode=mode, step=h, margin=margin, settle=settle, problem=problem)
+                    rows.append({"problem": f"{name} ({kind})", "case": case.label, "config": label, "step": h,
+                                 "arrival_error": arrival_error(summary)})
+            log(f"{name:>32} | {case.label} done")
+    return rows
+
+
+def family_table(rows) -> str:
+    head = "| problem | plant | " + " | ".join(f"{label} {h * 1e3:g} ms" for label, *_ in CONFIGS for h in STEPS) + " |"
+    lines = [head, "|" + "|".join(["---"] * (head.count("|") - 1)) + "|"]
+    seen = []
+    for r in rows:
+        if (r["problem"], r["case"]) not in seen:
+            seen.append((r["problem"], r["case"]))
+    for problem, case in seen:
+        cells = [next(r["arrival_error"] for r in rows if r["problem"] == problem and r["case"] == case
+                      and r["config"] == label and r["step"] == h) for label, *_ in CONFIGS for h in STEPS]
+        lines.append(f"| {problem} | {case} | " + " | ".join(_fmt(e) for e in cells) + " |")
+    return "\n".join(lines)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default=str(ROOT / "docs" / "robustness"))
@@ -381,6 +415,7 @@ def main(argv=None) -> int:
     plot_noise(rows, out / "noise.png")
     plot_steps(rows, out / "steps.png")
     plot_sliding(fmus, out / "sliding.png")
+    families = [] if args.quick else family_rows(fmus)
     text = ["# Robustness study: tables", "",
             f"Written by `python bench/robustness.py` ({time.perf_counter() - wall:.0f} s). Arrival error in rad "
             "(plant posture at the first ARRIVED row against q_r); 'margin needed' is `required_margin` of "
@@ -388,6 +423,9 @@ def main(argv=None) -> int:
             "## Model mismatch (diver, controller with the paper's model)", "", mismatch_table(rows, [NOMINAL] + cases), "",
             "## Sensor noise (nominal plant): median (max) over seeds " + ", ".join(map(str, NOISE_SEEDS)), "",
             noise_table(rows), ""]
+    if families:
+        text += ["## The other problems of tests/test_controller.py (FAMILIES), the leg's CM distance l off by 10 %", "",
+                 family_table(families), ""]
     (out / "results.md").write_text("\n".join(text))
     print("\n".join(text))
     return 0

@@ -6,7 +6,11 @@ III-B; controller with the paper's body and P0, plant off; both FMUs under the e
 * under mismatch the feedback law (with the study's margin, ``bench.robustness.MARGIN = 0.12``)
   arrives at least 10 times closer than the schedule, at 10 ms and at 1 ms;
 * its error falls from 10 ms to 1 ms, and stays under the sampled sliding mode's bound
-  ``drift rate x h`` (:func:`drift_bound`);
+  ``drift rate x h`` (:func:`drift_bound`). The bound falls with h; a single case's error depends
+  also on where the arrival falls in the grid, so it is asserted on the measured subset only
+  (results.md has a counterexample: test_controller's "case A" with l x0.9, 1.5e-4 rad at 10 ms,
+  1.8e-4 rad at 1 ms, both far under their bounds);
+* a singular problem (test_controller's "A-singular") behaves the same;
 * with ``settle`` (hold u = 0 at x1 = 0 until x2 = 0) the arrival is exact to the law's ``tol``;
 * the limits, measured: without the margin a plant that turns faster than the model is not
   corrected (the state leaves the switching line on the side no control can bring back), and
@@ -267,3 +271,25 @@ def test_controller_fmu_noise_is_added_to_the_measurement_and_replayable():
     dx = noisy.get("x1") - x1_clean
     assert 0 < abs(dx) < 5e-3  # one N(0, 1e-3^2) value at the first knot
     assert again.get("x1") == noisy.get("x1") and other.get("x1") != noisy.get("x1")
+
+
+@pytest.mark.parametrize("factor", (0.9, 1.1))
+def test_a_singular_problem_is_corrected_too(built_fmus, factor):
+    # test_controller's "A-singular" family (first arc, u = 0 at the fold psi = pi, last arc along
+    # line I), leg's CM distance l off by 10 %; measured (results.md, FAMILIES table):
+    # schedule 0.37 / 0.54 rad, margin 0.12: 5.2e-4, 2.1e-4 / 6.3e-3, 2.6e-4 rad, settle <= 9e-10 rad
+    import dataclasses
+
+    from acrobat.problem import diver_problem
+
+    problem = dataclasses.replace(diver_problem(), q0=(1.0, math.pi / 2), q_r=(0.0, 7 * math.pi / 2 + 2 * math.pi))
+    assert solve(DIVER, P0, U_MAX, problem.q0, problem.q_r).case == "A-singular"
+    case = body_case("l", factor)
+    errors = {}
+    for h in STEPS:
+        schedule = arrival_error(simulate_case(case, built_fmus, mode="schedule", step=h, problem=problem)[0])
+        errors[h] = arrival_error(simulate_case(case, built_fmus, mode="feedback", step=h, margin=MARGIN, problem=problem)[0])
+        settled = arrival_error(simulate_case(case, built_fmus, mode="feedback", step=h, margin=MARGIN, settle=True,
+                                              problem=problem)[0])
+        assert schedule >= 10 * errors[h] and settled <= 2e-9, (factor, h, schedule, errors[h], settled)
+    assert errors[0.001] < errors[0.01]
