@@ -361,7 +361,7 @@ class AcrobatController(support.AcrobatSlave):
         new = dict(internal)
         if not internal["frozen"]:
             new["frozen"] = True
-            new["q_start"] = tuple(float(v) for v in _measured(values, t))
+            new["q_start"] = tuple(float(v) for v in _measured(values, internal["t"]))  # as _evaluate saw it
             new["t_start"] = t
             self.event(
                 f"t = {t!r} s: plan from psi = {values['psi']!r}, theta = {values['theta']!r} rad: case {solution.case}, "
