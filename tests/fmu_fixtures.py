@@ -41,7 +41,9 @@ def slave_modules() -> dict:
     its ``resources/``, not find these."""
     if not _SLAVE_MODULES:
         path_before = list(sys.path)
-        had = {n: sys.modules[n] for n in _SCRIPT_NAMES if n in sys.modules}
+        # an FMU binary run earlier in this process left its own copies in sys.modules: set them
+        # aside, or import_module would hand those back instead of importing fmu_src/
+        had = {n: sys.modules.pop(n) for n in _SCRIPT_NAMES if n in sys.modules}
         sys.path.insert(0, str(FMU_SRC))
         try:
             for name in _SCRIPT_NAMES:

@@ -227,7 +227,10 @@ def test_slave_modules_are_isolated_from_the_host():
     assert acrobat_plant_fmu._plant is not plant
     assert acrobat_controller_fmu._controller is not controller
     assert sys.modules["plant"] is plant and sys.modules["controller"] is controller
-    assert "acrobat_plant_fmu" not in sys.modules and "acrobat_fmu_support" not in sys.modules
+    # (an FMU binary run earlier in this process may have its own copies there: never ours)
+    assert sys.modules.get("acrobat_plant_fmu") is not acrobat_plant_fmu
+    assert sys.modules.get("acrobat_controller_fmu") is not acrobat_controller_fmu
+    assert acrobat_plant_fmu.__file__.startswith(str(ROOT / "fmu_src"))
     # and nothing of theirs is left in sys.modules
     theirs = {id(m) for m in acrobat_plant_fmu._MODULES.values()}
     assert not [n for n, m in sys.modules.items() if id(m) in theirs]
