@@ -96,15 +96,16 @@ def test_stop_time_before_start_in_the_file_is_refused(tmp_path, fmu_dir):
 
 
 def test_a_stopped_run_keeps_its_results_and_says_why(tmp_path, fmu_dir):
-    # a wall-clock budget far below what 50,000 steps take: the master stops with 'timeout'
-    res = acrobat("simulate", "--out", tmp_path, "--fmu-dir", fmu_dir, "--step", "1e-5", "--stop-time", "0.5",
-                  "--max-wall-time", "0.2")
+    # a wall-clock budget far below what 500,000 steps take (about 30 s at the measured ~17k
+    # steps/s), and above the instantiation time under load: the master stops with 'timeout'
+    res = acrobat("simulate", "--out", tmp_path, "--fmu-dir", fmu_dir, "--step", "1e-5", "--stop-time", "5.0",
+                  "--max-wall-time", "1.5")
     assert res.returncode == 1
     assert len(res.stderr.strip().splitlines()) == 1 and "wall-clock budget" in res.stderr
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["status"] == "timeout" and "max_wall_time" in summary["message"]
     table = read_csv(tmp_path / "results.csv")
-    assert 0 < table["time"][-1] < 0.5 and summary["steps"] > 0
+    assert 0 < table["time"][-1] < 5.0 and summary["steps"] > 0
 
 
 def test_feedback_mode_and_fixed_master_from_the_command_line(tmp_path, fmu_dir):
