@@ -150,6 +150,23 @@ def choice(*options: str) -> Checker:
     return check
 
 
+def boolean(field: str, raw: object) -> bool:
+    if not isinstance(raw, bool):
+        raise ProblemError(field, raw, f"must be true or false (got {_type_name(raw)})")
+    return raw
+
+
+boolean.allowed = "must be true or false"
+
+
+def natural(field: str, raw: object) -> int:
+    if isinstance(raw, bool) or not isinstance(raw, int) or not 0 <= raw < 2**31:
+        raise ProblemError(field, raw, "must be an integer in [0, 2^31)")
+    return raw
+
+
+natural.allowed = "must be an integer in [0, 2^31)"
+
 positive = number("must be a finite number > 0", lambda v: v > 0.0)
 nonzero = number("must be a finite number other than 0", lambda v: v != 0.0)
 finite = number("must be a finite number", lambda v: True)
@@ -254,6 +271,20 @@ SCHEMA: dict[str, Section] = {
         required=False,
         doc="how acrobat simulate runs the two FMUs",
     ),
+    "robustness": Section(
+        {
+            "margin": Key(number("must be a finite number in [0, 1)", lambda v: 0.0 <= v < 1.0), default=0.0,
+                          doc="feedback mode: switching lines of a model 1 + margin times faster (docs/robustness); 0: the optimal law"),
+            "settle": Key(boolean, default=False, doc="feedback mode: hold u = 0 at x1 = 0 until x2 = 0 (exact arrival under mismatch)"),
+            "noise_std": Key(number("must be a finite number >= 0", lambda v: v >= 0.0), default=0.0, unit="rad",
+                             doc="sensor noise on the measured psi and theta (at the controller's input)"),
+            "noise_seed": Key(natural, default=0, doc="seed of the sensor noise (a function of seed and time: replayable)"),
+            "noise_period": Key(number("must be a finite number >= 1e-9", lambda v: v >= 1e-9), default=1e-3, unit="s",
+                                doc="sensor noise: independent values every noise_period, linear in between"),
+        },
+        required=False,
+        doc="the controller FMU's robustness options and sensor noise",
+    ),
     "options": Section(
         {
             "target": Key(
@@ -311,6 +342,12 @@ class Problem:
     stop_time: float = 0.0
     mode: str = "schedule"
     master: str = "event"
+    #: ``[robustness]``: the controller FMU's robust_margin, robust_settle and sensor noise
+    robust_margin: float = 0.0
+    robust_settle: bool = False
+    noise_std: float = 0.0
+    noise_seed: int = 0
+    noise_period: float = 1e-3
 
 
 def diver_problem() -> Problem:
@@ -421,6 +458,7 @@ def make_body(table: Mapping[str, float], section: str) -> Body:
 def _build(values: Mapping[str, Any]) -> Problem:
     body = make_body(values["body"], "body")
     motion, flight, options, sim = values["motion"], values["flight"], values["options"], values["simulation"]
+    rob = values["robustness"]
     plant_body = make_body(values["plant_body"], "plant_body") if values["plant_body"] is not None else None
     if sim["stop_time"] != 0.0 and sim["stop_time"] <= sim["start_time"]:
         raise ProblemError("simulation.stop_time", sim["stop_time"], f"must be > simulation.start_time = {sim['start_time']!r} (or 0 for automatic)")
@@ -431,6 +469,11 @@ def _build(values: Mapping[str, Any]) -> Problem:
         stop_time=sim["stop_time"],
         mode=sim["mode"],
         master=sim["master"],
+        robust_margin=rob["margin"],
+        robust_settle=rob["settle"],
+        noise_std=rob["noise_std"],
+        noise_seed=rob["noise_seed"],
+        noise_period=rob["noise_period"],
         body=body,
         P0=motion["P0"],
         u_max=motion["u_max"],

@@ -99,18 +99,20 @@ def simulation_table(summary: dict, *, paper: dict | None = None, paths: dict | 
     """The run next to the closed form (and next to the paper's printed numbers for its example)."""
     cf = summary["closed_form"]
     rows = []
-    head = f"{'':24}{'switch times [s]':>34}{'T / arrival [s]':>18}{'arrival error [rad]':>22}"
+    head = f"{'':28}{'switch times [s]':>34}{'T / arrival [s]':>18}{'arrival error [rad]':>22}"
 
     def fmt_times(ts):
+        if len(ts) > 3:  # a sliding correction (feedback under mismatch) switches at every step
+            return f"{ts[0]:.10f}, ... ({len(ts)} switches)"
         return ", ".join(f"{t:.10f}" for t in ts) if ts else "-"
 
     if paper is not None:
-        rows.append(f"{'paper (III-B)':24}{', '.join(f'{t:.4f}' for t in paper['switch_times']):>34}{paper['T']:>18.4f}{'':>22}")
-    rows.append(f"{'closed form (solve)':24}{fmt_times(cf['switch_times']):>34}{cf['T']:>18.10f}{'0 (exact)':>22}")
+        rows.append(f"{'paper (III-B)':28}{', '.join(f'{t:.4f}' for t in paper['switch_times']):>34}{paper['T']:>18.4f}{'':>22}")
+    rows.append(f"{'closed form (solve)':28}{fmt_times(cf['switch_times']):>34}{cf['T']:>18.10f}{'0 (exact)':>22}")
     arr = summary["arrival_time"]
     err = summary["arrival_error"]
     label = f"this run ({summary['master']}, {summary['mode']})"
-    rows.append(f"{label:24}{fmt_times(summary['switch_times']):>34}"
+    rows.append(f"{label:28}{fmt_times(summary['switch_times']):>34}"
                 f"{(f'{arr:.10f}' if arr is not None else 'not arrived'):>18}{(f'{err:.3e}' if err is not None else '-'):>22}")
     lines = [
         f"co-simulation: AcrobatController.fmu + AcrobatPlant.fmu under cosim, h = {summary['step']} s, "

@@ -63,7 +63,8 @@ def _body_values(body) -> dict[str, float]:
 
 
 def acrobat_system(problem: Problem, fmus: dict[str, Path], *, mode: str | None = None,
-                   plant_P0: float | None = None, announce_switch: bool = False):
+                   plant_P0: float | None = None, announce_switch: bool = False,
+                   controller_parameters: dict | None = None):
     """The :class:`cosim.System` of the two FMUs for ``problem``.
 
     Connections: plant ``psi, theta`` -> controller ``psi, theta`` (the measured posture) and
@@ -71,6 +72,7 @@ def acrobat_system(problem: Problem, fmus: dict[str, Path], *, mode: str | None 
     switches (``t_next_switch, u_next`` -> ``t_switch, u_after`` and the two after them) and
     applies them inside its own step, which makes even a fixed-step run grid-independent. ``plant_P0`` gives the plant another
     angular momentum than the controller's (a mismatch study); ``problem.plant_body`` another body.
+    ``controller_parameters`` override the controller FMU's parameter values by name.
     """
     from cosim import Component, Connection, System
 
@@ -81,6 +83,9 @@ def acrobat_system(problem: Problem, fmus: dict[str, Path], *, mode: str | None 
         "P0": problem.P0, "u_max": problem.u_max, "psi_r": problem.q_r[0], "theta_r": problem.q_r[1],
         "fold_margin": problem.fold_margin, "feedback": mode == "feedback",
         "target_modulo": problem.target == "modulo",
+        "robust_margin": problem.robust_margin, "robust_settle": problem.robust_settle,
+        "noise_std": problem.noise_std, "noise_seed": problem.noise_seed, "noise_period": problem.noise_period,
+        **(controller_parameters or {}),
     })
     plant = Component("plant", fmus["AcrobatPlant"], {
         **_body_values(plant_body),
@@ -211,7 +216,8 @@ def summarize(problem: Problem, solution: Solution, result, *, mode: str, master
 
 def simulate_problem(problem: Problem, fmus: dict[str, Path], *, step: float | None = None, mode: str | None = None,
                      master: str | None = None, stop_time: float | None = None, plant_P0: float | None = None,
-                     announce_switch: bool = False, progress: Callable[[float, float], object] | None = None,
+                     announce_switch: bool = False, controller_parameters: dict | None = None,
+                     progress: Callable[[float, float], object] | None = None,
                      max_wall_time: float | None = None, state_saving: str = "predict") -> SimulationRun:
     """Co-simulate ``problem`` through the two FMUs under :mod:`cosim` and summarize the run.
 
@@ -227,7 +233,8 @@ def simulate_problem(problem: Problem, fmus: dict[str, Path], *, step: float | N
     master = master or problem.master
     if stop_time is None:
         stop_time = problem.stop_time or default_stop_time(solution, problem.start_time)
-    system = acrobat_system(problem, fmus, mode=mode, plant_P0=plant_P0, announce_switch=announce_switch)
+    system = acrobat_system(problem, fmus, mode=mode, plant_P0=plant_P0, announce_switch=announce_switch,
+                            controller_parameters=controller_parameters)
     record = [f"plant.{v}" for v in PLANT_OUTPUTS] + [f"controller.{v}" for v in CONTROLLER_OUTPUTS]
     events = master == "event"
     wall = time.perf_counter()

@@ -353,6 +353,8 @@ def test_any_value_gives_a_problem_or_a_problem_error_naming_it(where, value):
             got = getattr(p.plant_body, key)
         elif section == "simulation":
             got = getattr(p, key)
+        elif section == "robustness":
+            got = getattr(p, {"margin": "robust_margin", "settle": "robust_settle"}.get(key, key))
         else:
             got = {"P0": p.P0, "u_max": p.u_max, "q0": p.q0, "q_r": p.q_r, "v0": p.v0, "target": p.target,
                    "fold_margin": p.fold_margin}.get(key, getattr(p.body, key, None))

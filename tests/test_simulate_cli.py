@@ -134,3 +134,20 @@ def test_a_damaged_fmu_in_the_fmu_folder_is_bad_input(tmp_path, fmu_dir):
     assert res.returncode == 2
     lines = res.stderr.strip().splitlines()
     assert len(lines) == 1 and "AcrobatPlant.fmu" in lines[0] and "zip" in lines[0]
+
+
+def test_model_mismatch_from_the_command_line(tmp_path, fmu_dir):
+    """examples/mismatch.toml: the plant's leg CM 10 % closer to the joint than the controller's model.
+    Reference numbers: docs/robustness/results.md (l x0.9: schedule 0.45 rad; feedback with margin
+    0.12 and settle <= 1e-9 rad), here through the command line's [plant_body] and [robustness]."""
+    example = ROOT / "examples" / "mismatch.toml"
+    res = acrobat("simulate", example, "--out", tmp_path / "fb", "--fmu-dir", fmu_dir)
+    assert res.returncode == 0, res.stderr
+    fb = json.loads((tmp_path / "fb" / "summary.json").read_text())
+    res = acrobat("simulate", example, "--out", tmp_path / "sch", "--fmu-dir", fmu_dir, "--mode", "schedule")
+    assert res.returncode == 0, res.stderr
+    sch = json.loads((tmp_path / "sch" / "summary.json").read_text())
+    assert fb["mode"] == "feedback" and sch["mode"] == "schedule"
+    assert sch["arrival_error"] > 0.1  # the model's error, played exactly
+    assert fb["arrival_error"] <= 1e-8
+    assert fb["arrival_error"] * 10 <= sch["arrival_error"]  # the issue's "10 times more closely"
