@@ -529,20 +529,21 @@ def test_a_fixed_parameter_changed_after_initialization_stops_the_run(built_fmus
     assert r_before[-1]["returned"] == [45.0] and not [m for c in r_before for s, _, m in c["logs"] if s > OK]
 
 
-def test_an_integer_output_beyond_32_bits_reads_as_0_with_an_error(built_fmus):  # noqa: F811
-    """Found by the fuzz: theta_r = -1e300 makes k_shift a 300-digit Python int; pythonfmu's
+def test_a_huge_theta_r_is_refused_and_integer_outputs_stay_in_range(built_fmus):  # noqa: F811
+    """Found by the fuzz: theta_r = -1e300 made k_shift a 300-digit Python int; pythonfmu's
     fmi2GetInteger (PyLong_AsLong, unchecked) left an OverflowError pending, so the host's own
-    Python failed on return ("SystemError: ... returned a result with an exception set")."""
+    Python failed on return ("SystemError: ... returned a result with an exception set"). Now the
+    controller bounds |theta_r| <= 1e6 rad (controller.canonical.THETA_LIMIT), so k_shift stays far
+    inside the fmi2Integer range; the FMU refuses the value at exitInitializationMode naming it, and
+    the Integer outputs read as 0 (the range guard in acrobat_fmu_support stays as a second line)."""
     fmu = built_fmus["AcrobatController"]
     md = read_model_description(str(fmu))
     k_shift, phase = _vr(md, "k_shift"), _vr(md, "phase")
     (result,) = _run_cases(fmu, [[["setReal", [_vr(md, "theta_r")], [-1e300]]] + INIT
                                  + [["getInteger", [phase, k_shift]], ["getReal", [_vr(md, "u")]]]])
-    read, after = result["calls"][-3:-1]
-    assert read["error"] is None and read["statuses"] == [["fmi2GetInteger", OK]]
-    assert read["returned"][1] == 0  # k_shift (phase: whatever the plan for this target says)
-    # |k_shift| = 1e300 / (2 pi) = 1.59155e+299 (its sign depends on the direction the plan takes)
-    errors = [m for s, _, m in read["logs"] if s == ERROR]
-    assert len(errors) == 1 and re.fullmatch(r"AcrobatController `fuzz0_1`: `k_shift` = -?1\.59155e\+299: outside "
-                                             r"the fmi2Integer range \[-2147483648, 2147483647\]; reads as 0", errors[0]), errors
+    exit_init, read, after = result["calls"][-4:-1]
+    assert [m for s, _, m in exit_init["logs"] if s == ERROR] == [
+        "AcrobatController `fuzz0_1`: `theta_r` = -1e+300: |theta| must be <= 1e+06 rad"]
+    assert read["error"] is None and read["statuses"] == [["fmi2GetInteger", OK]] and read["returned"] == [0, 0]
     assert after["error"] is None and after["statuses"] == [["fmi2GetReal", OK]]  # the host's interpreter is fine
+    assert math.isnan(after["returned"][0])  # nothing is commanded
