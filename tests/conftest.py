@@ -1,6 +1,6 @@
 """Shared test set-up: the repo root on sys.path, a headless matplotlib, one Hypothesis profile.
 
-Nothing here skips, marks xfail or hides a missing tool: a test that cannot run fails.
+Nothing here disables a test or hides a missing tool: a test that cannot run fails.
 """
 from __future__ import annotations
 
