@@ -494,3 +494,13 @@ def test_variables_markdown_has_one_row_per_variable():
     assert len(lines) == 2 + len(PLANT_VARIABLES)
     for v, line in zip(PLANT_VARIABLES, lines[2:]):
         assert line.startswith(f"| `{v.name}` | {v.causality} | {v.variability} | Real | {v.unit} |")
+
+
+def test_readme_shows_the_generated_variable_table():
+    """The README's plant table is plant.variables_markdown(), the table the plant FMU is built from."""
+    from pathlib import Path
+
+    from plant import variables_markdown
+
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    assert variables_markdown() in readme, "regenerate: python -c 'from plant import variables_markdown; print(variables_markdown())'"
