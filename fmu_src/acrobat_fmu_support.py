@@ -28,11 +28,13 @@ Measured facts this module designs around (pythonfmu 0.7.0, see ../../shared/FMI
 """
 from __future__ import annotations
 
+import atexit
 import ctypes
 import importlib
 import io
 import math
 import operator
+import os
 import pickle
 import sys
 import threading
@@ -57,6 +59,7 @@ __all__ = [
     "isolated_import",
     "format_value",
     "keep_first_definitions",
+    "guard_runtime_exit",
 ]
 
 #: Name of the folder under ``resources/`` holding copies of the repository's pure packages.
@@ -216,6 +219,64 @@ def keep_first_definitions() -> None:
         del frame
 
 
+#: pythonfmu runtimes (``binaries/linux64/*.so``) of the instances created in this process.
+_RUNTIMES: set[str] = set()
+_RUNTIMES_LOCK = threading.Lock()
+_RUNTIMES_GUARDED = False
+
+
+def guard_runtime_exit(resources: str | os.PathLike | None) -> None:
+    """Called at each instantiation: make the process exit safe from pythonfmu's runtime.
+
+    pythonfmu 0.7.0's binary writes to freed memory at process exit (valgrind, reproduced): its
+    static ``std::shared_ptr`` to the interpreter state is destroyed by the C exit handlers, then
+    its ELF destructor ``finalizePythonInterpreter`` resets that same, already destroyed pointer
+    and decrements a 32-bit count inside the freed 128-byte block. Depending on where malloc put
+    the block, nothing happens (tcache) or a bin's back pointer is off by one and the process
+    dies after its last line with "corrupted double-linked list" (SIGABRT). It concerns the
+    runtime copies still loaded at exit: the first pythonfmu FMU loaded in the process (it owns
+    the C++ unique symbols, so ``dlclose`` leaves it mapped) and any never freed; a copy unloaded
+    by ``dlclose`` runs the two in the safe order. When the host is a Python program, each runtime
+    of these FMUs still loaded at the interpreter's exit is given its ``finalizePythonInterpreter``
+    call then, while the pointer is alive, so the later C destructors find it empty (in 0.7.0 it
+    only resets that pointer: a Python host's interpreter was not started by pythonfmu). A native
+    host (pythonfmu started the interpreter: ``sys.orig_argv`` empty), another pythonfmu version
+    (``resources/pythonfmu/_version.py``) and other FMUs' runtimes are left alone. Never raises.
+    """
+    global _RUNTIMES_GUARDED
+    try:
+        if not resources or not sys.platform.startswith("linux") or not sys.orig_argv:
+            return
+        # the runtime measured; another version's finalizePythonInterpreter may do more
+        if '"0.7.0"' not in (Path(resources) / "pythonfmu" / "_version.py").read_text():
+            return
+        libraries = {str(p) for p in (Path(resources).parent / "binaries" / "linux64").glob("*.so")}
+        with _RUNTIMES_LOCK:
+            _RUNTIMES.update(libraries)
+            if not _RUNTIMES_GUARDED:
+                atexit.register(_release_runtimes)
+                _RUNTIMES_GUARDED = True
+    except Exception:  # pragma: no cover - a missing guard is no reason to fail an instantiation
+        pass
+
+
+def _release_runtimes() -> None:
+    with _RUNTIMES_LOCK:
+        paths = sorted(_RUNTIMES)
+        _RUNTIMES.clear()
+    for path in paths:
+        try:  # RTLD_NOLOAD: only a runtime still loaded (the others already ran their destructors)
+            release = ctypes.CDLL(path, mode=os.RTLD_NOLOAD).finalizePythonInterpreter
+        except (OSError, AttributeError):
+            continue
+        try:
+            release.restype = None
+            release.argtypes = []
+            release()
+        except Exception:  # pragma: no cover - exiting anyway
+            pass
+
+
 # --------------------------------------------------------------------------------------------
 # formatting and state serialization
 # --------------------------------------------------------------------------------------------
@@ -349,6 +410,7 @@ class AcrobatSlave(Fmi2Slave):
                              tuple(self._output_vrs[t]), pick)
         # Real, the type read and written at every step, gets its own get_real/set_real
         self._real_table, self._real_outputs, self._real_known, self._real_inputs = self._fast["Real"][:4]
+        guard_runtime_exit(self.resources)
 
     # ---- variables ------------------------------------------------------------------------
     def _register(self, spec) -> None:

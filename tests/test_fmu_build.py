@@ -777,6 +777,134 @@ def test_side_by_side_with_a_model_py_fmu(tmp_path, built_fmus, third_fmu, order
     assert r["phase"] == 4 and r["u"] == 0.0
 
 
+#: An electric fence for 128-byte C++ blocks, the size of pythonfmu 0.7.0's interpreter-state
+#: block: LD_PRELOADed into a scenario, each such block gets a page of its own, made read-only when
+#: deleted, so a write into it after its delete faults at once (SIGSEGV) instead of corrupting the
+#: heap now and then ("corrupted double-linked list" at exit, seen once in a full suite run).
+FENCE_C = r'''
+#include <stdint.h>
+#include <stdlib.h>
+#include <sys/mman.h>
+#define SIZE 128
+#define PAGE 4096
+#define MAX 65536
+static void *pages[MAX];
+static int n_pages;
+static int ours(void *p) {
+    for (int i = n_pages - 1; i >= 0; i--) if (pages[i] == p) return 1;
+    return 0;
+}
+void *_Znwm(unsigned long size) {
+    if (size == SIZE && n_pages < MAX) {
+        void *p = mmap(NULL, PAGE, PROT_READ | PROT_WRITE, MAP_PRIVATE | MAP_ANONYMOUS, -1, 0);
+        if (p != MAP_FAILED) { pages[n_pages++] = p; return p; }
+    }
+    void *p = malloc(size ? size : 1);
+    if (!p) abort();
+    return p;
+}
+void _ZdlPv(void *p) {
+    if (p && ((uintptr_t)p % PAGE) == 0 && ours(p)) { mprotect(p, PAGE, PROT_READ); return; }
+    free(p);
+}
+void _ZdlPvm(void *p, unsigned long size) { (void)size; _ZdlPv(p); }
+'''
+
+
+@pytest.fixture(scope="module")
+def fence(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("fence")
+    (out / "fence.c").write_text(FENCE_C)
+    subprocess.run(["gcc", "-shared", "-fPIC", "-O1", "-o", str(out / "fence.so"), str(out / "fence.c")],
+                   check=True, capture_output=True, text=True, timeout=60)
+    return out / "fence.so"
+
+
+def _run_child(tmp_path, body: str, **env) -> subprocess.CompletedProcess:
+    """:func:`_run_scenario` without the checks: the finished child, whatever its exit."""
+    script = tmp_path / "scenario.py"
+    script.write_text(SCENARIO + "\n" + textwrap.dedent(body))
+    return subprocess.run([sys.executable, str(script)], cwd=tmp_path, capture_output=True, text=True, timeout=300,
+                          env=dict(os.environ, PYTHONPATH="", **env))
+
+
+@pytest.mark.parametrize("guarded", [True, False], ids=["guarded", "guard-disarmed"])
+def test_process_exit_writes_no_freed_memory(tmp_path, built_fmus, third_fmu, fence, guarded):
+    """pythonfmu 0.7.0's runtime decrements a count in its freed interpreter-state block at exit
+    (``finalizePythonInterpreter`` after the static ``shared_ptr``'s destructor; the first runtime
+    loaded stays mapped), which corrupted the heap once in a suite run; guard_runtime_exit resets
+    the pointer at the interpreter's exit. Ours first, then the model.py FMU and ours again (the
+    side-by-side scenario). Disarmed (the control), the fence must catch the write: if it no longer
+    does, pythonfmu changed, so re-measure (valgrind) and drop the guard."""
+    paths = {k: str(v) for k, v in built_fmus.items()}
+    body = f"""
+    paths = {paths!r}
+    res = {{"pair1": pair(paths, "1"), "third": third({str(third_fmu)!r}, "m"), "pair2": pair(paths, "2", h=0.037, n=41)}}
+    if not {guarded!r}:
+        sys.modules["acrobat_fmu_support"]._RUNTIMES.clear()
+    print(json.dumps(res), flush=True)
+    """
+    done = _run_child(tmp_path, body, LD_PRELOAD=str(fence))
+    res = json.loads(done.stdout.strip().splitlines()[-1])  # the child ran to its last line either way
+    assert res["third"] == 49.0 and res["pair1"]["phase"] == 4 and res["pair2"]["phase"] == 4, res
+    if guarded:
+        assert done.returncode == 0, f"write after free at exit (rc {done.returncode}):\n{done.stderr[-3000:]}"
+    else:
+        assert done.returncode == -11, (f"rc {done.returncode}: the fence no longer catches pythonfmu's write after "
+                                        f"free at exit (pythonfmu changed?)\n{done.stderr[-3000:]}")
+
+
+def test_script_globals_keep_exact_reference_counts(tmp_path, built_fmus, third_fmu):
+    """pythonfmu 0.7.0's class finder releases one reference to the script's globals per
+    instantiation that it never took; keep_first_definitions gives it back (and frees the re-run's
+    classes). The reference count of each of our scripts' globals must equal its holders (the
+    module and its functions, as gc sees them) exactly, and stay constant, across interleaved
+    instantiations of both FMUs and of a plain pythonfmu FMU (model.py). The plain one shows the
+    bug compensated here: one reference short per instantiation, hidden by the classes it leaks."""
+    paths = {k: str(v) for k, v in built_fmus.items()}
+    body = f"""
+    paths = {paths!r}
+    NAMES = ("acrobat_controller_fmu", "acrobat_plant_fmu", "model")
+
+    def census():
+        gc.collect()
+        out = {{}}
+        for n in NAMES:
+            if n in sys.modules:
+                d = sys.modules[n].__dict__
+                out[n] = [sys.getrefcount(d) - 2, len(gc.get_referrers(d))]  # minus the argument and d
+                del d
+        return out
+
+    def alone(path, name):
+        f = load(path, name)
+        f.doStep(0.0, 0.01)
+        f.terminate(); f.freeInstance()
+
+    rows, models = [], 0
+    for k in range(4):
+        for step in ("c", "p", "m", "pair"):
+            if step == "c":
+                alone(paths["AcrobatController"], "c%d" % k)
+            elif step == "p":
+                alone(paths["AcrobatPlant"], "p%d" % k)
+            elif step == "m":
+                third({str(third_fmu)!r}, "m%d" % k)
+                models += 1
+            else:
+                pair(paths, "%d" % k, n=30)
+            rows.append([step, models, census()])
+    print(json.dumps({{"rows": rows}}))
+    """
+    rows = _run_scenario(tmp_path, body)["rows"]
+    for name in ("acrobat_controller_fmu", "acrobat_plant_fmu"):
+        counts = [census[name] for _, _, census in rows if name in census]
+        assert all(refs == holders for refs, holders in counts), (name, counts)  # neither short nor over
+        assert len({tuple(c) for c in counts}) == 1, (name, counts)  # and nothing kept per instantiation
+    model = [(models, census["model"]) for _, models, census in rows if "model" in census]
+    assert model and all(holders - refs == models for models, (refs, holders) in model), model
+
+
 def test_bad_fmu_then_good_fmu_in_one_process(tmp_path, built_fmus):
     paths = {k: str(v) for k, v in built_fmus.items()}
     body = f"""
