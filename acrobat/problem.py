@@ -463,6 +463,14 @@ def _build(values: Mapping[str, Any]) -> Problem:
     if sim["stop_time"] != 0.0 and sim["stop_time"] <= sim["start_time"]:
         raise ProblemError("simulation.stop_time", sim["stop_time"], f"must be > simulation.start_time = {sim['start_time']!r} (or 0 for automatic)")
     return Problem(
+        body=body,
+        P0=motion["P0"],
+        u_max=motion["u_max"],
+        q0=motion["q0"],
+        q_r=motion["q_r"],
+        v0=flight["v0"],
+        target=options["target"],
+        fold_margin=options["fold_margin"],
         plant_body=plant_body,
         step=sim["step"],
         start_time=sim["start_time"],
@@ -474,14 +482,6 @@ def _build(values: Mapping[str, Any]) -> Problem:
         noise_std=rob["noise_std"],
         noise_seed=rob["noise_seed"],
         noise_period=rob["noise_period"],
-        body=body,
-        P0=motion["P0"],
-        u_max=motion["u_max"],
-        q0=motion["q0"],
-        q_r=motion["q_r"],
-        v0=flight["v0"],
-        target=options["target"],
-        fold_margin=options["fold_margin"],
     )
 
 
