@@ -37,7 +37,7 @@ _controller = _MODULES["controller"]
 Phase = _controller.Phase
 
 PI = math.pi
-Var = support.Var
+Var = _MODULES["plant"].Variable  # the plant's variable record: one kind of table for both FMUs
 
 
 def _param(name, unit, description, start, min=None, max=None):  # noqa: A002  (FMI's names)
@@ -228,6 +228,7 @@ class AcrobatController(support.AcrobatSlave):
     """Time-optimal posture control (section III): inputs the measured ``psi, theta``, output ``u`` and its plan."""
 
     VARIABLES = _VARIABLES
+    UNIT_DEFINITIONS = _MODULES["plant"].UNIT_DEFINITIONS
     FEEDTHROUGH = {name: ("psi", "theta") for name in _OUTPUT_NAMES}
     DEFAULT_EXPERIMENT = {"startTime": 0.0, "stopTime": 1.5, "stepSize": 0.01}
     MODEL_DESCRIPTION = (

@@ -38,7 +38,6 @@ import os
 import pickle
 import sys
 import threading
-from dataclasses import dataclass
 from pathlib import Path
 from types import ModuleType
 from typing import Any, Callable, Iterable, Mapping
@@ -49,12 +48,10 @@ from pythonfmu.enums import Fmi2Causality, Fmi2Status, Fmi2Variability
 from pythonfmu.variables import Boolean, Integer, Real
 
 __all__ = [
-    "Var",
     "AcrobatSlave",
     "BUNDLE_DIR",
     "CAPABILITY_FLAGS",
     "LOG_CATEGORIES",
-    "UNIT_DEFINITIONS",
     "bundle_root",
     "isolated_import",
     "format_value",
@@ -79,20 +76,6 @@ CAPABILITY_FLAGS: dict[str, bool] = {
     "canSerializeFMUstate": True,
 }
 
-#: SI base-unit exponents of every unit the two FMUs use (FMI 2.0 ``<BaseUnit>``).
-UNIT_DEFINITIONS: dict[str, dict[str, int]] = {
-    "1": {},
-    "s": {"s": 1},
-    "kg": {"kg": 1},
-    "m": {"m": 1},
-    "kg.m2": {"kg": 1, "m": 2},
-    "rad": {"rad": 1},
-    "rad/s": {"rad": 1, "s": -1},
-    "kg.m2/s": {"kg": 1, "m": 2, "s": -1},
-    "m/s": {"m": 1, "s": -1},
-    "m/s2": {"m": 1, "s": -2},
-}
-
 LOG_CATEGORIES: dict[str, str] = {
     "logEvents": "Switches of the control (arc changes), arrival, and other events, with their times",
     "logStatusWarning": "Messages with fmi2Warning status (e.g. the joint passing the folded posture)",
@@ -103,25 +86,6 @@ LOG_CATEGORIES: dict[str, str] = {
 }
 
 _NAN = math.nan
-
-
-@dataclass(frozen=True)
-class Var:
-    """One FMI 2.0 ScalarVariable, with the same fields as ``plant.variables.Variable``.
-
-    ``causality`` in ``parameter|input|output``; ``variability`` in ``fixed|tunable|discrete|continuous``;
-    ``type`` in ``Real|Integer|Boolean``; ``unit`` a key of :data:`UNIT_DEFINITIONS` (Real only).
-    """
-
-    name: str
-    causality: str
-    variability: str
-    type: str
-    unit: str
-    description: str
-    start: float | int | bool
-    min: float | None = None
-    max: float | None = None
 
 
 # --------------------------------------------------------------------------------------------
@@ -367,6 +331,8 @@ class AcrobatSlave(Fmi2Slave):
     """
 
     VARIABLES: tuple = ()
+    #: unit name -> SI base-unit exponents (``plant.UNIT_DEFINITIONS`` of the bundle)
+    UNIT_DEFINITIONS: Mapping[str, Mapping[str, int]] = {}
     FEEDTHROUGH: Mapping[str, tuple[str, ...]] = {}
     DEFAULT_EXPERIMENT: Mapping[str, float] = {}
     MODEL_DESCRIPTION: str = ""
@@ -892,11 +858,11 @@ class AcrobatSlave(Fmi2Slave):
             if child.tag != "CoSimulation":
                 root.remove(child)
 
-        used_units = [u for u in UNIT_DEFINITIONS if any(v.type == "Real" and v.unit == u for v in self.VARIABLES)]
+        used_units = [u for u in self.UNIT_DEFINITIONS if any(v.type == "Real" and v.unit == u for v in self.VARIABLES)]
         units = SubElement(root, "UnitDefinitions")
         for name in used_units:
             unit = SubElement(units, "Unit", name=name)
-            exponents = UNIT_DEFINITIONS[name]
+            exponents = self.UNIT_DEFINITIONS[name]
             if exponents:
                 SubElement(unit, "BaseUnit", {k: str(e) for k, e in exponents.items()})
 

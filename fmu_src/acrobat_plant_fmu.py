@@ -30,7 +30,7 @@ _output_values = _MODULES["plant._outputs"].output_values_scalar  # plant.output
 _FOLD_SLACK = 1e-12  # rad: psi = +-pi reached by rounding is still the folded posture
 
 _EXTRA_PARAMETERS = (
-    support.Var(
+    _plant.Variable(
         "apply_switch", "parameter", "fixed", "Boolean", "1",
         "If true, apply the announced switches (inputs t_switch, u_after, t_switch_2, u_after_2, t_switch_3, "
         "u_after_3) inside the step that contains them",
@@ -39,12 +39,12 @@ _EXTRA_PARAMETERS = (
 )
 _ANNOUNCED = (("t_switch", "u_after"), ("t_switch_2", "u_after_2"), ("t_switch_3", "u_after_3"))
 _EXTRA_INPUTS = (
-    support.Var(
+    _plant.Variable(
         "t_switch", "input", "continuous", "Real", "s",
         "Announced switch time (controller's t_next_switch); used only if apply_switch and t < t_switch < t + h",
         0.0,
     ),
-    support.Var(
+    _plant.Variable(
         "u_after", "input", "continuous", "Real", "rad/s",
         "Joint rate from t_switch to the end of the step (controller's u_next); used only with apply_switch",
         0.0,
@@ -52,24 +52,24 @@ _EXTRA_INPUTS = (
 )
 #: the second and third announced changes; after the outputs, so that the original value references stay
 _MORE_INPUTS = (
-    support.Var(
+    _plant.Variable(
         "t_switch_2", "input", "continuous", "Real", "s",
         "Second announced change time (controller's t_switch_2), >= t_switch; used only if apply_switch and "
         "t < t_switch_2 < t + h",
         0.0,
     ),
-    support.Var(
+    _plant.Variable(
         "u_after_2", "input", "continuous", "Real", "rad/s",
         "Joint rate from t_switch_2 on (controller's u_after_2); used only with apply_switch",
         0.0,
     ),
-    support.Var(
+    _plant.Variable(
         "t_switch_3", "input", "continuous", "Real", "s",
         "Third announced change time (controller's t_switch_3), >= t_switch_2; used only if apply_switch and "
         "t < t_switch_3 < t + h",
         0.0,
     ),
-    support.Var(
+    _plant.Variable(
         "u_after_3", "input", "continuous", "Real", "rad/s",
         "Joint rate from t_switch_3 on (controller's u_after_3); used only with apply_switch",
         0.0,
@@ -91,6 +91,7 @@ class AcrobatPlant(support.AcrobatSlave):
     """The body's dynamics (3): input the joint rate ``u``, outputs the posture, rates, checks, geometry."""
 
     VARIABLES = _table()
+    UNIT_DEFINITIONS = _plant.UNIT_DEFINITIONS
     # rates and the angular momentum (1) use the u applied now; the posture and geometry do not
     FEEDTHROUGH = {"psi_dot": ("u",), "theta_dot": ("u",), "angular_momentum": ("u",)}
     DEFAULT_EXPERIMENT = {"startTime": 0.0, "stopTime": 1.5, "stepSize": 0.01}

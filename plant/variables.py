@@ -37,6 +37,7 @@ TYPES = ("Real", "Integer", "Boolean")
 #: SI base-unit exponents of every unit used in the table (FMI 2.0 ``<BaseUnit>`` attributes).
 UNIT_DEFINITIONS: dict[str, dict[str, int]] = {
     "1": {},
+    "s": {"s": 1},
     "kg": {"kg": 1},
     "m": {"m": 1},
     "kg.m2": {"kg": 1, "m": 2},
