@@ -224,6 +224,12 @@ class _fmu_names:
         return False
 
 
+def _check_measured(values) -> None:
+    for name in ("psi", "theta"):
+        if not math.isfinite(values[name]):
+            raise _controller.ParameterError(name, values[name], "the measured posture must be finite (rad)")
+
+
 class AcrobatController(support.AcrobatSlave):
     """Time-optimal posture control (section III): inputs the measured ``psi, theta``, output ``u`` and its plan."""
 
@@ -293,6 +299,7 @@ class AcrobatController(support.AcrobatSlave):
         }
 
     def compute_outputs(self, values, internal):
+        _check_measured(values)  # a NaN input reads as NaN outputs with this reason, not a conversion error
         result = self._evaluate(values, internal)
         self._memo = (internal, result)  # the step from this state reuses it (see step)
         return result[0]
@@ -348,9 +355,7 @@ class AcrobatController(support.AcrobatSlave):
         return outputs, solution, int(phase), int(direction)
 
     def step(self, values, internal, t, h):
-        for name in ("psi", "theta"):
-            if not math.isfinite(values[name]):
-                raise _controller.ParameterError(name, values[name], "the measured posture must be finite (rad)")
+        _check_measured(values)
         memo = self._memo
         if (memo is not None and self._outputs is not None and memo[0] is self._internal
                 and _same_time(memo[0]["t"], t)):

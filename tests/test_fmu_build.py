@@ -297,6 +297,17 @@ def test_bad_input_and_bad_step_are_refused_without_exception():
     assert "communicationStepSize = -0.01" in p.messages(status=3)[0].msg
 
 
+def test_a_nan_measurement_reads_as_nan_outputs_with_the_reason():
+    """Reading the outputs after a NaN arrives (before any doStep refuses it) says which input is
+    bad, not a conversion error from deep inside the law (found by tests/test_fmi_fuzz.py)."""
+    c = Slave(AcrobatController, feedback=True).init()
+    assert c.step(0.0, 0.01)
+    c.set(psi=math.nan)
+    assert math.isnan(c.get("u")) and math.isnan(c.get("t_next_switch"))
+    warnings = [m.msg for m in c.messages(status=1)]
+    assert any("`psi` = nan: the measured posture must be finite (rad)" in w for w in warnings), warnings
+
+
 def test_plant_warns_once_when_the_joint_passes_the_folded_posture():
     s = Slave(AcrobatPlant).init()
     s.set(u=5.0)
