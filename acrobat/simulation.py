@@ -50,12 +50,12 @@ def default_stop_time(solution: Solution, start_time: float = 0.0) -> float:
 
 def ensure_fmus(fmu_dir: str | Path) -> dict[str, Path]:
     """The two FMUs in ``fmu_dir``, built first when missing or older than their sources."""
-    from build_scripts.build import SCRIPTS, build_fmus, fmus_are_stale
+    from build_scripts.build import MODELS, build_fmus, fmus_are_stale
 
     fmu_dir = Path(fmu_dir)
     if fmus_are_stale(fmu_dir):
         return build_fmus(fmu_dir)
-    return {name: fmu_dir / f"{name}.fmu" for name in SCRIPTS}
+    return {name: fmu_dir / f"{name}.fmu" for name in MODELS}
 
 
 def _body_values(body) -> dict[str, float]:

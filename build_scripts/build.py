@@ -1,13 +1,14 @@
-"""Build AcrobatController.fmu and AcrobatPlant.fmu (FMI 2.0 co-simulation, pythonfmu) from the sources.
+"""Build AcrobatController.fmu (pythonfmu) and AcrobatPlant.fmu (C, Zig) from the sources: FMI 2.0 co-simulation.
 
     python -m build_scripts.build [--out DIR]        (default build/fmus)
 
-Each FMU carries, under ``resources/``: its script (``acrobat_controller_fmu.py`` /
-``acrobat_plant_fmu.py``, unique module names), the shared helper ``acrobat_fmu_support.py``,
-copies of the repository's ``controller/`` and ``plant/`` packages in ``acrobat_bundle/`` (no
-``__pycache__``; imported in isolation, see ``fmu_src/acrobat_fmu_support.py``), pythonfmu's
-runtime and a ``requirements.txt`` for ``pythonfmu deploy``. Capability flags are passed to the
-builder explicitly (it rewrites them after the slave's ``to_xml``).
+AcrobatController.fmu carries, under ``resources/``: its script (``acrobat_controller_fmu.py``, a
+unique module name), the helper ``acrobat_fmu_support.py``, copies of the repository's
+``controller/`` and ``plant/`` packages in ``acrobat_bundle/`` (no ``__pycache__``; imported in
+isolation, see ``fmu_src/acrobat_fmu_support.py``), pythonfmu's runtime and a ``requirements.txt``
+for ``pythonfmu deploy``. Capability flags are passed to the builder explicitly (it rewrites them
+after the slave's ``to_xml``). AcrobatPlant.fmu is compiled C for linux64, win64 and darwin64 with
+its sources (:mod:`build_scripts.plant_fmu`).
 """
 from __future__ import annotations
 
@@ -18,21 +19,24 @@ import sys
 import tempfile
 from pathlib import Path
 
+from . import plant_fmu
+
 REPO = Path(__file__).resolve().parent.parent
 FMU_SRC = REPO / "fmu_src"
 SUPPORT = FMU_SRC / "acrobat_fmu_support.py"
-#: FMU model name -> its slave script in fmu_src/
+#: pythonfmu FMU model name -> its slave script in fmu_src/
 SCRIPTS: dict[str, Path] = {
     "AcrobatController": FMU_SRC / "acrobat_controller_fmu.py",
-    "AcrobatPlant": FMU_SRC / "acrobat_plant_fmu.py",
 }
-#: the pure packages bundled into both FMUs (the plant uses controller.body)
+#: every FMU this builds, by model name
+MODELS = (*SCRIPTS, plant_fmu.MODEL_NAME)
+#: the pure packages bundled into the controller FMU (it takes the variable record from plant)
 BUNDLED_PACKAGES = ("controller", "plant")
 BUNDLE_DIR = "acrobat_bundle"  # must match acrobat_fmu_support.BUNDLE_DIR (checked by a test)
 REQUIREMENTS = "numpy>=2.4\nscipy>=1.17\n"
 DEFAULT_OUT = "build/fmus"
 
-__all__ = ["build_fmus", "build_all", "write_system_ssp", "fmus_are_stale", "source_files", "capability_flags", "main"]
+__all__ = ["MODELS", "build_fmus", "build_all", "write_system_ssp", "fmus_are_stale", "source_files", "capability_flags", "main"]
 
 _IGNORE = shutil.ignore_patterns("__pycache__", "*.pyc", "*.pyo")
 
@@ -45,8 +49,9 @@ def capability_flags() -> dict[str, bool]:
 
 
 def source_files() -> list[Path]:
-    """Every file an FMU is built from: the scripts, the helper, the bundled packages and this builder."""
-    files = [SUPPORT, Path(__file__).resolve(), *SCRIPTS.values()]
+    """Every file an FMU is built from: the scripts, the helper, the bundled packages, the C sources, the builders."""
+    here = Path(__file__).resolve().parent
+    files = [SUPPORT, *sorted(here.glob("*.py")), *SCRIPTS.values(), *plant_fmu.C_SOURCES.values()]
     for package in BUNDLED_PACKAGES:
         files += [p for p in sorted((REPO / package).rglob("*.py")) if "__pycache__" not in p.parts]
     return files
@@ -55,7 +60,7 @@ def source_files() -> list[Path]:
 def fmus_are_stale(out_dir: str | os.PathLike = DEFAULT_OUT) -> bool:
     """True if an FMU is missing from ``out_dir`` or older than any of its sources."""
     out = Path(out_dir)
-    fmus = [out / f"{name}.fmu" for name in SCRIPTS]
+    fmus = [out / f"{name}.fmu" for name in MODELS]
     if not all(f.is_file() for f in fmus):
         return True
     newest_source = max(p.stat().st_mtime for p in source_files())
@@ -80,6 +85,9 @@ def _stage_bundle(stage: Path) -> list[Path]:
 def build_fmus(out_dir: str | os.PathLike = DEFAULT_OUT) -> dict[str, Path]:
     """Build both FMUs into ``out_dir`` (created if needed); returns ``{model name: path of the .fmu}``.
 
+    The plant is compiled first (:func:`build_scripts.plant_fmu.build_plant_fmu`), then the
+    controller is built by pythonfmu.
+
     Each FMU is written to a temporary file first and moved into place, so a failed build never
     leaves a truncated FMU that :func:`fmus_are_stale` would take for fresh. The builder imports
     the scripts; ``sys.path`` and the scripts' ``sys.modules`` entries are restored afterwards so
@@ -93,7 +101,7 @@ def build_fmus(out_dir: str | os.PathLike = DEFAULT_OUT) -> dict[str, Path]:
     path_before = list(sys.path)
     ours = {p.stem for p in SCRIPTS.values()} | {SUPPORT.stem}
     modules_before = {name: sys.modules[name] for name in ours if name in sys.modules}
-    built: dict[str, Path] = {}
+    built: dict[str, Path] = {plant_fmu.MODEL_NAME: plant_fmu.build_plant_fmu(out)}
     try:
         with tempfile.TemporaryDirectory(prefix="acrobat_fmus_") as tmp:
             tmp_path = Path(tmp)
@@ -129,7 +137,7 @@ def write_system_ssp(out_dir: str | os.PathLike = DEFAULT_OUT, problem=None, *, 
 
     out = Path(out_dir)
     problem = problem or diver_problem()
-    fmus = {name: out / f"{name}.fmu" for name in SCRIPTS}
+    fmus = {name: out / f"{name}.fmu" for name in MODELS}
     system = acrobat_system(problem, fmus, announce_switch=announce_switch)
     stop = default_stop_time(solve_problem(problem), problem.start_time)
     return write_ssp(system, out / SYSTEM_FILE, start_time=problem.start_time, stop_time=stop)

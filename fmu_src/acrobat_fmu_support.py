@@ -41,7 +41,7 @@ import threading
 from pathlib import Path
 from types import ModuleType
 from typing import Any, Callable, Iterable, Mapping
-from xml.etree.ElementTree import Element, SubElement
+from xml.etree.ElementTree import Element
 
 from pythonfmu import Fmi2Slave
 from pythonfmu.enums import Fmi2Causality, Fmi2Status, Fmi2Variability
@@ -54,7 +54,6 @@ __all__ = [
     "LOG_CATEGORIES",
     "bundle_root",
     "isolated_import",
-    "format_value",
     "keep_first_definitions",
     "guard_runtime_exit",
 ]
@@ -244,20 +243,6 @@ def _release_runtimes() -> None:
 # --------------------------------------------------------------------------------------------
 # formatting and state serialization
 # --------------------------------------------------------------------------------------------
-def format_value(value: Any, type_: str) -> str:
-    """An XML attribute value that reads back bit-exactly (``repr`` of floats, not 16 digits)."""
-    if type_ == "Boolean":
-        return "true" if value else "false"
-    if type_ == "Integer":
-        return str(int(value))
-    value = float(value)
-    if math.isnan(value):
-        return "NaN"
-    if math.isinf(value):
-        return "INF" if value > 0 else "-INF"
-    return repr(value)
-
-
 class _PlainUnpickler(pickle.Unpickler):
     """Unpickles plain data only (dict, list, tuple, str, bytes, int, float, bool, None)."""
 
@@ -848,74 +833,19 @@ class AcrobatSlave(Fmi2Slave):
 
     # ---- modelDescription.xml -------------------------------------------------------------
     def to_xml(self, model_options: Mapping[str, Any] = {}) -> Element:  # noqa: B006  (pythonfmu's signature)
-        """pythonfmu's root and ``<CoSimulation>``, then everything else written here:
-        units, log categories, the default experiment, variables with unit/min/max/exact start,
-        and a ModelStructure with output dependencies and InitialUnknowns (fmpy validates clean)."""
+        """pythonfmu's root and ``<CoSimulation>``, then everything else from the variable table by the
+        project's one model-description writer (``build_scripts.model_description``; the build's,
+        never imported inside the FMU): units, log categories, the default experiment, variables with
+        unit/min/max/exact start, and a ModelStructure with output dependencies and InitialUnknowns."""
+        from build_scripts.model_description import append_model_parts  # noqa: PLC0415  (build time only)
+
         options = dict(CAPABILITY_FLAGS)
         options.update(model_options)
         root = super().to_xml(options)
         for child in list(root):
             if child.tag != "CoSimulation":
                 root.remove(child)
-
-        used_units = [u for u in self.UNIT_DEFINITIONS if any(v.type == "Real" and v.unit == u for v in self.VARIABLES)]
-        units = SubElement(root, "UnitDefinitions")
-        for name in used_units:
-            unit = SubElement(units, "Unit", name=name)
-            exponents = self.UNIT_DEFINITIONS[name]
-            if exponents:
-                SubElement(unit, "BaseUnit", {k: str(e) for k, e in exponents.items()})
-
-        categories = SubElement(root, "LogCategories")
-        for name, text in self.log_categories.items():
-            SubElement(categories, "Category", name=name, description=text)
-
-        if self.DEFAULT_EXPERIMENT:
-            SubElement(root, "DefaultExperiment", {k: format_value(v, "Real") for k, v in self.DEFAULT_EXPERIMENT.items()})
-
-        variables = SubElement(root, "ModelVariables")
-        index = {}
-        for i, spec in enumerate(self.VARIABLES):
-            index[spec.name] = i + 1
-            attrib = {
-                "name": spec.name,
-                "valueReference": str(i),
-                "description": spec.description,
-                "causality": spec.causality,
-                "variability": spec.variability,
-            }
-            type_attrib: dict[str, str] = {}
-            if spec.causality == "parameter":
-                attrib["initial"] = "exact"
-            elif spec.causality == "output":
-                attrib["initial"] = "calculated"
-            if spec.type == "Real":
-                type_attrib["unit"] = spec.unit
-            if spec.type != "Boolean":
-                if spec.min is not None:
-                    type_attrib["min"] = format_value(spec.min, spec.type)
-                if spec.max is not None:
-                    type_attrib["max"] = format_value(spec.max, spec.type)
-            if spec.causality != "output":
-                type_attrib["start"] = format_value(self._values[spec.name], spec.type)
-            sv = SubElement(variables, "ScalarVariable", attrib)
-            SubElement(sv, spec.type, type_attrib)
-
-        structure = SubElement(root, "ModelStructure")
-        outputs = [s for s in self.VARIABLES if s.causality == "output"]
-        inputs = [s.name for s in self.VARIABLES if s.causality == "input"]
-        parameters = [s.name for s in self.VARIABLES if s.causality == "parameter"]
-        if outputs:
-            node = SubElement(structure, "Outputs")
-            for spec in outputs:
-                deps = [index[n] for n in self.FEEDTHROUGH.get(spec.name, ())]
-                SubElement(node, "Unknown", index=str(index[spec.name]), dependencies=" ".join(map(str, deps)))
-            node = SubElement(structure, "InitialUnknowns")
-            for spec in outputs:
-                # at initialization an output may depend on every parameter and on its feedthrough inputs
-                deps = sorted({index[n] for n in parameters} | {index[n] for n in self.FEEDTHROUGH.get(spec.name, ())})
-                SubElement(node, "Unknown", index=str(index[spec.name]), dependencies=" ".join(map(str, deps)))
-        unknown_inputs = [n for deps in self.FEEDTHROUGH.values() for n in deps if n not in inputs]
-        if unknown_inputs:
-            raise ValueError(f"FEEDTHROUGH names {unknown_inputs!r}, which are not inputs")
-        return root
+        return append_model_parts(
+            root, self.VARIABLES, self.UNIT_DEFINITIONS, log_categories=self.log_categories,
+            default_experiment=self.DEFAULT_EXPERIMENT, feedthrough=self.FEEDTHROUGH, starts=self._values,
+        )

@@ -7,11 +7,24 @@ planar geometry (ballistic CM, joint and link ends) for pictures.
 """
 from .dynamics import angular_momentum, canonical, coupling, flow, flow_scalar, rhs, theta_dot, total_inertia
 from .geometry import BODY_DRAW_FACTOR, LEG_DRAW_FACTOR, LinkPoints, ballistic_cm, link_points, pose
-from .model import body_from, check_parameters, default_parameters, initial_state, outputs
-from .variables import PLANT_VARIABLES, UNIT_DEFINITIONS, Variable, names, variable, variables_markdown
+from .model import announced_changes, body_from, check_parameters, default_parameters, initial_state, outputs, step
+from .variables import (
+    ANNOUNCED_CHANGES,
+    FEEDTHROUGH,
+    FMU_VARIABLES,
+    PLANT_VARIABLES,
+    UNIT_DEFINITIONS,
+    Variable,
+    names,
+    variable,
+    variables_markdown,
+)
 
 __all__ = [
     "PLANT_VARIABLES",
+    "FMU_VARIABLES",
+    "ANNOUNCED_CHANGES",
+    "FEEDTHROUGH",
     "UNIT_DEFINITIONS",
     "Variable",
     "variable",
@@ -36,4 +49,6 @@ __all__ = [
     "body_from",
     "initial_state",
     "outputs",
+    "announced_changes",
+    "step",
 ]

@@ -45,7 +45,7 @@ __all__ = [
 ]
 
 TWO_PI = 2.0 * math.pi
-_NEGLIGIBLE_MOVE = 1e-100  # rad; joint moves below this are exact as zero moves (see flow)
+NEGLIGIBLE_MOVE = 1e-100  # rad; joint moves below this are exact as zero moves (see flow)
 
 
 def total_inertia(psi, body: Body):
@@ -136,9 +136,9 @@ def flow(q, u, h, body: Body, P0: float):
 
     # int_0^h dt/(M1 + A1 cos(psi + u t)) = (F(psi + u h) - F(psi))/u
     # Inertia.F_increment_rate divides subnormal numbers for |delta| < ~1e-300 and loses relative
-    # accuracy there; below _NEGLIGIBLE_MOVE the joint move changes the integral by a relative
+    # accuracy there; below NEGLIGIBLE_MOVE the joint move changes the integral by a relative
     # O(delta) < 1e-100, so it is taken as delta = 0 (giving h/(M1 + A1 cos psi) exactly).
-    time_integral = inertia.F_increment_rate(psi, np.where(np.abs(rest) < _NEGLIGIBLE_MOVE, 0.0, rest), h_rest)
+    time_integral = inertia.F_increment_rate(psi, np.where(np.abs(rest) < NEGLIGIBLE_MOVE, 0.0, rest), h_rest)
     time_integral = time_integral + np.where(whole, turns * (TWO_PI / inertia.root) / u_safe, 0.0)
     w_change = inertia.w_increment(psi, rest) + turns * _w_period(body)
 
@@ -170,7 +170,7 @@ def flow_scalar(psi: float, theta: float, u: float, h: float, body: Body, P0: fl
     dot = math.cos(half_a) * math.cos(half_b) + r * r * math.sin(half_a) * math.sin(half_b)
     angle = math.atan2(r * math.sin(0.5 * rest), dot)  # (F(psi + rest) - F(psi)) / scale
     # time integral (F(psi + rest) - F(psi)) * h_rest/rest, cancellation-free for tiny rest
-    if abs(rest) < _NEGLIGIBLE_MOVE:
+    if abs(rest) < NEGLIGIBLE_MOVE:
         time_integral = h_rest / (inertia.M1 + inertia.A1 * math.cos(psi))
     else:
         x = 0.5 * rest

@@ -21,6 +21,9 @@ from ._outputs import output_values_scalar
 __all__ = [
     "Variable",
     "PLANT_VARIABLES",
+    "FMU_VARIABLES",
+    "ANNOUNCED_CHANGES",
+    "FEEDTHROUGH",
     "UNIT_DEFINITIONS",
     "CAUSALITIES",
     "VARIABILITIES",
@@ -172,11 +175,72 @@ _OUTPUTS = (
 #: The plant's variables: parameters, then the input, then the outputs (FMI value references may follow this order).
 PLANT_VARIABLES: tuple[Variable, ...] = _PARAMETERS + _INPUTS + _OUTPUTS
 
-_BY_NAME = {v.name: v for v in PLANT_VARIABLES}
+#: Outputs that depend on the input at the same instant (direct feedthrough): the rates (3) and the
+#: angular momentum (1) use the ``u`` applied now; the posture and the geometry do not.
+FEEDTHROUGH: dict[str, tuple[str, ...]] = {"psi_dot": ("u",), "theta_dot": ("u",), "angular_momentum": ("u",)}
+
+# The announced switches: a controller that knows when its command changes next (the law's schedule)
+# tells the plant, so that the plant applies the change inside its own step and the coupled result
+# does not depend on the communication grid (see plant.model.step).
+_APPLY_SWITCH = Variable(
+    "apply_switch", "parameter", "fixed", "Boolean", "1",
+    "If true, apply the announced switches (inputs t_switch, u_after, t_switch_2, u_after_2, t_switch_3, "
+    "u_after_3) inside the step that contains them",
+    False,
+)
+#: (time input, rate input) of each announced change, in the order they must come
+ANNOUNCED_CHANGES: tuple[tuple[str, str], ...] = (
+    ("t_switch", "u_after"), ("t_switch_2", "u_after_2"), ("t_switch_3", "u_after_3"),
+)
+_FIRST_CHANGE = (
+    Variable(
+        "t_switch", "input", "continuous", "Real", "s",
+        "Announced switch time (controller's t_next_switch); used only if apply_switch and t < t_switch < t + h",
+        0.0,
+    ),
+    Variable(
+        "u_after", "input", "continuous", "Real", "rad/s",
+        "Joint rate from t_switch to the end of the step (controller's u_next); used only with apply_switch",
+        0.0,
+    ),
+)
+_LATER_CHANGES = (
+    Variable(
+        "t_switch_2", "input", "continuous", "Real", "s",
+        "Second announced change time (controller's t_switch_2), >= t_switch; used only if apply_switch and "
+        "t < t_switch_2 < t + h",
+        0.0,
+    ),
+    Variable(
+        "u_after_2", "input", "continuous", "Real", "rad/s",
+        "Joint rate from t_switch_2 on (controller's u_after_2); used only with apply_switch",
+        0.0,
+    ),
+    Variable(
+        "t_switch_3", "input", "continuous", "Real", "s",
+        "Third announced change time (controller's t_switch_3), >= t_switch_2; used only if apply_switch and "
+        "t < t_switch_3 < t + h",
+        0.0,
+    ),
+    Variable(
+        "u_after_3", "input", "continuous", "Real", "rad/s",
+        "Joint rate from t_switch_3 on (controller's u_after_3); used only with apply_switch",
+        0.0,
+    ),
+)
+
+#: The plant FMU's variables in value-reference order (the value reference is the index): the model's
+#: parameters, ``apply_switch``, ``u``, the first announced change, the outputs, then the second and
+#: third announced changes (added after the outputs, so that the earlier value references stayed).
+FMU_VARIABLES: tuple[Variable, ...] = (
+    _PARAMETERS + (_APPLY_SWITCH,) + _INPUTS + _FIRST_CHANGE + _OUTPUTS + _LATER_CHANGES
+)
+
+_BY_NAME = {v.name: v for v in FMU_VARIABLES}
 
 
 def variable(name: str) -> Variable:
-    """The table entry called ``name``; ``KeyError`` naming the allowed names otherwise."""
+    """The entry of :data:`FMU_VARIABLES` called ``name``; ``KeyError`` naming the allowed names otherwise."""
     try:
         return _BY_NAME[name]
     except KeyError:

@@ -1,0 +1,167 @@
+"""modelDescription.xml from a variable table (``plant.Variable`` records), for every FMU of the project.
+
+:func:`append_model_parts` writes what follows ``<CoSimulation>``: the unit definitions of the units
+used, the log categories, the default experiment, the variables (value reference = index in the
+table; unit, min/max, exact start values of parameters and inputs, ``initial="calculated"`` outputs)
+and a ModelStructure with the outputs' direct dependencies and the InitialUnknowns (so that
+``fmpy validate`` finds no problem). The controller's pythonfmu slave calls it from its ``to_xml``;
+:func:`model_description` makes the whole document of a C FMU around it.
+"""
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from typing import Any
+from xml.etree.ElementTree import Element, SubElement, indent, tostring
+
+__all__ = ["LOG_CATEGORIES", "format_value", "append_model_parts", "model_description", "to_bytes"]
+
+#: The log categories of the project's FMUs (the C layer and the pythonfmu support both use them).
+LOG_CATEGORIES: dict[str, str] = {
+    "logEvents": "Switches of the control (arc changes), arrival, and other events, with their times",
+    "logStatusWarning": "Messages with fmi2Warning status (e.g. the joint passing the folded posture)",
+    "logStatusDiscard": "Messages with fmi2Discard status (a refused step)",
+    "logStatusError": "Messages with fmi2Error status (bad parameters or inputs: variable, value, allowed range)",
+    "logStatusFatal": "Messages with fmi2Fatal status (should never occur)",
+    "logAll": "All messages",
+}
+
+
+def format_value(value: Any, type_: str) -> str:
+    """An XML attribute value that reads back bit-exactly (``repr`` of floats, not 16 digits)."""
+    if type_ == "Boolean":
+        return "true" if value else "false"
+    if type_ == "Integer":
+        return str(int(value))
+    value = float(value)
+    if math.isnan(value):
+        return "NaN"
+    if math.isinf(value):
+        return "INF" if value > 0 else "-INF"
+    return repr(value)
+
+
+def append_model_parts(
+    root: Element,
+    variables: Sequence,
+    units: Mapping[str, Mapping[str, int]],
+    *,
+    log_categories: Mapping[str, str] = LOG_CATEGORIES,
+    default_experiment: Mapping[str, float] | None = None,
+    feedthrough: Mapping[str, Sequence[str]] | None = None,
+    starts: Mapping[str, Any] | None = None,
+) -> Element:
+    """Append units, categories, experiment, variables and structure to ``root``; returns ``root``.
+
+    ``variables`` in value-reference order; ``units`` maps a unit name to its SI base-unit exponents;
+    ``feedthrough`` maps an output to the inputs it depends on at the same instant; ``starts`` may
+    override the tables' start values (by name).
+    """
+    feedthrough = dict(feedthrough or {})
+    starts = dict(starts or {})
+    used_units = [u for u in units if any(v.type == "Real" and v.unit == u for v in variables)]
+    unit_node = SubElement(root, "UnitDefinitions")
+    for name in used_units:
+        unit = SubElement(unit_node, "Unit", name=name)
+        if units[name]:
+            SubElement(unit, "BaseUnit", {k: str(e) for k, e in units[name].items()})
+
+    categories = SubElement(root, "LogCategories")
+    for name, text in log_categories.items():
+        SubElement(categories, "Category", name=name, description=text)
+
+    if default_experiment:
+        SubElement(root, "DefaultExperiment", {k: format_value(v, "Real") for k, v in default_experiment.items()})
+
+    model_variables = SubElement(root, "ModelVariables")
+    index = {}
+    for i, spec in enumerate(variables):
+        index[spec.name] = i + 1
+        attrib = {
+            "name": spec.name,
+            "valueReference": str(i),
+            "description": spec.description,
+            "causality": spec.causality,
+            "variability": spec.variability,
+        }
+        type_attrib: dict[str, str] = {}
+        if spec.causality == "parameter":
+            attrib["initial"] = "exact"
+        elif spec.causality == "output":
+            attrib["initial"] = "calculated"
+        if spec.type == "Real":
+            type_attrib["unit"] = spec.unit
+        if spec.type != "Boolean":
+            if spec.min is not None:
+                type_attrib["min"] = format_value(spec.min, spec.type)
+            if spec.max is not None:
+                type_attrib["max"] = format_value(spec.max, spec.type)
+        if spec.causality != "output":
+            type_attrib["start"] = format_value(starts.get(spec.name, spec.start), spec.type)
+        SubElement(SubElement(model_variables, "ScalarVariable", attrib), spec.type, type_attrib)
+
+    structure = SubElement(root, "ModelStructure")
+    outputs = [s for s in variables if s.causality == "output"]
+    inputs = {s.name for s in variables if s.causality == "input"}
+    parameters = [s.name for s in variables if s.causality == "parameter"]
+    unknown_inputs = [n for deps in feedthrough.values() for n in deps if n not in inputs]
+    if unknown_inputs:
+        raise ValueError(f"`feedthrough` names {unknown_inputs!r}, which are not inputs")
+    if outputs:
+        node = SubElement(structure, "Outputs")
+        for spec in outputs:
+            deps = [index[n] for n in feedthrough.get(spec.name, ())]
+            SubElement(node, "Unknown", index=str(index[spec.name]), dependencies=" ".join(map(str, deps)))
+        node = SubElement(structure, "InitialUnknowns")
+        for spec in outputs:
+            # at initialization an output may depend on every parameter and on its feedthrough inputs
+            deps = sorted({index[n] for n in parameters} | {index[n] for n in feedthrough.get(spec.name, ())})
+            SubElement(node, "Unknown", index=str(index[spec.name]), dependencies=" ".join(map(str, deps)))
+    return root
+
+
+def model_description(
+    *,
+    model_name: str,
+    guid: str,
+    description: str,
+    version: str,
+    generation_tool: str,
+    co_simulation: Mapping[str, Any],
+    source_files: Sequence[str],
+    variables: Sequence,
+    units: Mapping[str, Mapping[str, int]],
+    **parts: Any,
+) -> Element:
+    """The whole ``<fmiModelDescription>`` of a compiled FMU (FMI 2.0 co-simulation).
+
+    ``co_simulation`` holds the capability flags (booleans) and ``maxOutputDerivativeOrder``;
+    ``source_files`` are listed under ``<SourceFiles>`` (the FMU's ``sources/``), so that a tool on
+    another platform can compile the FMU itself. ``parts`` go to :func:`append_model_parts`.
+    """
+    root = Element("fmiModelDescription", {
+        "fmiVersion": "2.0",
+        "modelName": model_name,
+        "guid": guid,
+        "description": description,
+        "author": "acrobat project",
+        "version": version,
+        "license": "MIT",
+        "generationTool": generation_tool,
+        "variableNamingConvention": "structured",
+        "numberOfEventIndicators": "0",
+    })
+    attrib = {"modelIdentifier": model_name}
+    attrib.update({k: (("true" if v else "false") if isinstance(v, bool) else str(v)) for k, v in co_simulation.items()})
+    cs = SubElement(root, "CoSimulation", attrib)
+    if source_files:
+        files = SubElement(cs, "SourceFiles")
+        for name in source_files:
+            SubElement(files, "File", name=name)
+    return append_model_parts(root, variables, units, **parts)
+
+
+def to_bytes(root: Element) -> bytes:
+    """The document as UTF-8 XML with a declaration, indented with tabs."""
+    indent(root, space="\t")
+    return b'<?xml version="1.0" encoding="UTF-8"?>\n' + tostring(root, encoding="utf-8") + b"\n"

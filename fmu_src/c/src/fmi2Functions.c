@@ -1,0 +1,618 @@
+/* The FMI 2.0 co-simulation function layer, shared by every model built from this tree.
+ *
+ * It owns the state machine (each call checks the states it is allowed in and says which it met), the
+ * logging (categories, errors always reported), get/set by value reference against the generated
+ * variable table (types and causalities checked, every non-OK status with a log line naming the
+ * variable), and the FMU state (the ModelInstance's state part copied whole: get, set, serialize). It
+ * knows nothing of the model: physics is in model.c behind include/model.h. C99, no global state.
+ */
+#include <math.h>
+#include <stdarg.h>
+#include <stdint.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "fmi2Functions.h"
+#include "model.h"
+
+#define MESSAGE_SIZE 1024
+
+/* what every FMI 2.0 CS call may meet (the standard's state table, section 4.2.4) */
+#define ALL_STATES (Instantiated | InitializationMode | StepComplete | Terminated | ErrorState | FatalState)
+#define MASK_GET (InitializationMode | StepComplete | Terminated | ErrorState)
+#define MASK_SET (Instantiated | InitializationMode | StepComplete)
+#define MASK_FMU_STATE (Instantiated | InitializationMode | StepComplete | Terminated | ErrorState)
+
+/* ---- logging ------------------------------------------------------------------------------------ */
+static void logMessage(ModelInstance *comp, fmi2Status status, const char *category, const char *format, va_list args) {
+    char text[MESSAGE_SIZE];
+    char escaped[2 * MESSAGE_SIZE];
+    size_t j = 0;
+    if (!comp || !comp->logger) return;
+    vsnprintf(text, sizeof text, format, args);
+    /* the host's logger formats its message argument like printf: a '%' in the text is doubled */
+    for (size_t i = 0; text[i] && j + 2 < sizeof escaped; i++) {
+        if (text[i] == '%') escaped[j++] = '%';
+        escaped[j++] = text[i];
+    }
+    escaped[j] = '\0';
+    comp->logger(comp->environment, comp->instanceName, status, category, escaped);
+}
+
+void logEvent(ModelInstance *comp, const char *format, ...) {
+    va_list args;
+    if (!comp->logEvents) return;
+    va_start(args, format);
+    logMessage(comp, fmi2OK, "logEvents", format, args);
+    va_end(args);
+}
+
+void logWarning(ModelInstance *comp, const char *format, ...) {
+    va_list args;
+    va_start(args, format);
+    logMessage(comp, fmi2Warning, "logStatusWarning", format, args);
+    va_end(args);
+}
+
+void logError(ModelInstance *comp, const char *format, ...) {
+    va_list args;
+    va_start(args, format);
+    logMessage(comp, fmi2Error, "logStatusError", format, args);
+    va_end(args);
+}
+
+const char *formatDouble(char buffer[32], double value) {
+    if (isnan(value)) return strcpy(buffer, "nan");
+    if (isinf(value)) return strcpy(buffer, value > 0 ? "inf" : "-inf");
+    for (int digits = 1; digits <= 17; digits++) { /* the shortest text that reads back exactly */
+        snprintf(buffer, 32, "%.*g", digits, value);
+        if (strtod(buffer, NULL) == value) break;
+    }
+    if (!strpbrk(buffer, ".en")) strcat(buffer, ".0"); /* 30 -> 30.0, as Python writes a float */
+    return buffer;
+}
+
+static const char *stateName(ModelState state) {
+    switch (state) {
+        case Instantiated: return "instantiated";
+        case InitializationMode: return "initialization mode";
+        case StepComplete: return "step complete";
+        case Terminated: return "terminated";
+        case ErrorState: return "error (after an fmi2Error: only fmi2Reset, fmi2SetFMUstate, fmi2FreeInstance)";
+        default: return "fatal";
+    }
+}
+
+/* The call is allowed in the instance's state: else an error naming the call and the state. */
+static bool allowed(ModelInstance *comp, const char *function, int mask) {
+    if (!comp) return false;
+    if (comp->state & mask) return true;
+    logError(comp, "%s: not allowed in state %s", function, stateName(comp->state));
+    return false;
+}
+
+/* A model function's status becomes the instance's: after Error only reset, restore or free. */
+static fmi2Status settle(ModelInstance *comp, Status status) {
+    if (status == Error) comp->state = ErrorState;
+    if (status == Fatal) comp->state = FatalState;
+    return (fmi2Status)status;
+}
+
+/* ---- instance life cycle ------------------------------------------------------------------------ */
+static void resetToStart(ModelInstance *comp) {
+    for (int vr = 0; vr < N_VARIABLES; vr++) {
+        comp->data.real[vr] = VARIABLES[vr].type == TypeReal ? VARIABLES[vr].start : 0.0;
+        comp->data.boolean[vr] = VARIABLES[vr].type == TypeBoolean && VARIABLES[vr].start != 0.0;
+    }
+    comp->time = 0.0;
+    comp->startTime = 0.0;
+    comp->outputsValid = false;
+    setStartValues(comp);
+    comp->state = Instantiated;
+}
+
+fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
+                              fmi2String fmuResourceLocation, const fmi2CallbackFunctions *functions,
+                              fmi2Boolean visible, fmi2Boolean loggingOn) {
+    ModelInstance probe; /* only to log through the host's logger before there is an instance */
+    (void)fmuResourceLocation;
+    (void)visible;
+    memset(&probe, 0, sizeof probe);
+    probe.instanceName = (char *)(instanceName ? instanceName : "");
+    probe.logger = functions ? (LoggerFunction)functions->logger : NULL;
+    probe.environment = functions ? functions->componentEnvironment : NULL;
+    if (!instanceName || !instanceName[0]) {
+        logError(&probe, "fmi2Instantiate: `instanceName` is empty: give the instance a name");
+        return NULL;
+    }
+    if (fmuType != fmi2CoSimulation) {
+        logError(&probe, "fmi2Instantiate: `fmuType` = %d: " STRINGIFY(MODEL_IDENTIFIER)
+                 " offers Co-Simulation only (fmi2CoSimulation = 1)", (int)fmuType);
+        return NULL;
+    }
+    if (!fmuGUID || strcmp(fmuGUID, INSTANTIATION_TOKEN) != 0) {
+        logError(&probe, "fmi2Instantiate: `fmuGUID` = \"%s\": this binary is \"%s\" (the modelDescription.xml "
+                 "and the binary come from different builds)", fmuGUID ? fmuGUID : "(null)", INSTANTIATION_TOKEN);
+        return NULL;
+    }
+    ModelInstance *comp = calloc(1, sizeof(ModelInstance));
+    char *name = malloc(strlen(instanceName) + 1);
+    if (!comp || !name) {
+        free(comp);
+        free(name);
+        logError(&probe, "fmi2Instantiate: out of memory");
+        return NULL;
+    }
+    comp->instanceName = strcpy(name, instanceName);
+    comp->logger = probe.logger;
+    comp->environment = probe.environment;
+    comp->logEvents = loggingOn != fmi2False;
+    resetToStart(comp);
+    return comp;
+}
+
+void fmi2FreeInstance(fmi2Component c) {
+    ModelInstance *comp = (ModelInstance *)c;
+    if (!comp) return;
+    free(comp->instanceName);
+    free(comp);
+}
+
+const char *fmi2GetTypesPlatform(void) { return fmi2TypesPlatform; }
+
+const char *fmi2GetVersion(void) { return fmi2Version; }
+
+static const char *const CATEGORIES[] = {"logEvents", "logStatusWarning", "logStatusDiscard", "logStatusError",
+                                         "logStatusFatal", "logAll"};
+
+fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean loggingOn, size_t nCategories,
+                               const fmi2String categories[]) {
+    ModelInstance *comp = (ModelInstance *)c;
+    if (!allowed(comp, "fmi2SetDebugLogging", ALL_STATES & ~FatalState)) return fmi2Error;
+    if (nCategories == 0) {
+        comp->logEvents = loggingOn != fmi2False;
+        return fmi2OK;
+    }
+    for (size_t i = 0; i < nCategories; i++) {
+        bool known = false;
+        for (size_t k = 0; k < sizeof CATEGORIES / sizeof CATEGORIES[0]; k++)
+            known = known || (categories[i] && strcmp(categories[i], CATEGORIES[k]) == 0);
+        if (!known) {
+            logError(comp, "fmi2SetDebugLogging: category \"%s\" unknown; allowed logEvents, logStatusWarning, "
+                     "logStatusDiscard, logStatusError, logStatusFatal, logAll", categories[i] ? categories[i] : "(null)");
+            return fmi2Error;
+        }
+        /* errors and warnings are reported whatever the setting; events follow logEvents and logAll */
+        if (strcmp(categories[i], "logEvents") == 0 || strcmp(categories[i], "logAll") == 0)
+            comp->logEvents = loggingOn != fmi2False;
+    }
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined, fmi2Real tolerance,
+                               fmi2Real startTime, fmi2Boolean stopTimeDefined, fmi2Real stopTime) {
+    ModelInstance *comp = (ModelInstance *)c;
+    char text[32];
+    (void)toleranceDefined;
+    (void)tolerance;
+    if (!allowed(comp, "fmi2SetupExperiment", Instantiated)) return fmi2Error;
+    if (!isfinite(startTime)) {
+        logError(comp, "fmi2SetupExperiment: `startTime` = %s: must be finite (s)", formatDouble(text, startTime));
+        return fmi2Error;
+    }
+    if (stopTimeDefined && !(stopTime >= startTime)) {
+        logError(comp, "fmi2SetupExperiment: `stopTime` = %s: must be >= startTime (s)", formatDouble(text, stopTime));
+        return fmi2Error;
+    }
+    comp->startTime = startTime;
+    comp->time = startTime;
+    comp->outputsValid = false;
+    return fmi2OK;
+}
+
+fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
+    ModelInstance *comp = (ModelInstance *)c;
+    if (!allowed(comp, "fmi2EnterInitializationMode", Instantiated)) return fmi2Error;
+    comp->state = InitializationMode;
+    comp->outputsValid = false;
+    return fmi2OK;
+}
+
+fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
+    ModelInstance *comp = (ModelInstance *)c;
+    if (!allowed(comp, "fmi2ExitInitializationMode", InitializationMode)) return fmi2Error;
+    Status status = initialize(comp);
+    if (status <= Warning) comp->state = StepComplete;
+    comp->outputsValid = false;
+    return settle(comp, status);
+}
+
+fmi2Status fmi2Terminate(fmi2Component c) {
+    ModelInstance *comp = (ModelInstance *)c;
+    if (!allowed(comp, "fmi2Terminate", StepComplete)) return fmi2Error;
+    comp->state = Terminated;
+    return fmi2OK;
+}
+
+fmi2Status fmi2Reset(fmi2Component c) {
+    ModelInstance *comp = (ModelInstance *)c;
+    if (!allowed(comp, "fmi2Reset", ALL_STATES & ~FatalState)) return fmi2Error;
+    resetToStart(comp);
+    return fmi2OK;
+}
+
+/* ---- get and set -------------------------------------------------------------------------------- */
+static const char *typeName(VariableType type) {
+    return type == TypeReal ? "Real" : type == TypeInteger ? "Integer" : "Boolean";
+}
+
+/* The value reference names a variable of this type: else an error saying what it is. */
+static bool known(ModelInstance *comp, const char *function, fmi2ValueReference vr, VariableType type) {
+    if (vr >= N_VARIABLES) {
+        logError(comp, "%s: `valueReference` = %u: no such variable (this FMU has 0 to %d)", function, vr,
+                 N_VARIABLES - 1);
+        return false;
+    }
+    if (VARIABLES[vr].type != type) {
+        logError(comp, "%s: `valueReference` = %u is `%s`, a%s %s, not a%s %s", function, vr, VARIABLES[vr].name,
+                 VARIABLES[vr].type == TypeInteger ? "n" : "", typeName(VARIABLES[vr].type),
+                 type == TypeInteger ? "n" : "", typeName(type));
+        return false;
+    }
+    return true;
+}
+
+/* The outputs follow the parameters, the inputs and the state: computed once per change. */
+static Status ensureValues(ModelInstance *comp) {
+    if (comp->outputsValid) return OK;
+    if (comp->state & (Instantiated | InitializationMode)) {
+        /* before exitInitializationMode the outputs are the start's, from the parameters set so far */
+        ModelData saved = comp->data;
+        Status status = initialize(comp);
+        if (status > Warning) {
+            comp->data = saved;
+            return status;
+        }
+    }
+    Status status = calculateValues(comp);
+    comp->outputsValid = status <= Warning;
+    return status;
+}
+
+fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Real value[]) {
+    ModelInstance *comp = (ModelInstance *)c;
+    char value_text[32], time_text[32];
+    if (!allowed(comp, "fmi2GetReal", MASK_GET)) return fmi2Error;
+    if (nvr > 0 && (!vr || !value)) {
+        logError(comp, "fmi2GetReal: `vr` or `value` is NULL with nvr = %zu", nvr);
+        return fmi2Error;
+    }
+    for (size_t i = 0; i < nvr; i++) {
+        if (!known(comp, "fmi2GetReal", vr[i], TypeReal)) return fmi2Error;
+        if (VARIABLES[vr[i]].causality == CausalityOutput && comp->state != ErrorState) {
+            Status status = ensureValues(comp);
+            if (status > Warning) return settle(comp, status);
+        }
+        value[i] = comp->data.real[vr[i]];
+        if (VARIABLES[vr[i]].causality == CausalityOutput && !isfinite(value[i]) && comp->state != ErrorState) {
+            logError(comp, "fmi2GetReal: output `%s` = %s at t = %s s is not finite (an input or parameter is out of "
+                     "the model's range)", VARIABLES[vr[i]].name, formatDouble(value_text, value[i]),
+                     formatDouble(time_text, comp->time));
+            return settle(comp, Error);
+        }
+    }
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Integer value[]) {
+    ModelInstance *comp = (ModelInstance *)c;
+    (void)value;
+    if (!allowed(comp, "fmi2GetInteger", MASK_GET)) return fmi2Error;
+    for (size_t i = 0; i < nvr; i++)
+        if (!known(comp, "fmi2GetInteger", vr[i], TypeInteger)) return fmi2Error;
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Boolean value[]) {
+    ModelInstance *comp = (ModelInstance *)c;
+    if (!allowed(comp, "fmi2GetBoolean", MASK_GET)) return fmi2Error;
+    for (size_t i = 0; i < nvr; i++) {
+        if (!known(comp, "fmi2GetBoolean", vr[i], TypeBoolean)) return fmi2Error;
+        value[i] = comp->data.boolean[vr[i]] ? fmi2True : fmi2False;
+    }
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2String value[]) {
+    ModelInstance *comp = (ModelInstance *)c;
+    (void)vr;
+    (void)value;
+    if (!allowed(comp, "fmi2GetString", MASK_GET)) return fmi2Error;
+    if (nvr == 0) return fmi2OK;
+    logError(comp, "fmi2GetString: `valueReference` = %u: this FMU has no String variables", vr[0]);
+    return fmi2Error;
+}
+
+/* The variable may be set now: outputs never, fixed parameters only before exitInitializationMode. */
+static bool settable(ModelInstance *comp, const char *function, fmi2ValueReference vr, bool changes) {
+    const VariableInfo *v = &VARIABLES[vr];
+    if (v->causality == CausalityOutput || v->causality == CausalityLocal) {
+        logError(comp, "%s: `%s` is an output and cannot be set", function, v->name);
+        return false;
+    }
+    if (v->fixed && changes && !(comp->state & (Instantiated | InitializationMode))) {
+        logError(comp, "%s: `%s` is a fixed parameter: set it before fmi2ExitInitializationMode (or after fmi2Reset)",
+                 function, v->name);
+        return false;
+    }
+    return true;
+}
+
+fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Real value[]) {
+    ModelInstance *comp = (ModelInstance *)c;
+    if (!allowed(comp, "fmi2SetReal", MASK_SET)) return fmi2Error;
+    if (nvr > 0 && (!vr || !value)) {
+        logError(comp, "fmi2SetReal: `vr` or `value` is NULL with nvr = %zu", nvr);
+        return fmi2Error;
+    }
+    for (size_t i = 0; i < nvr; i++) {
+        if (!known(comp, "fmi2SetReal", vr[i], TypeReal)) return fmi2Error;
+        double old = comp->data.real[vr[i]];
+        bool same = old == value[i] || (isnan(old) && isnan(value[i]));
+        if (!settable(comp, "fmi2SetReal", vr[i], !same)) return fmi2Error;
+        comp->data.real[vr[i]] = value[i];
+        comp->outputsValid = false;
+    }
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Integer value[]) {
+    ModelInstance *comp = (ModelInstance *)c;
+    (void)value;
+    if (!allowed(comp, "fmi2SetInteger", MASK_SET)) return fmi2Error;
+    for (size_t i = 0; i < nvr; i++)
+        if (!known(comp, "fmi2SetInteger", vr[i], TypeInteger)) return fmi2Error;
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Boolean value[]) {
+    ModelInstance *comp = (ModelInstance *)c;
+    if (!allowed(comp, "fmi2SetBoolean", MASK_SET)) return fmi2Error;
+    for (size_t i = 0; i < nvr; i++) {
+        if (!known(comp, "fmi2SetBoolean", vr[i], TypeBoolean)) return fmi2Error;
+        bool next = value[i] != fmi2False;
+        if (!settable(comp, "fmi2SetBoolean", vr[i], next != comp->data.boolean[vr[i]])) return fmi2Error;
+        comp->data.boolean[vr[i]] = next;
+        comp->outputsValid = false;
+    }
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2String value[]) {
+    ModelInstance *comp = (ModelInstance *)c;
+    (void)value;
+    if (!allowed(comp, "fmi2SetString", MASK_SET)) return fmi2Error;
+    if (nvr == 0) return fmi2OK;
+    logError(comp, "fmi2SetString: `valueReference` = %u: this FMU has no String variables", vr[0]);
+    return fmi2Error;
+}
+
+/* ---- FMU state ---------------------------------------------------------------------------------- */
+/* A saved state: the instance's state part, behind a header that says whose it is. */
+typedef struct {
+    char magic[8];
+    uint32_t size;
+    char token[64];
+    ModelState state;
+    double time;
+    double startTime;
+    bool outputsValid;
+    ModelData data;
+} SavedState;
+
+static const char MAGIC[8] = {'F', 'M', 'I', '2', 'S', 'T', 'A', 'T'};
+
+static void save(const ModelInstance *comp, SavedState *saved) {
+    memset(saved, 0, sizeof *saved);
+    memcpy(saved->magic, MAGIC, sizeof MAGIC);
+    saved->size = (uint32_t)sizeof *saved;
+    strncpy(saved->token, INSTANTIATION_TOKEN, sizeof saved->token - 1);
+    saved->state = comp->state;
+    saved->time = comp->time;
+    saved->startTime = comp->startTime;
+    saved->outputsValid = comp->outputsValid;
+    saved->data = comp->data;
+}
+
+static bool valid(ModelInstance *comp, const char *function, const SavedState *saved) {
+    if (!saved || memcmp(saved->magic, MAGIC, sizeof MAGIC) != 0 || saved->size != sizeof *saved ||
+        strncmp(saved->token, INSTANTIATION_TOKEN, sizeof saved->token) != 0) {
+        logError(comp, "%s: not a state of this FMU (" STRINGIFY(MODEL_IDENTIFIER) " %s)", function, INSTANTIATION_TOKEN);
+        return false;
+    }
+    return true;
+}
+
+fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
+    ModelInstance *comp = (ModelInstance *)c;
+    if (!allowed(comp, "fmi2GetFMUstate", MASK_FMU_STATE)) return fmi2Error;
+    if (!FMUstate) {
+        logError(comp, "fmi2GetFMUstate: `FMUstate` is NULL");
+        return fmi2Error;
+    }
+    SavedState *saved = *FMUstate ? (SavedState *)*FMUstate : malloc(sizeof(SavedState));
+    if (!saved) {
+        logError(comp, "fmi2GetFMUstate: out of memory");
+        return fmi2Error;
+    }
+    save(comp, saved);
+    *FMUstate = saved;
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate) {
+    ModelInstance *comp = (ModelInstance *)c;
+    const SavedState *saved = (const SavedState *)FMUstate;
+    if (!allowed(comp, "fmi2SetFMUstate", MASK_FMU_STATE)) return fmi2Error;
+    if (!valid(comp, "fmi2SetFMUstate", saved)) return fmi2Error;
+    comp->state = saved->state;
+    comp->time = saved->time;
+    comp->startTime = saved->startTime;
+    comp->outputsValid = saved->outputsValid;
+    comp->data = saved->data;
+    return fmi2OK;
+}
+
+fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
+    ModelInstance *comp = (ModelInstance *)c;
+    if (!allowed(comp, "fmi2FreeFMUstate", MASK_FMU_STATE)) return fmi2Error;
+    if (FMUstate) {
+        free(*FMUstate);
+        *FMUstate = NULL;
+    }
+    return fmi2OK;
+}
+
+fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate FMUstate, size_t *size) {
+    ModelInstance *comp = (ModelInstance *)c;
+    if (!allowed(comp, "fmi2SerializedFMUstateSize", MASK_FMU_STATE)) return fmi2Error;
+    if (!valid(comp, "fmi2SerializedFMUstateSize", (const SavedState *)FMUstate) || !size) return fmi2Error;
+    *size = sizeof(SavedState);
+    return fmi2OK;
+}
+
+fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate FMUstate, fmi2Byte serializedState[], size_t size) {
+    ModelInstance *comp = (ModelInstance *)c;
+    if (!allowed(comp, "fmi2SerializeFMUstate", MASK_FMU_STATE)) return fmi2Error;
+    if (!valid(comp, "fmi2SerializeFMUstate", (const SavedState *)FMUstate)) return fmi2Error;
+    if (!serializedState || size < sizeof(SavedState)) {
+        logError(comp, "fmi2SerializeFMUstate: `size` = %zu: needs %zu bytes", size, sizeof(SavedState));
+        return fmi2Error;
+    }
+    memcpy(serializedState, FMUstate, sizeof(SavedState));
+    return fmi2OK;
+}
+
+fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedState[], size_t size,
+                                   fmi2FMUstate *FMUstate) {
+    ModelInstance *comp = (ModelInstance *)c;
+    SavedState incoming;
+    if (!allowed(comp, "fmi2DeSerializeFMUstate", MASK_FMU_STATE)) return fmi2Error;
+    if (!serializedState || !FMUstate || size != sizeof(SavedState)) {
+        logError(comp, "fmi2DeSerializeFMUstate: `size` = %zu: a state of this FMU has %zu bytes", size,
+                 sizeof(SavedState));
+        return fmi2Error;
+    }
+    memcpy(&incoming, serializedState, sizeof incoming);
+    if (!valid(comp, "fmi2DeSerializeFMUstate", &incoming)) return fmi2Error;
+    SavedState *saved = *FMUstate ? (SavedState *)*FMUstate : malloc(sizeof(SavedState));
+    if (!saved) {
+        logError(comp, "fmi2DeSerializeFMUstate: out of memory");
+        return fmi2Error;
+    }
+    *saved = incoming;
+    *FMUstate = saved;
+    return fmi2OK;
+}
+
+/* ---- what this FMU does not offer: refused by name ---------------------------------------------- */
+fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference vUnknown_ref[], size_t nUnknown,
+                                        const fmi2ValueReference vKnown_ref[], size_t nKnown,
+                                        const fmi2Real dvKnown[], fmi2Real dvUnknown[]) {
+    ModelInstance *comp = (ModelInstance *)c;
+    (void)vUnknown_ref, (void)nUnknown, (void)vKnown_ref, (void)nKnown, (void)dvKnown, (void)dvUnknown;
+    if (!comp) return fmi2Error;
+    logError(comp, "fmi2GetDirectionalDerivative: not provided (providesDirectionalDerivative = false)");
+    return fmi2Error;
+}
+
+fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                                       const fmi2Integer order[], const fmi2Real value[]) {
+    ModelInstance *comp = (ModelInstance *)c;
+    (void)vr, (void)nvr, (void)order, (void)value;
+    if (!comp) return fmi2Error;
+    logError(comp, "fmi2SetRealInputDerivatives: not supported (canInterpolateInputs = false: inputs are held "
+             "constant over a step)");
+    return fmi2Error;
+}
+
+fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
+                                        const fmi2Integer order[], fmi2Real value[]) {
+    ModelInstance *comp = (ModelInstance *)c;
+    (void)vr, (void)nvr, (void)order, (void)value;
+    if (!comp) return fmi2Error;
+    logError(comp, "fmi2GetRealOutputDerivatives: not supported (maxOutputDerivativeOrder = 0)");
+    return fmi2Error;
+}
+
+/* ---- stepping ----------------------------------------------------------------------------------- */
+fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2Real communicationStepSize,
+                      fmi2Boolean noSetFMUStatePriorToCurrentPoint) {
+    ModelInstance *comp = (ModelInstance *)c;
+    char t_text[32], h_text[32];
+    (void)noSetFMUStatePriorToCurrentPoint;
+    if (!allowed(comp, "fmi2DoStep", StepComplete)) return fmi2Error;
+    if (!isfinite(currentCommunicationPoint) || !isfinite(communicationStepSize) || communicationStepSize < 0.0) {
+        logError(comp, "fmi2DoStep(currentCommunicationPoint = %s, communicationStepSize = %s): both must be finite "
+                 "and the step >= 0 (s)", formatDouble(t_text, currentCommunicationPoint),
+                 formatDouble(h_text, communicationStepSize));
+        return settle(comp, Error);
+    }
+    Status status = doStep(comp, currentCommunicationPoint, communicationStepSize);
+    if (status <= Warning) {
+        comp->time = currentCommunicationPoint + communicationStepSize;
+        comp->outputsValid = false;
+    }
+    return settle(comp, status);
+}
+
+fmi2Status fmi2CancelStep(fmi2Component c) {
+    ModelInstance *comp = (ModelInstance *)c;
+    if (!comp) return fmi2Error;
+    logError(comp, "fmi2CancelStep: not supported (fmi2DoStep never returns fmi2Pending)");
+    return fmi2Error;
+}
+
+static fmi2Status noStatus(ModelInstance *comp, const char *function, int kind) {
+    if (!allowed(comp, function, MASK_GET | Instantiated)) return fmi2Error;
+    logError(comp, "%s: status kind %d is not available (fmi2DoStep is synchronous)", function, kind);
+    return fmi2Discard;
+}
+
+fmi2Status fmi2GetStatus(fmi2Component c, const fmi2StatusKind s, fmi2Status *value) {
+    ModelInstance *comp = (ModelInstance *)c;
+    if (s == fmi2DoStepStatus && comp && value && (comp->state & (MASK_GET | Instantiated))) {
+        *value = comp->state == ErrorState ? fmi2Error : fmi2OK;
+        return fmi2OK;
+    }
+    return noStatus(comp, "fmi2GetStatus", (int)s);
+}
+
+fmi2Status fmi2GetRealStatus(fmi2Component c, const fmi2StatusKind s, fmi2Real *value) {
+    ModelInstance *comp = (ModelInstance *)c;
+    if (s == fmi2LastSuccessfulTime && comp && value && (comp->state & (MASK_GET | Instantiated))) {
+        *value = comp->time;
+        return fmi2OK;
+    }
+    return noStatus(comp, "fmi2GetRealStatus", (int)s);
+}
+
+fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s, fmi2Integer *value) {
+    (void)value;
+    return noStatus((ModelInstance *)c, "fmi2GetIntegerStatus", (int)s);
+}
+
+fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boolean *value) {
+    ModelInstance *comp = (ModelInstance *)c;
+    if (s == fmi2Terminated && comp && value && (comp->state & (MASK_GET | Instantiated))) {
+        *value = fmi2False; /* the FMU never asks to end the simulation */
+        return fmi2OK;
+    }
+    return noStatus(comp, "fmi2GetBooleanStatus", (int)s);
+}
+
+fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2String *value) {
+    (void)value;
+    return noStatus((ModelInstance *)c, "fmi2GetStringStatus", (int)s);
+}
