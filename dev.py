@@ -3,8 +3,9 @@
 
 Needs only python3. Creates ``.venv/`` beside this file, installs the project with its test and plot
 extras into it (editable, so the tests, the FMU builds and the command line all use these sources),
-installs Debian's ``libtbb12`` when it is missing (ecospy, one of the outside FMI importers the tests
-use, links it), then runs the main job or the whole test suite.
+installs the Debian packages the tests need when they are missing (``libtbb12``: ecospy, one of the
+outside FMI importers, links it; ``wine64``: the win64 plant binary is run under it), then runs the
+main job or the whole test suite.
 
 The main job (``run`` alone) is the paper's diver example co-simulated through both FMUs:
 ``acrobat simulate --out results --plot --animate``. ``run`` with arguments runs ``acrobat`` with
@@ -38,22 +39,32 @@ def _run(cmd: list[str], hint: str = "", **kw) -> None:
         raise SetupError(f"`{' '.join(cmd)}` failed with exit status {status}" + (f"; {hint}" if hint else ""))
 
 
-def _ensure_libtbb() -> None:
-    """ecospy's native engine links libtbb.so.12 (Debian package libtbb12)."""
-    ldconfig = shutil.which("ldconfig") or "/sbin/ldconfig"
-    if os.path.exists(ldconfig):
-        found = "libtbb.so.12" in subprocess.run([ldconfig, "-p"], capture_output=True, text=True).stdout
-    else:
-        import ctypes.util
+#: Debian package -> how to tell it is there (a shared library ldconfig knows, or a program on PATH)
+DEBIAN_PACKAGES = {"libtbb12": ("library", "libtbb.so.12"), "wine64": ("program", "wine64")}
 
-        found = ctypes.util.find_library("tbb") is not None
-    if found:
+
+def _missing_debian_packages() -> list[str]:
+    ldconfig = shutil.which("ldconfig") or "/sbin/ldconfig"
+    libraries = subprocess.run([ldconfig, "-p"], capture_output=True, text=True).stdout if os.path.exists(ldconfig) else ""
+    missing = []
+    for package, (kind, name) in DEBIAN_PACKAGES.items():
+        found = name in libraries if kind == "library" else shutil.which(name) is not None
+        if not found:
+            missing.append(package)
+    return missing
+
+
+def _ensure_debian_packages() -> None:
+    """ecospy links libtbb.so.12 (libtbb12); the win64 plant binary is tested under wine64."""
+    missing = _missing_debian_packages()
+    if not missing:
         return
     if shutil.which("apt-get") is None or os.geteuid() != 0:
-        raise SetupError("libtbb12 is missing; install Debian's libtbb12 (needed by ecospy), e.g. `sudo apt-get install libtbb12`")
+        raise SetupError(f"Debian packages missing: {' '.join(missing)} (needed by the tests); install them, "
+                         f"e.g. `sudo apt-get install --no-install-recommends {' '.join(missing)}`")
     env = dict(os.environ, DEBIAN_FRONTEND="noninteractive")
     _run(["apt-get", "update", "-qq"], env=env)
-    _run(["apt-get", "install", "-y", "-qq", "libtbb12"], env=env)
+    _run(["apt-get", "install", "-y", "-qq", "--no-install-recommends", *missing], env=env)
 
 
 def _ensure_venv() -> None:
@@ -64,7 +75,7 @@ def _ensure_venv() -> None:
         _run([str(BIN / "python"), "-m", "pip", "install", "-q", "--upgrade", "pip"])
         _run([str(BIN / "python"), "-m", "pip", "install", "-q", "-e", f"{ROOT}[test,plot]"], hint="see pip's message above")
         STAMP.write_text(spec)
-    _ensure_libtbb()
+    _ensure_debian_packages()
 
 
 def main(argv: list[str]) -> int:

@@ -48,7 +48,7 @@ class Target:
 PLATFORMS: dict[str, tuple[Target, ...]] = {
     "linux64": (Target("x86_64-linux-gnu.2.17", ".so", ("-lm",)),),
     "win64": (Target("x86_64-windows-gnu", ".dll"),),
-    "darwin64": (Target("x86_64-macos", ".dylib"), Target("aarch64-macos", ".dylib")),
+    "darwin64": (Target("x86_64-macos", ".dylib"), Target("aarch64-macos", ".dylib")),  # + its install name
 }
 
 
@@ -87,6 +87,8 @@ def compile_shared(target: Target, sources: list[Path], include_dirs: list[Path]
     cmd += [f"-I{d}" for d in include_dirs]
     cmd += [f"-D{k}={v}" for k, v in (defines or {}).items()]
     cmd += ["-o", str(built), *map(str, sources), *target.libraries]
+    if target.suffix == ".dylib":  # the library's own name, not the scratch path (reproducible, relocatable)
+        cmd.append(f"-Wl,-install_name,@rpath/{output.name}")
     env = dict(os.environ)
     process = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
     process.acrobat_job = (scratch, built, output, target)  # type: ignore[attr-defined]

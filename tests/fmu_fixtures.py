@@ -1,16 +1,20 @@
-"""Shared by tests/test_fmu_build.py and tests/test_fmu_fmpy.py: build the FMUs once, load the slave classes.
+"""Shared by the FMU tests: build the FMUs once, load the controller's slave class, drive the C plant.
 
 ``built_fmus`` builds AcrobatController.fmu and AcrobatPlant.fmu once per test process into a
-temporary folder (``build_scripts.build.build_fmus``). ``slave_classes()`` imports the two slave
-scripts from ``fmu_src/`` the way the builder does (``fmu_src`` on ``sys.path``, top-level module
-names), so the unit tests create the pythonfmu classes directly with no binary.
+temporary folder (``build_scripts.build.build_fmus``). ``slave_classes()`` imports the controller's
+slave script from ``fmu_src/`` the way the builder does (``fmu_src`` on ``sys.path``, top-level
+module names), so the unit tests create the pythonfmu class directly with no binary. The plant is
+compiled C: :class:`PlantFMU` runs its real binary (built once per process) through fmpy's
+``FMU2Slave`` with the same small interface as :class:`Slave` (set/get by name, init, step, messages).
 """
 from __future__ import annotations
 
 import importlib
 import math
 import sys
+import tempfile
 from pathlib import Path
+from types import SimpleNamespace
 
 import pytest
 
@@ -31,7 +35,7 @@ def built_fmus(tmp_path_factory) -> dict[str, Path]:
 
 
 _SLAVE_MODULES: dict = {}
-_SCRIPT_NAMES = ("acrobat_fmu_support", "acrobat_controller_fmu", "acrobat_plant_fmu")
+_SCRIPT_NAMES = ("acrobat_fmu_support", "acrobat_controller_fmu")
 
 
 def slave_modules() -> dict:
@@ -57,9 +61,8 @@ def slave_modules() -> dict:
 
 
 def slave_classes():
-    """``(AcrobatController, AcrobatPlant)``: the pythonfmu slave classes, to create with no binary."""
-    mods = slave_modules()
-    return mods["acrobat_controller_fmu"].AcrobatController, mods["acrobat_plant_fmu"].AcrobatPlant
+    """``(AcrobatController,)``: the pythonfmu slave class, to create with no binary."""
+    return (slave_modules()["acrobat_controller_fmu"].AcrobatController,)
 
 
 class Slave:
@@ -105,3 +108,109 @@ def same(a, b):
     if isinstance(a, float) and isinstance(b, float) and math.isnan(a) and math.isnan(b):
         return True
     return a == b and type(a) is type(b)
+
+
+_PLANT: dict[str, object] = {}
+
+
+def plant_binary():
+    """``(extracted folder, model description)`` of AcrobatPlant.fmu, compiled once per test process."""
+    if not _PLANT:
+        from fmpy import extract, read_model_description
+
+        from build_scripts.plant_fmu import build_plant_fmu
+
+        tmp = Path(tempfile.mkdtemp(prefix="acrobat_plant_test_"))
+        fmu = build_plant_fmu(tmp)
+        _PLANT.update(fmu=fmu, folder=extract(str(fmu), str(tmp / "x")), md=read_model_description(str(fmu)))
+    return _PLANT["folder"], _PLANT["md"]
+
+
+class PlantFMU:
+    """The C plant's binary driven by names through fmpy's FMU2Slave (a real importer), like :class:`Slave`.
+
+    ``messages(status)`` are what the FMU logged through the host's logger, as records with ``msg``,
+    ``category`` and ``status``; ``step`` returns True for fmi2OK/fmi2Warning, False otherwise; the
+    last call's status is ``last_status``.
+    """
+
+    def __init__(self, name="test", logging=True, **values):
+        from fmpy.fmi1 import FMICallException
+        from fmpy.fmi2 import FMU2Slave, defaultCallbacks, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
+
+        self._failure = FMICallException
+        folder, md = plant_binary()
+        self.md = md
+        self.vr = {v.name: v.valueReference for v in md.modelVariables}
+        self.types = {v.name: v.type for v in md.modelVariables}
+        self.log: list = []
+
+        def logger(env, instance, status, category, message):
+            self.log.append(SimpleNamespace(msg=message.decode(), category=category.decode(), status=status))
+
+        self._logger = fmi2CallbackLoggerTYPE(logger)  # kept alive with the instance
+        self._callbacks = fmi2CallbackFunctions()
+        self._callbacks.logger = self._logger
+        self._callbacks.allocateMemory = defaultCallbacks.allocateMemory
+        self._callbacks.freeMemory = defaultCallbacks.freeMemory
+        self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=folder, modelIdentifier=md.coSimulation.modelIdentifier,
+                             instanceName=name)
+        self.fmu.instantiate(callbacks=self._callbacks, loggingOn=logging)
+        self.last_status = 0
+        self.set(**values)
+
+    def _call(self, function, *args):
+        try:
+            result = getattr(self.fmu, function)(*args)
+            self.last_status = 0
+            return True, result
+        except self._failure as exc:
+            self.last_status = exc.status
+            return False, None
+
+    def set(self, **values):
+        for name, value in values.items():
+            kind = self.types[name]
+            ok, _ = self._call(f"set{kind}", [self.vr[name]], [value])
+            if not ok:
+                return False
+        return True
+
+    def get(self, *names):
+        out = []
+        for name in names:
+            ok, value = self._call(f"get{self.types[name]}", [self.vr[name]])
+            out.append(value[0] if ok else math.nan)
+        return out if len(names) != 1 else out[0]
+
+    def init(self, start=0.0):
+        self._call("setupExperiment", None, start)
+        self._call("enterInitializationMode")
+        self.init_ok, _ = self._call("exitInitializationMode")
+        return self
+
+    def step(self, t, h):
+        ok, _ = self._call("doStep", t, h)
+        return ok
+
+    def messages(self, status=None):
+        return [m for m in self.log if status is None or m.status == int(status)]
+
+    def all_values(self):
+        """Every variable's value (outputs included), by name: what an importer can observe."""
+        return {name: self.get(name) for name in self.vr}
+
+    def get_state(self):
+        return self.fmu.getFMUstate()
+
+    def set_state(self, state):
+        return self._call("setFMUstate", state)[0]
+
+    def serialize(self, state) -> bytes:
+        return bytes(self.fmu.serializeFMUstate(state))
+
+    def deserialize(self, blob: bytes):
+        return self.fmu.deSerializeFMUstate(blob)
+
+    def free(self):
+        self.fmu.fmi2FreeInstance(self.fmu.component)

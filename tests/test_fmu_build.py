@@ -27,13 +27,13 @@ from fmpy import read_model_description
 from fmpy.validation import validate_fmu
 from scipy.integrate import solve_ivp
 
-from fmu_fixtures import ROOT, Slave, built_fmus, same, slave_classes, slave_modules  # noqa: F401  (fixture)
+from fmu_fixtures import ROOT, PlantFMU, Slave, built_fmus, same, slave_classes, slave_modules  # noqa: F401  (fixture)
 
 import controller
 import plant
 
 PI = math.pi
-AcrobatController, AcrobatPlant = slave_classes()
+(AcrobatController,) = slave_classes()
 DIVER_T = controller.solve(controller.DIVER, 170.0, 5.0, (0.0, PI / 2), (0.0, 3.5 * PI)).T
 
 INTERFACE = {
@@ -70,9 +70,10 @@ def test_build_writes_both_fmus_with_bundled_sources(built_fmus):
     assert set(built_fmus) == {"AcrobatController", "AcrobatPlant"}
     for name, path in built_fmus.items():
         assert path.name == f"{name}.fmu" and path.is_file()
+    for name, path in {"AcrobatController": built_fmus["AcrobatController"]}.items():  # the plant: tests/test_plant_fmu.py
         with zipfile.ZipFile(path) as z:
             names = set(z.namelist())
-            script = {"AcrobatController": "acrobat_controller_fmu", "AcrobatPlant": "acrobat_plant_fmu"}[name]
+            script = {"AcrobatController": "acrobat_controller_fmu"}[name]
             assert z.read("resources/slavemodule.txt").decode() == script
             assert f"resources/{script}.py" in names
             assert "resources/acrobat_fmu_support.py" in names
@@ -103,7 +104,7 @@ def test_build_cli_is_quick_and_leaves_no_trace(tmp_path):
     path_before, had = list(sys.path), set(sys.modules)
     build_fmus(tmp_path / "again")
     assert sys.path == path_before
-    assert not ({"acrobat_controller_fmu", "acrobat_plant_fmu", "acrobat_fmu_support"} & (set(sys.modules) - had))
+    assert not ({"acrobat_controller_fmu", "acrobat_fmu_support"} & (set(sys.modules) - had))
 
 
 def test_fmus_are_stale(tmp_path, built_fmus):
@@ -194,7 +195,8 @@ def test_model_description(built_fmus, name):
     categories = {c.get("name") for c in root.find("LogCategories")}
     assert {"logEvents", "logStatusWarning", "logStatusError"} <= categories
     cs = root.find("CoSimulation").attrib
-    assert cs["needsExecutionTool"] == "true"  # needs Python 3.11 with numpy/scipy
+    # the controller runs Python code; the plant is compiled C and needs nothing
+    assert cs["needsExecutionTool"] == ("true" if name == "AcrobatController" else "false")
     assert cs["canHandleVariableCommunicationStepSize"] == "true"
     assert cs["canGetAndSetFMUstate"] == "true" and cs["canSerializeFMUstate"] == "true"
     assert cs["canBeInstantiatedOnlyOncePerProcess"] == "false"
@@ -250,13 +252,6 @@ BAD_PARAMETERS = [
     (AcrobatController, "psi_r", 3.5, "[-pi, pi]"),
     (AcrobatController, "theta_r", math.nan, "finite"),
     (AcrobatController, "fold_margin", -0.1, "[0, pi)"),
-    (AcrobatPlant, "M", -30.0, "> 0"),
-    (AcrobatPlant, "J_L", 0.0, "> 0"),
-    (AcrobatPlant, "L", math.inf, "finite"),
-    (AcrobatPlant, "P0", 0.0, "!= 0"),
-    (AcrobatPlant, "psi0", -3.2, ">= -3.14159"),
-    (AcrobatPlant, "theta0", math.nan, "finite"),
-    (AcrobatPlant, "gravity", -9.81, ">= 0"),
 ]
 
 
@@ -280,10 +275,6 @@ def test_bad_parameter_is_logged_and_refused_without_exception(cls, name, value,
 
 
 def test_bad_input_and_bad_step_are_refused_without_exception():
-    s = Slave(AcrobatPlant).init()
-    s.set(u=math.nan)
-    assert s.step(0.0, 0.01) is False
-    assert "`u` = nan" in s.messages(status=3)[0].msg
     c = Slave(AcrobatController, psi=4.0).init()  # measured joint angle out of range: no plan exists
     assert c.step(0.0, 0.01) is False
     assert "`psi` = 4.0" in c.messages(status=3)[0].msg  # the FMU's name, not solve()'s `q0[0]`
@@ -292,9 +283,6 @@ def test_bad_input_and_bad_step_are_refused_without_exception():
     c.set(theta=math.nan)
     assert c.step(0.01, 0.01) is False
     assert "`theta` = nan" in c.messages(status=3)[0].msg
-    p = Slave(AcrobatPlant).init()
-    assert p.step(0.0, -0.01) is False
-    assert "communicationStepSize = -0.01" in p.messages(status=3)[0].msg
 
 
 def test_a_nan_measurement_reads_as_nan_outputs_with_the_reason():
@@ -306,29 +294,6 @@ def test_a_nan_measurement_reads_as_nan_outputs_with_the_reason():
     assert math.isnan(c.get("u")) and math.isnan(c.get("t_next_switch"))
     warnings = [m.msg for m in c.messages(status=1)]
     assert any("`psi` = nan: the measured posture must be finite (rad)" in w for w in warnings), warnings
-
-
-def test_plant_warns_once_when_the_joint_passes_the_folded_posture():
-    s = Slave(AcrobatPlant).init()
-    s.set(u=5.0)
-    for k in range(100):  # psi goes to 5 rad, past pi
-        assert s.step(k * 0.01, 0.01)  # a warning, not a refusal: the dynamics (3) are still defined
-    warnings = s.messages(status=1)
-    assert len(warnings) == 1 and warnings[0].category == "logStatusWarning"
-    assert "`psi`" in warnings[0].msg and "[-pi, pi]" in warnings[0].msg
-
-
-def test_importer_errors_do_not_raise():
-    s = Slave(AcrobatPlant).init()
-    n = len(s.fmu.vars)
-    assert math.isnan(s.fmu.get_real([n + 5])[0])  # unknown value reference
-    assert math.isnan(s.fmu.get_real([s.vr["apply_switch"]])[0])  # a Boolean read as Real: no exception either
-    s.fmu.set_real([s.vr["psi"]], [1.0])  # an output cannot be set: logged, ignored
-    assert s.get("psi") == 0.0
-    assert any("cannot be set" in m.msg for m in s.messages(status=3))
-    s.fmu.get_string([0])
-    s.fmu._set_fmu_state({"format": "something else"})  # not our state: refused, logged
-    assert s.step(0.0, 0.01) is False
 
 
 def _coupled_run(c: Slave, p: Slave, t0: float, h: float, n: int):
@@ -347,45 +312,45 @@ def _coupled_run(c: Slave, p: Slave, t0: float, h: float, n: int):
 @pytest.mark.parametrize("feedback", [False, True])
 def test_state_save_restore_and_serialization_replay_bit_identically(feedback):
     c = Slave(AcrobatController, feedback=feedback).init()
-    p = Slave(AcrobatPlant, apply_switch=True).init()
+    p = PlantFMU(apply_switch=True).init()
     h = 0.013
     _coupled_run(c, p, 0.0, h, 30)  # on the first arc
     assert c.get("phase") == 1
-    saved = c.fmu._get_fmu_state(), p.fmu._get_fmu_state()
-    blobs = [AcrobatController._fmu_state_to_bytes(saved[0]), AcrobatPlant._fmu_state_to_bytes(saved[1])]
+    saved = c.fmu._get_fmu_state(), p.get_state()
+    blobs = [AcrobatController._fmu_state_to_bytes(saved[0]), p.serialize(saved[1])]
     reference = _coupled_run(c, p, 30 * h, h, 80)  # through the switch and the arrival
     assert c.get("phase") == 4 and reference[0][0]["phase"] == 1
 
     # in-memory restore
     c.fmu._set_fmu_state(saved[0])
-    p.fmu._set_fmu_state(saved[1])
+    assert p.set_state(saved[1])
     assert c.get("phase") == 1
     replay = _coupled_run(c, p, 30 * h, h, 80)
     assert all(same(a[k], b[k]) for ra, rb in zip(reference, replay) for a, b in zip(ra, rb) for k in a)
 
     # serialized, into fresh instances (what a master does after a crash or on another machine)
-    c2, p2 = Slave(AcrobatController, name="c2"), Slave(AcrobatPlant, name="p2")
+    c2, p2 = Slave(AcrobatController, name="c2"), PlantFMU(name="p2")
     c2.fmu._set_fmu_state(AcrobatController._fmu_state_from_bytes(blobs[0]))
-    p2.fmu._set_fmu_state(AcrobatPlant._fmu_state_from_bytes(blobs[1]))
+    assert p2.set_state(p2.deserialize(blobs[1]))
     assert not c2.messages(status=3) and not p2.messages(status=3)
     replay2 = _coupled_run(c2, p2, 30 * h, h, 80)
     assert all(same(a[k], b[k]) for ra, rb in zip(reference, replay2) for a, b in zip(ra, rb) for k in a)
     # the non-variable state survived too: phase memory, plan, time
-    assert c2.fmu._internal == c.fmu._internal and p2.fmu._internal == p.fmu._internal
+    assert c2.fmu._internal == c.fmu._internal and p2.all_values() == p.all_values()
 
 
 def test_serialized_state_is_plain_data_only():
-    s = Slave(AcrobatPlant).init()
-    blob = AcrobatPlant._fmu_state_to_bytes(s.fmu._get_fmu_state())
+    s = Slave(AcrobatController).init()
+    blob = AcrobatController._fmu_state_to_bytes(s.fmu._get_fmu_state())
     state = pickle.loads(blob)
     assert set(state) == {"format", "model", "values", "internal", "error"}
-    assert state["internal"]["theta"] == PI / 2  # floats are kept bit-exactly
+    assert state["values"]["theta"] == PI / 2  # floats are kept bit-exactly
 
     class Evil:
         def __reduce__(self):
             return (print, ("executed",))
 
-    restored = AcrobatPlant._fmu_state_from_bytes(pickle.dumps({"format": 1, "x": Evil()}))
+    restored = AcrobatController._fmu_state_from_bytes(pickle.dumps({"format": 1, "x": Evil()}))
     assert "broken" in restored  # the restricted unpickler refused the callable
     s.fmu._set_fmu_state(restored)
     assert s.step(0.0, 0.1) is False and any("setFMUstate refused" in m.msg for m in s.messages(status=3))
@@ -393,11 +358,6 @@ def test_serialized_state_is_plain_data_only():
 
 def test_outputs_are_readable_in_initialization_mode():
     """Importers (libcosim) read the InitialUnknowns between enter- and exitInitializationMode."""
-    p = Slave(AcrobatPlant)
-    p.fmu.setup_experiment(0.0)
-    p.fmu.enter_initialization_mode()
-    p.set(psi0=0.5, u=1.0)
-    assert p.get("psi") == 0.5 and p.get("psi_dot") == 1.0 and p.get("angular_momentum") == pytest.approx(170.0)
     c = Slave(AcrobatController)
     c.fmu.setup_experiment(0.0)
     c.fmu.enter_initialization_mode()
@@ -452,81 +412,6 @@ def test_controller_schedule_follows_solve_and_holds_zero_after_arrival():
     assert any(repr(sol.switch_times[0]) in e for e in events)  # the exact switch time is logged
 
 
-def test_plant_steps_exactly_for_any_step_size():
-    body = controller.DIVER
-    for u in (3.0, -5.0, 1e-14, 0.0):
-        s = Slave(AcrobatPlant, psi0=-0.4).init()
-        s.set(u=u)
-        t = 0.0
-        sizes = [0.013, 0.5, 1e-6, 0.2, 0.0, 0.04]
-        for h in sizes * 3:
-            assert s.step(t, h)
-            t += h
-        exact = plant.flow((-0.4, PI / 2), u, t, body, 170.0)  # one flow over the whole time
-        psi, theta = s.get("psi", "theta")
-        assert abs(psi - exact[0]) < 1e-12 and abs(theta - exact[1]) < 1e-12, (u, psi - exact[0], theta - exact[1])
-        # independent reference: (3) integrated numerically
-        ref = solve_ivp(plant.rhs, (0.0, t), [-0.4, PI / 2], args=(u, body, 170.0), method="DOP853",
-                        rtol=1e-13, atol=1e-13)
-        assert abs(theta - ref.y[1, -1]) < 1e-9  # the integrator's accuracy, not the plant's
-        assert s.get("angular_momentum") == pytest.approx(170.0, rel=1e-13)
-
-
-def test_plant_applies_announced_switch_inside_its_step():
-    body = controller.DIVER
-    s = Slave(AcrobatPlant, apply_switch=True).init()
-    s.set(u=-5.0, t_switch=0.3, u_after=2.0)
-    assert s.step(0.1, 0.5)
-    q = plant.flow((0.0, PI / 2), -5.0, 0.2, body, 170.0)
-    q = plant.flow(q, 2.0, 0.3, body, 170.0)
-    assert s.get("psi") == pytest.approx(q[0], abs=1e-14) and s.get("theta") == pytest.approx(q[1], abs=1e-12)
-    assert any("announced switch applied" in m.msg for m in s.messages())
-    # a switch time outside the open step, or apply_switch off, changes nothing
-    off = Slave(AcrobatPlant).init()
-    off.set(u=-5.0, t_switch=0.3, u_after=2.0)
-    assert off.step(0.1, 0.5) and off.get("psi") == pytest.approx(-2.5, abs=1e-14)
-
-
-def test_plant_applies_up_to_three_announced_changes_inside_one_step():
-    """Three changes in one step are flown piece by piece with plant.flow (the reference: the same
-    exact flow, one call per piece); a repeated change (the controller's padding) is a no-op, times
-    at or before the step start are ignored, and unordered times are refused naming the input."""
-    body = controller.DIVER
-    changes = dict(u=-5.0, t_switch=0.2, u_after=0.0, t_switch_2=0.25, u_after_2=5.0, t_switch_3=0.45, u_after_3=0.0)
-    s = Slave(AcrobatPlant, apply_switch=True).init()
-    s.set(**changes)
-    assert s.step(0.1, 0.5)
-    q = (0.0, PI / 2)
-    for u, dt in ((-5.0, 0.1), (0.0, 0.05), (5.0, 0.2), (0.0, 0.15)):
-        q = plant.flow(q, u, dt, body, 170.0)
-    psi, theta = s.get("psi", "theta")
-    assert psi == pytest.approx(-0.5 + 1.0, abs=1e-14) and psi == pytest.approx(q[0], abs=1e-14)
-    assert theta == pytest.approx(q[1], abs=1e-12)
-    assert len([m for m in s.messages() if "announced switch applied" in m.msg]) == 3
-
-    # padding: the last change repeated (same time, same u) gives the same state as two changes
-    two = dict(u=-5.0, t_switch=0.2, u_after=0.0, t_switch_2=0.25, u_after_2=5.0)
-    a = Slave(AcrobatPlant, apply_switch=True).init()
-    a.set(**two, t_switch_3=0.25, u_after_3=5.0)
-    b = Slave(AcrobatPlant, apply_switch=True).init()
-    b.set(**two)  # t_switch_3 left at its start value 0: at or before the step start, ignored
-    assert a.step(0.1, 0.5) and b.step(0.1, 0.5)
-    assert a.get("psi", "theta") == b.get("psi", "theta")
-    # changes already passed (at or before the step start) are ignored, the later ones applied
-    late = Slave(AcrobatPlant, apply_switch=True).init()
-    late.set(u=0.0, t_switch=0.05, u_after=-3.0, t_switch_2=0.1, u_after_2=-3.0, t_switch_3=0.3, u_after_3=2.0)
-    assert late.step(0.1, 0.5) and late.get("psi") == pytest.approx(0.0 + 2.0 * 0.3, abs=1e-14)
-
-    bad = Slave(AcrobatPlant, apply_switch=True).init()
-    bad.set(u=-5.0, t_switch=0.4, u_after=0.0, t_switch_2=0.3, u_after_2=5.0)
-    assert bad.step(0.1, 0.5) is False
-    msg = bad.messages(status=3)[0].msg
-    assert "`t_switch_2` = 0.3" in msg and "`t_switch` = 0.4" in msg, msg
-    nan_rate = Slave(AcrobatPlant, apply_switch=True).init()
-    nan_rate.set(u=-5.0, t_switch=0.2, u_after=0.0, t_switch_2=0.3, u_after_2=math.nan)
-    assert nan_rate.step(0.1, 0.5) is False and "`u_after_2` = nan" in nan_rate.messages(status=3)[0].msg
-
-
 def test_coupled_slaves_with_announced_switch_are_grid_independent():
     """Schedule controller + plant applying the announced switch: the posture at 1.5 s is the
     exact optimum (arrival at psi_r = 0, then theta turning at P0/(M1 + A1)) on any grid."""
@@ -534,7 +419,7 @@ def test_coupled_slaves_with_announced_switch_are_grid_independent():
     theta_end = 3.5 * PI + 170.0 / (inertia.M1 + inertia.A1) * (1.5 - DIVER_T)  # (3) with psi = 0, u = 0
     for h, n in ((0.01, 150), (0.037, 41), (0.3, 5)):
         c = Slave(AcrobatController).init()
-        p = Slave(AcrobatPlant, apply_switch=True).init()
+        p = PlantFMU(apply_switch=True).init()
         _coupled_run(c, p, 0.0, h, n)
         t_end = n * h
         expect = theta_end + 170.0 / (inertia.M1 + inertia.A1) * (t_end - 1.5)
@@ -554,7 +439,7 @@ def test_coupled_slaves_are_grid_independent_with_two_switches_in_one_step(feedb
     sol = controller.solve(controller.DIVER, P0, 5.0, (0.0, PI / 2), (0.0, 3.5 * PI))
     assert sol.case == "B-singular" and sol.switch_times[1] - sol.switch_times[0] < 0.003
     c = Slave(AcrobatController, P0=P0, feedback=feedback).init()
-    p = Slave(AcrobatPlant, P0=P0, apply_switch=True).init()
+    p = PlantFMU(P0=P0, apply_switch=True).init()
     n = round(1.5 / h)
     rows = _coupled_run(c, p, 0.0, h, n)  # row k: after the step to (k + 1) h
     psi = np.array([r[1]["psi"] for r in rows])
@@ -596,7 +481,7 @@ def test_controller_announces_the_remaining_changes(P0):
     assert all(math.isfinite(v) for v in c.get(*names))
 
     fb = Slave(AcrobatController, P0=P0, feedback=True).init()
-    p = Slave(AcrobatPlant, P0=P0, apply_switch=True).init()
+    p = PlantFMU(P0=P0, apply_switch=True).init()
     for k in range(150):  # what the plant gets at each communication point, from the state there
         fb.set(**dict(zip(("psi", "theta"), p.get("psi", "theta"))))
         got, want = fb.get(*names), expected(k * h)
@@ -612,7 +497,7 @@ def test_controller_announces_the_remaining_changes(P0):
 
 def test_feedback_controller_reports_the_arrival_instant():
     c = Slave(AcrobatController, feedback=True).init()
-    p = Slave(AcrobatPlant, apply_switch=True).init()
+    p = PlantFMU(apply_switch=True).init()
     _coupled_run(c, p, 0.0, 0.037, 41)
     assert c.get("phase") == 4 and c.get("u") == 0.0
     # predicted on the last arc from the measured state (feedback law), so rounding-close to T

@@ -21,16 +21,44 @@
  * returns fmi2Error or fmi2Fatal (or fmi2Discard from fmi2DoStep).
  *
  * Build: gcc -O2 -std=c99 -Wall -Wextra -o fmi2_host fmi2_host.c -ldl
+ * For Windows (binaries/win64/<id>.dll; run under wine here):
+ *   python -m ziglang cc -target x86_64-windows-gnu -O2 -o fmi2_host.exe fmi2_host.c
  * A pythonfmu FMU's binary does not link libpython: run with LD_PRELOAD=<libpython3.x.so.1.0>,
  * PYTHONHOME=<the interpreter's base prefix> and PYTHONPATH=<site-packages holding its imports>.
  */
 #define _POSIX_C_SOURCE 200809L
-#include <dlfcn.h>
 #include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 #include <time.h>
+
+#ifdef _WIN32
+#include <windows.h>
+#define PLATFORM "win64"
+#define SUFFIX ".dll"
+static void *open_library(const char *path) { return (void *)LoadLibraryA(path); }
+static void *find_symbol(void *lib, const char *name) { return (void *)GetProcAddress((HMODULE)lib, name); }
+static const char *library_error(void) { return "LoadLibrary/GetProcAddress failed"; }
+static double seconds_now(void) {
+    LARGE_INTEGER count, frequency;
+    QueryPerformanceCounter(&count);
+    QueryPerformanceFrequency(&frequency);
+    return (double)count.QuadPart / (double)frequency.QuadPart;
+}
+#else
+#include <dlfcn.h>
+#define PLATFORM "linux64"
+#define SUFFIX ".so"
+static void *open_library(const char *path) { return dlopen(path, RTLD_NOW | RTLD_LOCAL); }
+static void *find_symbol(void *lib, const char *name) { return dlsym(lib, name); }
+static const char *library_error(void) { return dlerror(); }
+static double seconds_now(void) {
+    struct timespec now;
+    clock_gettime(CLOCK_MONOTONIC, &now);
+    return (double)now.tv_sec + 1e-9 * (double)now.tv_nsec;
+}
+#endif
 
 /* The FMI 2.0 types the host needs (FMI 2.0.x standard, fmi2TypesPlatform.h / fmi2FunctionTypes.h). */
 typedef void *fmi2Component;
@@ -113,9 +141,9 @@ static int parse_name_vr(char *arg, Entry *e) {
 }
 
 static void *resolve(void *lib, const char *name) {
-    void *f = dlsym(lib, name);
+    void *f = find_symbol(lib, name);
     if (!f) {
-        fprintf(stderr, "fmi2_host: symbol `%s` not found in the FMU binary: %s\n", name, dlerror());
+        fprintf(stderr, "fmi2_host: symbol `%s` not found in the FMU binary: %s\n", name, library_error());
         exit(1);
     }
     return f;
@@ -166,10 +194,10 @@ int main(int argc, char **argv) {
     }
 
     char path[4096];
-    snprintf(path, sizeof path, "%s/binaries/linux64/%s.so", dir, model);
-    void *lib = dlopen(path, RTLD_NOW | RTLD_LOCAL);
+    snprintf(path, sizeof path, "%s/binaries/" PLATFORM "/%s" SUFFIX, dir, model);
+    void *lib = open_library(path);
     if (!lib) {
-        fprintf(stderr, "fmi2_host: cannot load `%s`: %s\n", path, dlerror());
+        fprintf(stderr, "fmi2_host: cannot load `%s`: %s\n", path, library_error());
         return 1;
     }
     fmi2InstantiateTYPE instantiate = (fmi2InstantiateTYPE)resolve(lib, "fmi2Instantiate");
@@ -207,8 +235,7 @@ int main(int argc, char **argv) {
     }
     printf("\n");
 
-    struct timespec start, stop;
-    clock_gettime(CLOCK_MONOTONIC, &start);
+    double start = seconds_now();
     for (long step = 0; step <= n_steps; step++) {
         double t = t0 + (double)step * h; /* communication point from the integer counter */
         if (step > 0) {
@@ -222,8 +249,7 @@ int main(int argc, char **argv) {
         for (size_t k = 0; k < n_outputs; k++) printf(",%.17g", out_values[k]);
         printf("\n");
     }
-    clock_gettime(CLOCK_MONOTONIC, &stop);
-    double seconds = (double)(stop.tv_sec - start.tv_sec) + 1e-9 * (double)(stop.tv_nsec - start.tv_nsec);
+    double seconds = seconds_now() - start;
 
     check(terminate(c), "fmi2Terminate", t_end);
     free_instance(c);

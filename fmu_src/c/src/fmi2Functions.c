@@ -63,13 +63,20 @@ void logError(ModelInstance *comp, const char *format, ...) {
 }
 
 const char *formatDouble(char buffer[32], double value) {
+    int digits = 1;
     if (isnan(value)) return strcpy(buffer, "nan");
     if (isinf(value)) return strcpy(buffer, value > 0 ? "inf" : "-inf");
-    for (int digits = 1; digits <= 17; digits++) { /* the shortest text that reads back exactly */
-        snprintf(buffer, 32, "%.*g", digits, value);
+    for (; digits < 17; digits++) { /* the shortest digits that read back to the same double */
+        snprintf(buffer, 32, "%.*e", digits - 1, value);
         if (strtod(buffer, NULL) == value) break;
     }
-    if (!strpbrk(buffer, ".en")) strcat(buffer, ".0"); /* 30 -> 30.0, as Python writes a float */
+    snprintf(buffer, 32, "%.*e", digits - 1, value);
+    int exponent = atoi(strchr(buffer, 'e') + 1);
+    if (exponent >= -4 && exponent < 16) { /* positional, as Python's repr: 30.0, 0.0001, 1.5707963267948966 */
+        int decimals = digits - 1 - exponent;
+        snprintf(buffer, 32, "%.*f", decimals > 0 ? decimals : 0, value);
+        if (!strchr(buffer, '.')) strcat(buffer, ".0");
+    }
     return buffer;
 }
 
