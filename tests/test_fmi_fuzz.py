@@ -28,7 +28,10 @@ What each sequence must show (:func:`problems`):
 
 The second half checks parameters and inputs set by another tool (non-finite, masses/lengths/
 inertias <= 0, P0 = 0, u_max <= 0, psi outside [-pi, pi]; NaN/inf arriving on an input during
-the run): a non-OK doStep status and a log line naming the variable and its value.
+the run): a non-OK status and a log line naming the variable and its value. The pythonfmu
+controller can only refuse at doStep (fmi2Discard); the compiled plant returns fmi2Error where it
+learns the problem (fmi2ExitInitializationMode, fmi2DoStep, fmi2SetReal) and then stays in the
+FMI error state, each refused call repeating the reason.
 """
 from __future__ import annotations
 
@@ -59,6 +62,9 @@ TIMEOUT = 60.0  # s for one sequence (they take milliseconds; a hang is a failur
 # ACROBAT_FUZZ_EXAMPLES=5000 HYPOTHESIS_PROFILE=explore python -m pytest tests/test_fmi_fuzz.py
 MAX_EXAMPLES = int(os.environ.get("ACROBAT_FUZZ_EXAMPLES", "600"))
 FMUS = ("AcrobatController", "AcrobatPlant")
+#: pythonfmu's semantics (Discard at doStep, messages prefixed with the instance) vs compiled C (fmi2Error
+#: where the FMU learns the problem, then the error state): the regression tests below take each in turn
+PYTHON_FMUS = ("AcrobatController",)
 OK, WARNING, DISCARD, ERROR, FATAL = range(5)
 STATUS_NAMES = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
 PI = math.pi
@@ -407,7 +413,7 @@ def _refusal(call: dict, name: str, value: float) -> list[str]:
     return [m for status, _, m in call["logs"] if status > OK and any(f"`{name}` = {t}" in m for t in _value_texts(value))]
 
 
-@pytest.mark.parametrize("model", FMUS)
+@pytest.mark.parametrize("model", PYTHON_FMUS)
 def test_bad_parameters_from_another_tool_refuse_the_run_naming_variable_and_value(built_fmus, model):  # noqa: F811
     fmu = built_fmus[model]
     md = read_model_description(str(fmu))
@@ -430,7 +436,7 @@ def test_bad_parameters_from_another_tool_refuse_the_run_naming_variable_and_val
         assert read["statuses"] == [["fmi2GetReal", OK]] and math.isnan(read["returned"][0]), (n, v, read)
 
 
-@pytest.mark.parametrize("model", FMUS)
+@pytest.mark.parametrize("model", PYTHON_FMUS)
 def test_bad_input_during_the_run_stops_with_a_clear_error(built_fmus, model):  # noqa: F811
     fmu = built_fmus[model]
     md = read_model_description(str(fmu))
@@ -456,7 +462,7 @@ def test_bad_input_during_the_run_stops_with_a_clear_error(built_fmus, model):  
 
 
 # --------------------------------------------------------------------- regressions found by the fuzz
-@pytest.mark.parametrize("model", FMUS)
+@pytest.mark.parametrize("model", PYTHON_FMUS)
 def test_every_refused_step_logs_why_even_when_the_reason_was_logged_before(built_fmus, model):  # noqa: F811
     """Found by the fuzz: the reason of a refusal was logged once, so the 2nd refused doStep (and a
     failure repeated after restoring a state saved before it) returned fmi2Discard with no message."""
@@ -475,7 +481,7 @@ def test_every_refused_step_logs_why_even_when_the_reason_was_logged_before(buil
     assert all(_refusal(c, "M", -1.0) for c in steps), [c["logs"] for c in steps]
 
 
-@pytest.mark.parametrize("model", FMUS)
+@pytest.mark.parametrize("model", PYTHON_FMUS)
 def test_getters_and_setters_name_what_is_wrong_with_a_value_reference(built_fmus, model):  # noqa: F811
     """Found by the fuzz: an unknown value reference was logged as ``...: 99999`` (a bare KeyError),
     4294967295 as -1 (pythonfmu passes it as a C int), a wrong type without the variable's name."""
@@ -496,7 +502,7 @@ def test_getters_and_setters_name_what_is_wrong_with_a_value_reference(built_fmu
         f"{model} `fuzz0_1`: getReal(valueReference = {boolean.valueReference}): `{boolean.name}` is a Boolean, not a Real"]
 
 
-@pytest.mark.parametrize("model", FMUS)
+@pytest.mark.parametrize("model", PYTHON_FMUS)
 def test_a_fixed_parameter_changed_after_initialization_stops_the_run(built_fmus, model):  # noqa: F811
     """Found by the fuzz: setting ``M`` (or ``feedback``) mid-run silently re-solved the plan with
     another body (controller: t_arrival 1.1878 -> 1.2469 s for M = 60). FMI 2.0 allows fixed
@@ -547,3 +553,74 @@ def test_a_huge_theta_r_is_refused_and_integer_outputs_stay_in_range(built_fmus)
     assert read["error"] is None and read["statuses"] == [["fmi2GetInteger", OK]] and read["returned"] == [0, 0]
     assert after["error"] is None and after["statuses"] == [["fmi2GetReal", OK]]  # the host's interpreter is fine
     assert math.isnan(after["returned"][0])  # nothing is commanded
+
+
+# ------------------------------------------------------------------ the compiled plant's own semantics
+def _plant_md(built_fmus):  # noqa: F811
+    fmu = built_fmus["AcrobatPlant"]
+    return fmu, read_model_description(str(fmu))
+
+
+def test_plant_refuses_bad_parameters_at_initialization_and_stays_refused(built_fmus):  # noqa: F811
+    """fmi2ExitInitializationMode returns fmi2Error with the parameter, its value and what is
+    allowed; every later doStep is refused (fmi2Error) repeating that reason; outputs read NaN."""
+    fmu, md = _plant_md(built_fmus)
+    cases = BAD_PARAMETERS["AcrobatPlant"]
+    sequences_ = [[["setReal", [_vr(md, n)], [v]]] + INIT + _steps(2) + [["getReal", [_vr(md, "psi")]]] for n, v in cases]
+    for (n, v), result in zip(cases, _run_cases(fmu, sequences_)):
+        exit_init, first_step, second_step, read = result["calls"][4:8]
+        assert exit_init["statuses"] == [["fmi2ExitInitializationMode", ERROR]], (n, v, exit_init)
+        assert _refusal(exit_init, n, v), (n, v, exit_init["logs"])
+        for step in (first_step, second_step):
+            assert step["statuses"] == [["fmi2DoStep", ERROR]] and _refusal(step, n, v), (n, v, step)
+        assert read["statuses"] == [["fmi2GetReal", OK]] and math.isnan(read["returned"][0]), (n, v, read)
+
+
+def test_plant_refuses_a_bad_input_at_the_step_that_meets_it(built_fmus):  # noqa: F811
+    fmu, md = _plant_md(built_fmus)
+    outputs = [v.valueReference for v in md.modelVariables if v.causality == "output" and v.type == "Real"]
+    cases = BAD_INPUTS["AcrobatPlant"]
+    sequences_ = [INIT + _steps(3) + [["setReal", [_vr(md, n)], [v]], ["doStep", None, 0.1, True], ["getReal", outputs],
+                                      ["doStep", None, 0.1, True]] for n, v in cases]
+    for (n, v), result in zip(cases, _run_cases(fmu, sequences_)):
+        calls = result["calls"][1 + len(INIT):]  # after the instantiation and INIT
+        good, (set_bad, bad_step, read, next_step) = calls[:3], calls[3:7]
+        assert all(c["statuses"] == [["fmi2DoStep", OK]] for c in good), (n, v, good)
+        assert set_bad["statuses"] == [["fmi2SetReal", OK]]
+        assert bad_step["statuses"] == [["fmi2DoStep", ERROR]] and _refusal(bad_step, n, v), (n, v, bad_step)
+        assert all(math.isnan(x) for x in read["returned"]), (n, v, read["returned"])  # nothing stale after it
+        assert next_step["statuses"] == [["fmi2DoStep", ERROR]] and _refusal(next_step, n, v), (n, v, next_step)
+
+
+def test_plant_names_what_is_wrong_with_a_value_reference(built_fmus):  # noqa: F811
+    fmu, md = _plant_md(built_fmus)
+    n = len(md.modelVariables)
+    boolean = next(v for v in md.modelVariables if v.type == "Boolean")
+    cases = [[["getReal", [2**32 - 1]]], [["setReal", [n], [1.0]]], [["getReal", [boolean.valueReference]]]]
+    results = _run_cases(fmu, [INIT + case for case in cases])
+    texts = [[m for s, _, m in r["calls"][len(INIT) + 1]["logs"] if s == ERROR] for r in results]
+    assert texts == [
+        [f"fmi2GetReal: `valueReference` = 4294967295: no such variable (this FMU has 0 to {n - 1})"],
+        [f"fmi2SetReal: `valueReference` = {n}: no such variable (this FMU has 0 to {n - 1})"],
+        [f"fmi2GetReal: `valueReference` = {boolean.valueReference} is `{boolean.name}`, a Boolean, not a Real"],
+    ]
+
+
+def test_plant_refuses_a_fixed_parameter_changed_after_initialization(built_fmus):  # noqa: F811
+    """FMI 2.0: fixed parameters are set before exitInitializationMode only: after it a change is
+    fmi2Error naming the parameter and not applied; the same value again is no change; before
+    initialization and after fmi2Reset any value is taken."""
+    fmu, md = _plant_md(built_fmus)
+    M, flag = _vr(md, "M"), _vr(md, "apply_switch")
+    same_again = INIT + _steps(1) + [["setReal", [M], [30.0]], ["setBoolean", [flag], [0]], ["doStep", None, 0.1, True]]
+    changed = INIT + _steps(1) + [["setReal", [M], [60.0]], ["getReal", [M]], ["doStep", None, 0.1, True]]
+    before = [["setReal", [M], [60.0]]] + INIT + _steps(1) + [["reset"], ["setReal", [M], [45.0]]] + INIT + _steps(1) + [["getReal", [M]]]
+    r_same, r_changed, r_before = (res["calls"][1:-1] for res in _run_cases(fmu, [same_again, changed, before]))
+    assert [c["statuses"] for c in r_same[-3:]] == [[["fmi2SetReal", OK]], [["fmi2SetBoolean", OK]], [["fmi2DoStep", OK]]]
+    set_m, read, step = r_changed[-3:]
+    assert set_m["statuses"] == [["fmi2SetReal", ERROR]]
+    assert [m for s, _, m in set_m["logs"] if s == ERROR] == [
+        "fmi2SetReal: `M` is a fixed parameter: set it before fmi2ExitInitializationMode (or after fmi2Reset)"]
+    assert read["returned"] == [30.0]  # not applied
+    assert step["statuses"] == [["fmi2DoStep", ERROR]] and any("`M` is a fixed parameter" in m for _, _, m in step["logs"])
+    assert r_before[-1]["returned"] == [45.0] and not [m for c in r_before for s, _, m in c["logs"] if s > OK]

@@ -223,18 +223,15 @@ def test_bundled_packages_only_import_themselves_at_module_top():
 
 def test_slave_modules_are_isolated_from_the_host():
     acrobat_controller_fmu = slave_modules()["acrobat_controller_fmu"]
-    acrobat_plant_fmu = slave_modules()["acrobat_plant_fmu"]
 
-    # the FMU scripts hold their own module objects, not the ones the host (these tests) imported
-    assert acrobat_plant_fmu._plant is not plant
+    # the FMU script holds its own module objects, not the ones the host (these tests) imported
     assert acrobat_controller_fmu._controller is not controller
     assert sys.modules["plant"] is plant and sys.modules["controller"] is controller
     # (an FMU binary run earlier in this process may have its own copies there: never ours)
-    assert sys.modules.get("acrobat_plant_fmu") is not acrobat_plant_fmu
     assert sys.modules.get("acrobat_controller_fmu") is not acrobat_controller_fmu
-    assert acrobat_plant_fmu.__file__.startswith(str(ROOT / "fmu_src"))
+    assert acrobat_controller_fmu.__file__.startswith(str(ROOT / "fmu_src"))
     # and nothing of theirs is left in sys.modules
-    theirs = {id(m) for m in acrobat_plant_fmu._MODULES.values()}
+    theirs = {id(m) for m in acrobat_controller_fmu._MODULES.values()}
     assert not [n for n, m in sys.modules.items() if id(m) in theirs]
 
 
@@ -590,7 +587,10 @@ def pair(paths, tag, h=0.01, n=150, P0=170.0):
     return out
 
 def bad(path, name, logging=True, **start):
-    f = load(path, name, logging=logging, **start)  # instantiate .. exitInitializationMode: all fmi2OK
+    try:  # pythonfmu: instantiate .. exitInitializationMode all fmi2OK; compiled C: fmi2Error at exit
+        f = load(path, name, logging=logging, **start)
+    except FMICallException as e:
+        return {"status": e.status, "at": e.function}
     try:
         f.doStep(0.0, 0.01)
         status = 0
@@ -760,7 +760,7 @@ def test_script_globals_keep_exact_reference_counts(tmp_path, built_fmus, third_
     paths = {k: str(v) for k, v in built_fmus.items()}
     body = f"""
     paths = {paths!r}
-    NAMES = ("acrobat_controller_fmu", "acrobat_plant_fmu", "model")
+    NAMES = ("acrobat_controller_fmu", "model")
 
     def census():
         gc.collect()
@@ -793,7 +793,7 @@ def test_script_globals_keep_exact_reference_counts(tmp_path, built_fmus, third_
     print(json.dumps({{"rows": rows}}))
     """
     rows = _run_scenario(tmp_path, body)["rows"]
-    for name in ("acrobat_controller_fmu", "acrobat_plant_fmu"):
+    for name in ("acrobat_controller_fmu",):
         counts = [census[name] for _, _, census in rows if name in census]
         assert all(refs == holders for refs, holders in counts), (name, counts)  # neither short nor over
         assert len({tuple(c) for c in counts}) == 1, (name, counts)  # and nothing kept per instantiation
@@ -814,15 +814,15 @@ def test_bad_fmu_then_good_fmu_in_one_process(tmp_path, built_fmus):
     print(json.dumps(res))
     """
     res = _run_scenario(tmp_path, body)
-    for key in ("bad_controller", "bad_plant", "bad_quiet"):
-        assert res[key] == {"status": 2, "terminated": True}, key  # fmi2Discard, terminated
+    assert res["bad_controller"] == {"status": 2, "terminated": True}  # pythonfmu: fmi2Discard, terminated
+    for key in ("bad_plant", "bad_quiet"):  # compiled C: fmi2Error where the parameter is checked
+        assert res[key] == {"status": 3, "at": "fmi2ExitInitializationMode"}, key
     errors = [entry for entry in res["log"] if entry[1] == 3]
     by_instance = {name: msg for name, _, _, msg in errors}
     assert "`u_max` = 0.0" in by_instance["badc"] and "> 0" in by_instance["badc"]
     assert "`M` = -1.0" in by_instance["badp"]
     assert all(cat == "logStatusError" for _, _, cat, _ in errors)
-    assert "quiet" not in by_instance  # loggingOn=False: the C++ layer drops every message ...
-    assert "`psi0` = 4.0" in res["stderr"]  # ... so errors also go to stderr
+    assert "`psi0` = 4.0" in by_instance["quiet"]  # errors reach the logger even with loggingOn=False
     assert not [e for e in res["log"] if e[1] == 4]  # never fmi2Fatal
     good = res["good"]
     assert abs(good["psi"]) < 1e-12 and good["phase"] == 4

@@ -19,6 +19,8 @@ fails the test instead of killing the session. Nothing here skips: a missing too
 from __future__ import annotations
 
 import math
+from pathlib import Path
+import subprocess
 
 import numpy as np
 import pytest
@@ -254,7 +256,8 @@ def test_ecos_runs_the_pair_from_the_ssp_file(pair_ssp):
 
 
 def test_native_c_host_runs_the_plant_with_constant_u(fmus, tmp_path):
-    """tests/native_host/fmi2_host.c (gcc, -ldl; no Python in the host) runs AcrobatPlant.fmu.
+    """tests/native_host/fmi2_host.c (gcc, -ldl; no Python in the host) runs AcrobatPlant.fmu with no
+    environment at all (only PATH): the compiled plant needs nothing on the target.
 
     Constant u = 2 rad/s from psi0 = 0.3 rad, theta0 = 1.0 rad, 200 steps of 10 ms: psi = psi0 + u t
     (to rounding: 200 additions of u h), theta = plant.flow (exact flow of (3)), angular momentum
@@ -265,7 +268,7 @@ def test_native_c_host_runs_the_plant_with_constant_u(fmus, tmp_path):
 
     host = compile_native_host(tmp_path)
     extracted = extract_fmu(fmus["AcrobatPlant"], tmp_path / "plant")
-    environment = native_host_environment()
+    environment = {"PATH": "/usr/bin:/bin"}  # no LD_PRELOAD, PYTHONHOME or PYTHONPATH
     print("ran in native C host with environment", environment)
     psi0, theta0, u, h, n = 0.3, 1.0, 2.0, 0.01, 200
     trajectory, log = run_native_host(
@@ -288,15 +291,28 @@ def test_native_c_host_runs_the_plant_with_constant_u(fmus, tmp_path):
     assert "fmi2Warning" in log and "left [-pi, pi]" in log, log
 
 
-def test_native_c_host_needs_the_documented_environment(fmus, tmp_path):
-    """Without LD_PRELOAD of libpython the FMU binary cannot be loaded: the host says so in one line."""
-    host = compile_native_host(tmp_path)
-    extracted = extract_fmu(fmus["AcrobatPlant"], tmp_path / "plant")
-    environment = native_host_environment()
-    del environment["LD_PRELOAD"]
-    with pytest.raises(RuntimeError) as failure:
-        run_native_host(host, extracted, 0.01, 1, outputs=["psi"], env=environment)
-    assert "cannot load" in str(failure.value) and "undefined symbol" in str(failure.value)
+def test_ecos_command_line_runs_the_plant_with_no_environment(fmus, tmp_path):
+    """ecos's own command line (ecospy's ``binaries/ecos``, a C++ program: no Python in the process)
+    simulates AcrobatPlant.fmu with an empty environment. u = 0 (its start value): psi stays at psi0
+    = 0 and theta turns at P0/(M1 + A1) (3); reference plant.flow, the closed form."""
+    import ecospy
+    from controller import DIVER
+    from plant import flow
+
+    ecos = Path(ecospy.__file__).parent / "binaries" / "ecos"
+    ecos.chmod(ecos.stat().st_mode | 0o111)  # pip does not keep the exec bit of the shipped binary
+    fmu = tmp_path / "AcrobatPlant.fmu"
+    fmu.write_bytes(Path(fmus["AcrobatPlant"]).read_bytes())
+    done = subprocess.run([str(ecos), "simulate", "--path", str(fmu), "--stepSize", "0.01", "--stopTime", "1.5"],
+                          cwd=tmp_path, capture_output=True, text=True, timeout=120, env={"PATH": "/usr/bin:/bin"})
+    assert done.returncode == 0, done.stdout[-2000:] + done.stderr[-2000:]
+    lines = (tmp_path / "AcrobatPlant.csv").read_text().splitlines()
+    header = [h.strip() for h in lines[0].split(",")]  # "time", "instance::theta[REAL]", ...
+    table = np.array([[float(x) for x in line.split(",")] for line in lines[1:]])
+    t, theta = table[:, header.index("time")], table[:, header.index("instance::theta[REAL]")]
+    exact = flow((0.0, DIVER_PROBLEM["q0"][1]), 0.0, t, DIVER, DIVER_PROBLEM["P0"])[1]
+    # ecos writes 6 decimals ("%f"): the CSV's own rounding, 5e-7, is the tolerance
+    assert len(t) == 150 and t[-1] == pytest.approx(1.49) and np.abs(theta - exact).max() <= 5e-7  # rows 0 .. 1.49 s
 
 
 def test_native_host_value_references_come_from_the_model_description(fmus):

@@ -53,6 +53,7 @@ typedef struct ModelInstance {
     bool logEvents;   /* category logEvents (or logAll) switched on by fmi2SetDebugLogging */
     /* the FMU state: saved, restored and serialized whole */
     ModelState state;
+    char reason[256]; /* why the instance is in the error state: the first error's message */
     double time;      /* the current communication point, s */
     double startTime; /* fmi2SetupExperiment's startTime, s */
     bool outputsValid;

@@ -5,6 +5,13 @@
  * variable table (types and causalities checked, every non-OK status with a log line naming the
  * variable), and the FMU state (the ModelInstance's state part copied whole: get, set, serialize). It
  * knows nothing of the model: physics is in model.c behind include/model.h. C99, no global state.
+ *
+ * Error policy (FMI 2.0, 2.1.3: after fmi2Error the simulation cannot go on with the instance): an
+ * fmi2Error of the instance's own (a bad parameter, input, step, value reference, an output that is
+ * not finite) puts it in the error state, where only fmi2Reset, fmi2SetFMUstate, fmi2FreeInstance and
+ * the getters are allowed (outputs read NaN) and every refused call repeats the first error's reason.
+ * A call out of order, a function this FMU does not offer, or a foreign FMU state is refused with
+ * fmi2Error and changes nothing.
  */
 #include <math.h>
 #include <stdarg.h>
@@ -60,6 +67,17 @@ void logError(ModelInstance *comp, const char *format, ...) {
     va_start(args, format);
     logMessage(comp, fmi2Error, "logStatusError", format, args);
     va_end(args);
+    if (comp && !comp->reason[0]) { /* kept for the refusals that follow: each says why */
+        va_start(args, format);
+        vsnprintf(comp->reason, sizeof comp->reason, format, args);
+        va_end(args);
+    }
+}
+
+/* An error of the call's own (not of the host's order of calls): the instance cannot go on. */
+static fmi2Status fail(ModelInstance *comp) {
+    comp->state = ErrorState;
+    return fmi2Error;
 }
 
 const char *formatDouble(char buffer[32], double value) {
@@ -86,22 +104,30 @@ static const char *stateName(ModelState state) {
         case InitializationMode: return "initialization mode";
         case StepComplete: return "step complete";
         case Terminated: return "terminated";
-        case ErrorState: return "error (after an fmi2Error: only fmi2Reset, fmi2SetFMUstate, fmi2FreeInstance)";
+        case ErrorState: return "error";
         default: return "fatal";
     }
 }
 
 /* The call is allowed in the instance's state: else an error naming the call and the state. */
 static bool allowed(ModelInstance *comp, const char *function, int mask) {
+    char reason[sizeof comp->reason];
     if (!comp) return false;
     if (comp->state & mask) return true;
-    logError(comp, "%s: not allowed in state %s", function, stateName(comp->state));
+    if (comp->state == ErrorState) { /* say why: the error that stopped the instance */
+        strcpy(reason, comp->reason);
+        logError(comp, "%s: not allowed in state error (only fmi2Reset, fmi2SetFMUstate, fmi2FreeInstance and the "
+                 "getters) after: %s", function, reason);
+    } else {
+        logError(comp, "%s: not allowed in state %s", function, stateName(comp->state));
+    }
     return false;
 }
 
 /* A model function's status becomes the instance's: after Error only reset, restore or free. */
 static fmi2Status settle(ModelInstance *comp, Status status) {
     if (status == Error) comp->state = ErrorState;
+    if (status <= Warning && !(comp->state & (ErrorState | FatalState))) comp->reason[0] = '\0';
     if (status == Fatal) comp->state = FatalState;
     return (fmi2Status)status;
 }
@@ -112,9 +138,12 @@ static void resetToStart(ModelInstance *comp) {
         comp->data.real[vr] = VARIABLES[vr].type == TypeReal ? VARIABLES[vr].start : 0.0;
         comp->data.boolean[vr] = VARIABLES[vr].type == TypeBoolean && VARIABLES[vr].start != 0.0;
     }
+    for (int vr = 0; vr < N_VARIABLES; vr++) /* outputs are computed, never read as their table start */
+        if (VARIABLES[vr].causality == CausalityOutput) comp->data.real[vr] = NAN;
     comp->time = 0.0;
     comp->startTime = 0.0;
     comp->outputsValid = false;
+    comp->reason[0] = '\0';
     setStartValues(comp);
     comp->state = Instantiated;
 }
@@ -206,11 +235,11 @@ fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined, fm
     if (!allowed(comp, "fmi2SetupExperiment", Instantiated)) return fmi2Error;
     if (!isfinite(startTime)) {
         logError(comp, "fmi2SetupExperiment: `startTime` = %s: must be finite (s)", formatDouble(text, startTime));
-        return fmi2Error;
+        return fail(comp);
     }
     if (stopTimeDefined && !(stopTime >= startTime)) {
         logError(comp, "fmi2SetupExperiment: `stopTime` = %s: must be >= startTime (s)", formatDouble(text, stopTime));
-        return fmi2Error;
+        return fail(comp);
     }
     comp->startTime = startTime;
     comp->time = startTime;
@@ -293,19 +322,28 @@ fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
     if (!allowed(comp, "fmi2GetReal", MASK_GET)) return fmi2Error;
     if (nvr > 0 && (!vr || !value)) {
         logError(comp, "fmi2GetReal: `vr` or `value` is NULL with nvr = %zu", nvr);
-        return fmi2Error;
+        return fail(comp);
     }
     for (size_t i = 0; i < nvr; i++) {
-        if (!known(comp, "fmi2GetReal", vr[i], TypeReal)) return fmi2Error;
-        if (VARIABLES[vr[i]].causality == CausalityOutput && comp->state != ErrorState) {
+        if (!known(comp, "fmi2GetReal", vr[i], TypeReal)) return fail(comp);
+        bool output = VARIABLES[vr[i]].causality == CausalityOutput;
+        if (output && comp->state == ErrorState) { /* nothing is valid after an error: NaN, not stale values */
+            value[i] = NAN;
+            continue;
+        }
+        if (output) {
             Status status = ensureValues(comp);
-            if (status > Warning) return settle(comp, status);
+            if (status > Warning) {
+                for (size_t k = i; k < nvr; k++) value[k] = NAN;
+                return settle(comp, status);
+            }
         }
         value[i] = comp->data.real[vr[i]];
         if (VARIABLES[vr[i]].causality == CausalityOutput && !isfinite(value[i]) && comp->state != ErrorState) {
             logError(comp, "fmi2GetReal: output `%s` = %s at t = %s s is not finite (an input or parameter is out of "
                      "the model's range)", VARIABLES[vr[i]].name, formatDouble(value_text, value[i]),
                      formatDouble(time_text, comp->time));
+            for (size_t k = i; k < nvr; k++) value[k] = NAN;
             return settle(comp, Error);
         }
     }
@@ -317,7 +355,7 @@ fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t
     (void)value;
     if (!allowed(comp, "fmi2GetInteger", MASK_GET)) return fmi2Error;
     for (size_t i = 0; i < nvr; i++)
-        if (!known(comp, "fmi2GetInteger", vr[i], TypeInteger)) return fmi2Error;
+        if (!known(comp, "fmi2GetInteger", vr[i], TypeInteger)) return fail(comp);
     return fmi2OK;
 }
 
@@ -325,7 +363,7 @@ fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t
     ModelInstance *comp = (ModelInstance *)c;
     if (!allowed(comp, "fmi2GetBoolean", MASK_GET)) return fmi2Error;
     for (size_t i = 0; i < nvr; i++) {
-        if (!known(comp, "fmi2GetBoolean", vr[i], TypeBoolean)) return fmi2Error;
+        if (!known(comp, "fmi2GetBoolean", vr[i], TypeBoolean)) return fail(comp);
         value[i] = comp->data.boolean[vr[i]] ? fmi2True : fmi2False;
     }
     return fmi2OK;
@@ -338,7 +376,7 @@ fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
     if (!allowed(comp, "fmi2GetString", MASK_GET)) return fmi2Error;
     if (nvr == 0) return fmi2OK;
     logError(comp, "fmi2GetString: `valueReference` = %u: this FMU has no String variables", vr[0]);
-    return fmi2Error;
+    return fail(comp);
 }
 
 /* The variable may be set now: outputs never, fixed parameters only before exitInitializationMode. */
@@ -361,13 +399,13 @@ fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
     if (!allowed(comp, "fmi2SetReal", MASK_SET)) return fmi2Error;
     if (nvr > 0 && (!vr || !value)) {
         logError(comp, "fmi2SetReal: `vr` or `value` is NULL with nvr = %zu", nvr);
-        return fmi2Error;
+        return fail(comp);
     }
     for (size_t i = 0; i < nvr; i++) {
-        if (!known(comp, "fmi2SetReal", vr[i], TypeReal)) return fmi2Error;
+        if (!known(comp, "fmi2SetReal", vr[i], TypeReal)) return fail(comp);
         double old = comp->data.real[vr[i]];
         bool same = old == value[i] || (isnan(old) && isnan(value[i]));
-        if (!settable(comp, "fmi2SetReal", vr[i], !same)) return fmi2Error;
+        if (!settable(comp, "fmi2SetReal", vr[i], !same)) return fail(comp);
         comp->data.real[vr[i]] = value[i];
         comp->outputsValid = false;
     }
@@ -379,7 +417,7 @@ fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t
     (void)value;
     if (!allowed(comp, "fmi2SetInteger", MASK_SET)) return fmi2Error;
     for (size_t i = 0; i < nvr; i++)
-        if (!known(comp, "fmi2SetInteger", vr[i], TypeInteger)) return fmi2Error;
+        if (!known(comp, "fmi2SetInteger", vr[i], TypeInteger)) return fail(comp);
     return fmi2OK;
 }
 
@@ -387,9 +425,9 @@ fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t
     ModelInstance *comp = (ModelInstance *)c;
     if (!allowed(comp, "fmi2SetBoolean", MASK_SET)) return fmi2Error;
     for (size_t i = 0; i < nvr; i++) {
-        if (!known(comp, "fmi2SetBoolean", vr[i], TypeBoolean)) return fmi2Error;
+        if (!known(comp, "fmi2SetBoolean", vr[i], TypeBoolean)) return fail(comp);
         bool next = value[i] != fmi2False;
-        if (!settable(comp, "fmi2SetBoolean", vr[i], next != comp->data.boolean[vr[i]])) return fmi2Error;
+        if (!settable(comp, "fmi2SetBoolean", vr[i], next != comp->data.boolean[vr[i]])) return fail(comp);
         comp->data.boolean[vr[i]] = next;
         comp->outputsValid = false;
     }
@@ -402,7 +440,7 @@ fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
     if (!allowed(comp, "fmi2SetString", MASK_SET)) return fmi2Error;
     if (nvr == 0) return fmi2OK;
     logError(comp, "fmi2SetString: `valueReference` = %u: this FMU has no String variables", vr[0]);
-    return fmi2Error;
+    return fail(comp);
 }
 
 /* ---- FMU state ---------------------------------------------------------------------------------- */
@@ -412,6 +450,7 @@ typedef struct {
     uint32_t size;
     char token[64];
     ModelState state;
+    char reason[sizeof(((ModelInstance *)0)->reason)];
     double time;
     double startTime;
     bool outputsValid;
@@ -426,6 +465,7 @@ static void save(const ModelInstance *comp, SavedState *saved) {
     saved->size = (uint32_t)sizeof *saved;
     strncpy(saved->token, INSTANTIATION_TOKEN, sizeof saved->token - 1);
     saved->state = comp->state;
+    memcpy(saved->reason, comp->reason, sizeof saved->reason);
     saved->time = comp->time;
     saved->startTime = comp->startTime;
     saved->outputsValid = comp->outputsValid;
@@ -464,6 +504,7 @@ fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate) {
     if (!allowed(comp, "fmi2SetFMUstate", MASK_FMU_STATE)) return fmi2Error;
     if (!valid(comp, "fmi2SetFMUstate", saved)) return fmi2Error;
     comp->state = saved->state;
+    memcpy(comp->reason, saved->reason, sizeof comp->reason);
     comp->time = saved->time;
     comp->startTime = saved->startTime;
     comp->outputsValid = saved->outputsValid;
