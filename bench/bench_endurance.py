@@ -32,8 +32,8 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 _PAGE = os.sysconf("SC_PAGE_SIZE")
-SLAVE_CLASSES = ("AcrobatController", "AcrobatPlant")
-SLAVE_MODULES = ("acrobat_controller_fmu", "acrobat_plant_fmu")
+SLAVE_CLASSES = ("AcrobatController",)  # the plant is compiled C: no Python class
+SLAVE_MODULES = ("acrobat_controller_fmu",)
 
 
 def rss_bytes() -> int:

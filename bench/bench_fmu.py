@@ -1,6 +1,8 @@
-"""Per-step cost of each FMU: its Python slave class stepped directly, the FMU under fmpy's FMU2Slave,
-and fmpy's ``simulate_fmu`` on the one FMU; then the coupled pair under our master (cosim) against
-``simulate_fmu`` on the plant alone.
+"""Per-step cost of each FMU: the controller's Python slave class stepped directly, each FMU under fmpy's
+FMU2Slave, and fmpy's ``simulate_fmu`` on the one FMU; then the coupled pair under our master (cosim)
+against ``simulate_fmu`` on the controller alone (the plant is compiled C: with it the master and the
+plant should be nearly free, target pair >= 0.8x the controller alone). The plant against the pythonfmu
+plant it replaced: bench/bench_plant.py.
 
 Run: ``.venv/bin/python bench/bench_fmu.py [--steps 5000] [--repeat 3] [--no-pair]``. Prints
 microseconds per step and ratios; asserts nothing (timings on a shared 2-core machine are not a
@@ -81,13 +83,13 @@ _SLAVE_MODULES: list = []
 
 
 def _slave_modules():
-    """The two slave scripts imported from fmu_src/ as the builder does, then taken out of
-    ``sys.modules`` and ``sys.path`` again: the FMU binaries loaded later in this process must import
-    their own copies (all pythonfmu FMUs share one ``sys.modules``, FMI-FIELD-NOTES)."""
+    """The controller's slave script imported from fmu_src/ as the builder does, then taken out of
+    ``sys.modules`` and ``sys.path`` again: the FMU binary loaded later in this process must import
+    its own copy (all pythonfmu FMUs share one ``sys.modules``, docs/fmi-findings.md)."""
     if not _SLAVE_MODULES:
         import importlib
 
-        names = ("acrobat_fmu_support", "acrobat_controller_fmu", "acrobat_plant_fmu")
+        names = ("acrobat_fmu_support", "acrobat_controller_fmu")
         path_before = list(sys.path)
         sys.path.insert(0, str(ROOT / "fmu_src"))
         try:
@@ -100,9 +102,12 @@ def _slave_modules():
 
 
 def bench_direct(model: str, steps: int, h: float, order: str = ORDERS[0]) -> float:
-    """The slave class in this interpreter: set_real, do_step, get_real (no C++, no ctypes)."""
-    controller_module, plant_module = _slave_modules()
-    cls = {"AcrobatPlant": plant_module.AcrobatPlant}.get(model, controller_module.AcrobatController)
+    """The slave class in this interpreter: set_real, do_step, get_real (no C++, no ctypes); NaN for the
+    compiled plant, which has no Python class."""
+    if model == "AcrobatPlant":
+        return math.nan
+    (controller_module,) = _slave_modules()
+    cls = controller_module.AcrobatController
     inputs, outputs, start = CASES[model]
     slave = cls(instance_name="bench", resources=None)
     vr_types = {v.name: (v.value_reference, type(v).__name__) for v in slave.vars.values()}
@@ -154,9 +159,9 @@ def bench_simulate(model: str, fmu: Path, steps: int, h: float) -> float:
 
 def bench_pair(fmus: dict[str, Path], stop_time: float = 10.0, h: float = 1e-3) -> dict[str, float]:
     """The diver pair under cosim (acrobat.simulation, event master, schedule mode, everything
-    recorded) and ``fmpy.simulate_fmu`` on the plant alone (all outputs recorded, ``u = 1``), both at
-    ``h`` for ``stop_time``: CPU per step with the set-up subtracted (a 10 ms run of each), and wall
-    rates (steps / wall clock, set-up included) as the two tools report them."""
+    recorded) and ``fmpy.simulate_fmu`` on the controller alone (all outputs recorded, its measured
+    posture held at the start), both at ``h`` for ``stop_time``: CPU per step with the set-up
+    subtracted (a 10 ms run of each), and wall rates (steps / wall clock, set-up included)."""
     from fmpy import simulate_fmu
 
     from acrobat.problem import diver_problem
@@ -167,14 +172,13 @@ def bench_pair(fmus: dict[str, Path], stop_time: float = 10.0, h: float = 1e-3) 
         run = simulate_problem(diver_problem(), fmus, step=h, stop_time=stop)
         return time.process_time() - c, run.summary["steps"], run.summary["steps"] / run.summary["wall_time_s"]
 
-    def plant(stop):
+    def alone(stop):
         c, w = time.process_time(), time.perf_counter()
-        rows = simulate_fmu(str(fmus["AcrobatPlant"]), stop_time=stop, output_interval=h, start_values={"u": 1.0},
-                            validate=False)
+        rows = simulate_fmu(str(fmus["AcrobatController"]), stop_time=stop, output_interval=h, validate=False)
         return time.process_time() - c, len(rows), len(rows) / (time.perf_counter() - w)
 
     out = {}
-    for name, run in (("pair", pair), ("simulate_fmu(plant)", plant)):
+    for name, run in (("pair", pair), ("simulate_fmu(controller)", alone)):
         run(0.01)  # first instantiation in this process: imports, extraction caches
         c0, n0, _ = run(0.01)
         c1, n1, wall_rate = run(stop_time)
@@ -186,7 +190,7 @@ def bench_pair(fmus: dict[str, Path], stop_time: float = 10.0, h: float = 1e-3) 
 def bench_pair_isolated(fmu_dir: Path) -> dict[str, float]:
     """:func:`bench_pair` in a fresh child process: FMUs instantiated earlier in this one (the per-FMU
     rows above) stay alive in its interpreter and slow every later run down (measured: simulate_fmu
-    on the plant about 1.5x slower after them), which is not what a user's first run sees."""
+    about 1.5x slower after them), which is not what a user's first run sees."""
     import json
     import subprocess
 
@@ -223,7 +227,8 @@ def main(argv=None) -> int:
         for model in CASES:
             fmu = fmus[model.split("(")[0]]
             for order in ORDERS:
-                direct = _best(lambda: bench_direct(model, steps, h, order), rep)
+                direct = bench_direct(model, steps, h, order) if model == "AcrobatPlant" else _best(
+                    lambda: bench_direct(model, steps, h, order), rep)
                 slave = _best(lambda: bench_fmu2slave(model, fmu, steps, h, order), rep)
                 sim = _best(lambda: bench_simulate(model, fmu, steps, h), rep) if order == ORDERS[0] else math.nan
                 sim_text = f"{sim * 1e6:9.1f}" if math.isfinite(sim) else f"{'':9s}"
@@ -231,12 +236,13 @@ def main(argv=None) -> int:
         if not args.no_pair:
             runs = [bench_pair_isolated(Path(tmp) / "fmus") for _ in range(rep)]
             best = {k: (min if "wall" not in k else max)(r[k] for r in runs) for k in runs[0]}
-            pair, plant = best["pair"], best["simulate_fmu(plant)"]
-            print("coupled pair (cosim, event master, 1 ms, 10 s) against simulate_fmu on the plant alone:")
-            print(f"  CPU per step: pair {pair * 1e6:.1f} us, simulate_fmu(plant) {plant * 1e6:.1f} us; "
-                  f"pair rate / simulate_fmu rate = {plant / pair:.3f}")
-            print(f"  wall (set-up included): pair {best['pair wall']:.0f} steps/s, simulate_fmu(plant) "
-                  f"{best['simulate_fmu(plant) wall']:.0f} steps/s; ratio {best['pair wall'] / best['simulate_fmu(plant) wall']:.3f}")
+            pair, alone = best["pair"], best["simulate_fmu(controller)"]
+            print("coupled pair (cosim, event master, 1 ms, 10 s) against simulate_fmu on the controller alone:")
+            print(f"  CPU per step: pair {pair * 1e6:.1f} us, simulate_fmu(controller) {alone * 1e6:.1f} us; "
+                  f"pair rate / controller-alone rate = {alone / pair:.3f} (target >= 0.8)")
+            print(f"  wall (set-up included): pair {best['pair wall']:.0f} steps/s, simulate_fmu(controller) "
+                  f"{best['simulate_fmu(controller) wall']:.0f} steps/s; ratio "
+                  f"{best['pair wall'] / best['simulate_fmu(controller) wall']:.3f}")
     return 0
 
 

@@ -117,7 +117,7 @@ def build_fmus(out_dir: str | os.PathLike = DEFAULT_OUT) -> dict[str, Path]:
         for name in ours:
             sys.modules.pop(name, None)
         sys.modules.update(modules_before)
-    return built
+    return {name: built[name] for name in MODELS}  # the controller first, as listed
 
 
 SYSTEM_FILE = "acrobat.ssp"

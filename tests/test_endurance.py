@@ -18,10 +18,10 @@ References and bounds:
 - ``sys.path`` and ``sys.modules``: exactly the counts after run 1, at every later run (the issue).
 - Bit-identical: ``samples.tobytes()`` (every field of every row of the structured array) equal,
   or the sha256 of those bytes across processes.
-- Live slave classes: pythonfmu re-runs each slave script at every instantiation; with the
-  work-around exactly one ``AcrobatController`` and one ``AcrobatPlant`` class stay alive and
-  the reference counts of the two script modules' globals do not move (too few would free the
-  globals: segfault; too many is a leak).
+- Live slave classes: pythonfmu re-runs the controller's slave script at every instantiation; with
+  the work-around exactly one ``AcrobatController`` class stays alive and the reference count of
+  the script module's globals does not move (too few would free the globals: segfault; too many is
+  a leak). The plant is compiled C and has no Python class.
 - The paper's printed diver numbers (section III-B, 4 decimals): ``T = 1.1878`` s, one switch at
   ``0.5939`` s; ``PAPER_TOL = 1e-4`` (rounding of the printed values).
 """
@@ -76,7 +76,7 @@ def test_endurance_loop_in_a_clean_process(fmus, reference):
     total = e["growth_MB"] + max(0.0, slope) * (1000 - RUNS) / 1e3
     assert slope < PER_RUN_KB, f"RSS grows {slope:.1f} KB/run (trace {e['trace']})"
     assert total < TOTAL_MB, f"RSS growth for 1000 runs ~ {total:.1f} MB (trace {e['trace']})"
-    assert e["leak_probe_end"]["slave_classes"] == {"AcrobatController": 1, "AcrobatPlant": 1}
+    assert e["leak_probe_end"]["slave_classes"] == {"AcrobatController": 1}
     assert e["leak_probe_end"]["globals_refcounts"] == e["leak_probe_after_first"]["globals_refcounts"]
     assert len(e["extraction_dirs"]) == 2, "each FMU extracted once per process"
     assert e["cwd_unchanged"]
