@@ -7,7 +7,8 @@ unique module name), the helper ``acrobat_fmu_support.py``, copies of the reposi
 ``controller/`` and ``plant/`` packages in ``acrobat_bundle/`` (no ``__pycache__``; imported in
 isolation, see ``fmu_src/acrobat_fmu_support.py``), pythonfmu's runtime and a ``requirements.txt``
 for ``pythonfmu deploy``. Capability flags are passed to the builder explicitly (it rewrites them
-after the slave's ``to_xml``). AcrobatPlant.fmu is compiled C for linux64, win64 and darwin64 with
+after the slave's ``to_xml``). Its linux64 binary is a small C loader in front of pythonfmu's
+(:mod:`build_scripts.controller_loader`). AcrobatPlant.fmu is compiled C for linux64, win64 and darwin64 with
 its sources (:mod:`build_scripts.plant_fmu`).
 """
 from __future__ import annotations
@@ -19,7 +20,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from . import plant_fmu
+from . import controller_loader, plant_fmu
 
 REPO = Path(__file__).resolve().parent.parent
 FMU_SRC = REPO / "fmu_src"
@@ -51,7 +52,8 @@ def capability_flags() -> dict[str, bool]:
 def source_files() -> list[Path]:
     """Every file an FMU is built from: the scripts, the helper, the bundled packages, the C sources, the builders."""
     here = Path(__file__).resolve().parent
-    files = [SUPPORT, *sorted(here.glob("*.py")), *SCRIPTS.values(), *plant_fmu.C_SOURCES.values()]
+    files = [SUPPORT, *sorted(here.glob("*.py")), *SCRIPTS.values(), *plant_fmu.C_SOURCES.values(),
+             *sorted(controller_loader.LOADER_DIR.iterdir())]
     for package in BUNDLED_PACKAGES:
         files += [p for p in sorted((REPO / package).rglob("*.py")) if "__pycache__" not in p.parts]
     return files
@@ -109,6 +111,7 @@ def build_fmus(out_dir: str | os.PathLike = DEFAULT_OUT) -> dict[str, Path]:
             for name, script in SCRIPTS.items():
                 staging = tmp_path / f"{name}.fmu"
                 FmuBuilder.build_FMU(script, dest=staging, project_files=project_files, **flags)
+                controller_loader.install_loader(staging, name)  # linux64: finds a CPython by itself
                 target = out / f"{name}.fmu"
                 shutil.move(str(staging), str(target))
                 built[name] = target

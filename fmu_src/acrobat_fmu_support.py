@@ -213,7 +213,9 @@ def guard_runtime_exit(resources: str | os.PathLike | None) -> None:
         # the runtime measured; another version's finalizePythonInterpreter may do more
         if '"0.7.0"' not in (Path(resources) / "pythonfmu" / "_version.py").read_text():
             return
-        libraries = {str(p) for p in (Path(resources).parent / "binaries" / "linux64").glob("*.so")}
+        # pythonfmu's runtime: beside the FMU's own binary, or behind the project's loader in pythonfmu/
+        linux64 = Path(resources).parent / "binaries" / "linux64"
+        libraries = {str(p) for p in (*linux64.glob("*.so"), *linux64.glob("pythonfmu/*.so"))}
         with _RUNTIMES_LOCK:
             _RUNTIMES.update(libraries)
             if not _RUNTIMES_GUARDED:
