@@ -50,15 +50,23 @@ def append_model_parts(
     default_experiment: Mapping[str, float] | None = None,
     feedthrough: Mapping[str, Sequence[str]] | None = None,
     starts: Mapping[str, Any] | None = None,
+    states: Mapping[str, str] | None = None,
+    state_dependencies: Mapping[str, Sequence[str]] | None = None,
 ) -> Element:
     """Append units, categories, experiment, variables and structure to ``root``; returns ``root``.
 
     ``variables`` in value-reference order; ``units`` maps a unit name to its SI base-unit exponents;
     ``feedthrough`` maps an output to the inputs it depends on at the same instant; ``starts`` may
-    override the tables' start values (by name).
+    override the tables' start values (by name). For model exchange, ``states`` maps each continuous
+    state to the variable that is its derivative (``derivative`` attribute, ``<Derivatives>``), and
+    ``state_dependencies`` each output to the states it depends on (listed with its inputs: in model
+    exchange the knowns are the inputs and the states; a co-simulation importer reads the inputs).
     """
     feedthrough = dict(feedthrough or {})
     starts = dict(starts or {})
+    states = dict(states or {})
+    state_dependencies = dict(state_dependencies or {})
+    derivative_of = {d: s for s, d in states.items()}
     used_units = [u for u in units if any(v.type == "Real" and v.unit == u for v in variables)]
     unit_node = SubElement(root, "UnitDefinitions")
     for name in used_units:
@@ -74,9 +82,8 @@ def append_model_parts(
         SubElement(root, "DefaultExperiment", {k: format_value(v, "Real") for k, v in default_experiment.items()})
 
     model_variables = SubElement(root, "ModelVariables")
-    index = {}
+    index = {spec.name: i + 1 for i, spec in enumerate(variables)}
     for i, spec in enumerate(variables):
-        index[spec.name] = i + 1
         attrib = {
             "name": spec.name,
             "valueReference": str(i),
@@ -91,6 +98,8 @@ def append_model_parts(
             attrib["initial"] = "calculated"
         if spec.type == "Real":
             type_attrib["unit"] = spec.unit
+            if spec.name in derivative_of:
+                type_attrib["derivative"] = str(index[derivative_of[spec.name]])
         if spec.type != "Boolean":
             if spec.min is not None:
                 type_attrib["min"] = format_value(spec.min, spec.type)
@@ -107,13 +116,20 @@ def append_model_parts(
     unknown_inputs = [n for deps in feedthrough.values() for n in deps if n not in inputs]
     if unknown_inputs:
         raise ValueError(f"`feedthrough` names {unknown_inputs!r}, which are not inputs")
+    def dependencies(name: str) -> str:
+        return " ".join(map(str, sorted(index[n] for n in (*state_dependencies.get(name, ()), *feedthrough.get(name, ())))))
+
     if outputs:
         node = SubElement(structure, "Outputs")
         for spec in outputs:
-            deps = [index[n] for n in feedthrough.get(spec.name, ())]
-            SubElement(node, "Unknown", index=str(index[spec.name]), dependencies=" ".join(map(str, deps)))
+            SubElement(node, "Unknown", index=str(index[spec.name]), dependencies=dependencies(spec.name))
+    if states:
+        node = SubElement(structure, "Derivatives")
+        for state, derivative in states.items():
+            SubElement(node, "Unknown", index=str(index[derivative]), dependencies=dependencies(derivative))
+    if outputs:
         node = SubElement(structure, "InitialUnknowns")
-        for spec in outputs:
+        for spec in outputs:  # (the states and their derivatives are outputs here)
             # at initialization an output may depend on every parameter and on its feedthrough inputs
             deps = sorted({index[n] for n in parameters} | {index[n] for n in feedthrough.get(spec.name, ())})
             SubElement(node, "Unknown", index=str(index[spec.name]), dependencies=" ".join(map(str, deps)))
@@ -129,6 +145,7 @@ def model_description(
     generation_tool: str,
     co_simulation: Mapping[str, Any],
     source_files: Sequence[str],
+    model_exchange: Mapping[str, Any] | None = None,
     variables: Sequence,
     units: Mapping[str, Mapping[str, int]],
     **parts: Any,
@@ -136,8 +153,9 @@ def model_description(
     """The whole ``<fmiModelDescription>`` of a compiled FMU (FMI 2.0 co-simulation).
 
     ``co_simulation`` holds the capability flags (booleans) and ``maxOutputDerivativeOrder``;
-    ``source_files`` are listed under ``<SourceFiles>`` (the FMU's ``sources/``), so that a tool on
-    another platform can compile the FMU itself. ``parts`` go to :func:`append_model_parts`.
+    ``model_exchange`` (optional) the flags of a ``<ModelExchange>`` element before it; ``source_files``
+    are listed under ``<SourceFiles>`` of each (the FMU's ``sources/``), so that a tool on another
+    platform can compile the FMU itself. ``parts`` go to :func:`append_model_parts`.
     """
     root = Element("fmiModelDescription", {
         "fmiVersion": "2.0",
@@ -151,13 +169,16 @@ def model_description(
         "variableNamingConvention": "structured",
         "numberOfEventIndicators": "0",
     })
-    attrib = {"modelIdentifier": model_name}
-    attrib.update({k: (("true" if v else "false") if isinstance(v, bool) else str(v)) for k, v in co_simulation.items()})
-    cs = SubElement(root, "CoSimulation", attrib)
-    if source_files:
-        files = SubElement(cs, "SourceFiles")
-        for name in source_files:
-            SubElement(files, "File", name=name)
+    for tag, flags in (("ModelExchange", model_exchange), ("CoSimulation", co_simulation)):
+        if flags is None:
+            continue
+        attrib = {"modelIdentifier": model_name}
+        attrib.update({k: (("true" if v else "false") if isinstance(v, bool) else str(v)) for k, v in flags.items()})
+        interface = SubElement(root, tag, attrib)
+        if source_files:
+            files = SubElement(interface, "SourceFiles")
+            for name in source_files:
+                SubElement(files, "File", name=name)
     return append_model_parts(root, variables, units, **parts)
 
 

@@ -60,6 +60,15 @@ DESCRIPTION = (
     "target (linux64 glibc >= 2.17, win64, darwin64 x86_64 + arm64; sources/ for any other platform)"
 )
 DEFAULT_EXPERIMENT = {"startTime": 0.0, "stopTime": 1.5, "stepSize": 0.01}
+MODEL_EXCHANGE = {
+    "needsExecutionTool": False,
+    "completedIntegratorStepNotNeeded": True,  # no events, nothing to do after a step
+    "canBeInstantiatedOnlyOncePerProcess": False,
+    "canNotUseMemoryManagementFunctions": True,
+    "canGetAndSetFMUstate": True,
+    "canSerializeFMUstate": True,
+    "providesDirectionalDerivative": False,
+}
 CO_SIMULATION = {
     "needsExecutionTool": False,
     # each doStep integrates exactly over whatever step it is given
@@ -143,7 +152,8 @@ def _token() -> str:
     """A GUID that changes whenever the table or a C source changes (the same sources, the same GUID)."""
     digest = hashlib.sha256()
     digest.update(repr(plant.FMU_VARIABLES).encode())
-    digest.update(repr(sorted(CO_SIMULATION.items())).encode())
+    digest.update(repr(sorted(CO_SIMULATION.items())).encode() + repr(sorted(MODEL_EXCHANGE.items())).encode())
+    digest.update(repr(plant.STATES).encode() + repr(plant.STATE_DEPENDENCIES).encode())
     digest.update(repr(sorted(_constants().items())).encode())
     for name, path in sorted(C_SOURCES.items()):
         digest.update(name.encode() + b"\0" + path.read_bytes())
@@ -159,11 +169,14 @@ def plant_model_description(token: str) -> bytes:
         version=VERSION,
         generation_tool=f"acrobat {VERSION} (build_scripts/plant_fmu.py, Zig {toolchain.ZIG_VERSION})",
         co_simulation=CO_SIMULATION,
+        model_exchange=MODEL_EXCHANGE,
         source_files=COMPILED,
         variables=plant.FMU_VARIABLES,
         units=plant.UNIT_DEFINITIONS,
         default_experiment=DEFAULT_EXPERIMENT,
         feedthrough=plant.FEEDTHROUGH,
+        states=plant.STATES,
+        state_dependencies=plant.STATE_DEPENDENCIES,
     )
     return to_bytes(root)
 

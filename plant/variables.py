@@ -24,6 +24,8 @@ __all__ = [
     "FMU_VARIABLES",
     "ANNOUNCED_CHANGES",
     "FEEDTHROUGH",
+    "STATES",
+    "STATE_DEPENDENCIES",
     "UNIT_DEFINITIONS",
     "CAUSALITIES",
     "VARIABILITIES",
@@ -178,6 +180,19 @@ PLANT_VARIABLES: tuple[Variable, ...] = _PARAMETERS + _INPUTS + _OUTPUTS
 #: Outputs that depend on the input at the same instant (direct feedthrough): the rates (3) and the
 #: angular momentum (1) use the ``u`` applied now; the posture and the geometry do not.
 FEEDTHROUGH: dict[str, tuple[str, ...]] = {"psi_dot": ("u",), "theta_dot": ("u",), "angular_momentum": ("u",)}
+
+#: The continuous states of (3) (for a model-exchange FMU: an integrator of the importer's integrates
+#: them) and the outputs that are their derivatives: ``psi' = psi_dot = u``, ``theta' = theta_dot`` (3).
+STATES: dict[str, str] = {"psi": "psi_dot", "theta": "theta_dot"}
+
+#: The states each output depends on (with FEEDTHROUGH, its whole dependency in model exchange):
+#: (1), (3), (6), (8) and the geometry follow from psi, theta; the ballistic CM from time alone.
+STATE_DEPENDENCIES: dict[str, tuple[str, ...]] = {
+    "psi": ("psi",), "theta": ("theta",), "psi_dot": (), "theta_dot": ("psi",), "angular_momentum": ("psi",),
+    "inertia": ("psi",), "x1": ("psi",), "x2": ("psi", "theta"), "cm_x": (), "cm_y": (),
+    "joint_x": ("psi", "theta"), "joint_y": ("psi", "theta"), "body_end_x": ("psi", "theta"),
+    "body_end_y": ("psi", "theta"), "leg_end_x": ("psi", "theta"), "leg_end_y": ("psi", "theta"),
+}
 
 # The announced switches: a controller that knows when its command changes next (the law's schedule)
 # tells the plant, so that the plant applies the change inside its own step and the coupled result

@@ -182,7 +182,9 @@ def test_model_description(built_fmus, name):
     outputs = {v.name for v in md.modelVariables if v.causality == "output"}
     assert {u.variable.name for u in md.outputs} == outputs
     assert {u.variable.name for u in md.initialUnknowns} == outputs
-    deps = {u.variable.name: {d.name for d in u.dependencies} for u in md.outputs}
+    # the inputs each output depends on at the same instant (the plant also lists its states, for
+    # model exchange; a co-simulation master reads the inputs)
+    deps = {u.variable.name: {d.name for d in u.dependencies if d.causality == "input"} for u in md.outputs}
     if name == "AcrobatController":
         assert all(d == {"psi", "theta"} for d in deps.values())  # direct feedthrough of the measured state
     else:

@@ -8,6 +8,7 @@ pefile and macholib). The binary runs through fmpy's FMU2Slave (tests/fmu_fixtur
 """
 from __future__ import annotations
 
+import ctypes
 import math
 import random
 import struct
@@ -394,6 +395,10 @@ FMI2_FUNCTIONS = (
     "fmi2GetDirectionalDerivative", "fmi2SetRealInputDerivatives", "fmi2GetRealOutputDerivatives",
     "fmi2DoStep", "fmi2CancelStep", "fmi2GetStatus", "fmi2GetRealStatus", "fmi2GetIntegerStatus",
     "fmi2GetBooleanStatus", "fmi2GetStringStatus",
+    # model exchange
+    "fmi2EnterEventMode", "fmi2NewDiscreteStates", "fmi2EnterContinuousTimeMode", "fmi2CompletedIntegratorStep",
+    "fmi2SetTime", "fmi2SetContinuousStates", "fmi2GetDerivatives", "fmi2GetEventIndicators",
+    "fmi2GetContinuousStates", "fmi2GetNominalsOfContinuousStates",
 )
 
 
@@ -447,3 +452,83 @@ def _wine() -> str:
         if path:
             return path
     raise AssertionError("wine is not installed: dev.py installs Debian's wine64 for this test")
+
+
+# ---------------------------------------------------------------------------------------------
+# model exchange: the importer's integrator on (3)
+# ---------------------------------------------------------------------------------------------
+def test_model_exchange_with_fmpys_cvode_agrees_with_the_closed_form_flow():
+    """fmpy.simulate_fmu with fmi_type ModelExchange and CVode (relative tolerance 1e-10, fmpy's
+    absolute tolerance rtol x nominal = 1e-10 rad): the states follow plant.flow (the exact flow of
+    (3)) to 1e-7 rad over 1.5 s: 150 output points, the local tolerance accumulated (measured 3.6e-8)."""
+    from fmpy import simulate_fmu
+
+    import numpy as np
+
+    folder, _ = plant_binary()
+    for u, psi0 in ((-3.0, 0.3), (0.0, -1.0), (4.0, 2.5)):
+        rows = simulate_fmu(folder, fmi_type="ModelExchange", solver="CVode", relative_tolerance=1e-10,
+                            stop_time=1.5, output_interval=0.01, start_values={"u": u, "psi0": psi0})
+        exact = plant.flow((psi0, PI / 2), u, rows["time"], controller.DIVER, 170.0)
+        assert np.abs(rows["psi"] - exact[0]).max() < 1e-7 and np.abs(rows["theta"] - exact[1]).max() < 1e-7, u
+        # the outputs follow the integrated states: (1) holds along the solution
+        assert np.abs(rows["angular_momentum"] - 170.0).max() < 1e-9
+
+
+def test_model_exchange_interface_declares_states_and_derivatives():
+    """The states psi, theta have their derivatives psi_dot, theta_dot (derivative attributes and
+    ModelStructure/Derivatives, read back by fmpy); the derivatives' dependencies are (3)'s: psi' on u,
+    theta' on psi and u."""
+    _, md = plant_binary()
+    assert md.modelExchange is not None and md.coSimulation is not None
+    assert [d.variable.name for d in md.derivatives] == ["psi_dot", "theta_dot"]
+    assert [d.variable.derivative.name for d in md.derivatives] == ["psi", "theta"]
+    deps = {d.variable.name: sorted(x.name for x in d.dependencies) for d in md.derivatives}
+    assert deps == {"psi_dot": ["u"], "theta_dot": ["psi", "u"]}
+    assert md.numberOfEventIndicators == 0
+
+
+def test_model_exchange_state_machine_and_refusals():
+    """Driven by hand through fmpy's FMU2Model: event mode -> continuous-time mode, the states set
+    and the derivatives read as (3) gives them, the outputs from those states; a wrong state count
+    and a non-finite input are refused (fmi2Error) with a line naming them."""
+    from fmpy.fmi1 import FMICallException
+    from fmpy.fmi2 import FMU2Model
+
+    import numpy as np
+
+    folder, md = plant_binary()
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    pointer = ctypes.POINTER(ctypes.c_double)
+
+    def started(name):
+        model = FMU2Model(guid=md.guid, unzipDirectory=folder, modelIdentifier=md.modelExchange.modelIdentifier,
+                          instanceName=name)
+        model.instantiate()
+        model.setupExperiment(startTime=0.0)
+        model.enterInitializationMode()
+        model.exitInitializationMode()
+        model.newDiscreteStates()
+        model.enterContinuousTimeMode()
+        return model
+
+    model = started("me")
+    x, dx = np.zeros(2), np.zeros(2)
+    model.getContinuousStates(x.ctypes.data_as(pointer), 2)
+    assert list(x) == [0.0, PI / 2]  # psi0, theta0
+    model.setReal([vr["u"]], [2.0])
+    model.setTime(0.25)
+    state = np.array([0.5, 3.0])
+    model.setContinuousStates(state.ctypes.data_as(pointer), 2)
+    model.getDerivatives(dx.ctypes.data_as(pointer), 2)
+    assert dx[0] == 2.0 and dx[1] == pytest.approx(float(plant.theta_dot(0.5, 2.0, controller.DIVER, 170.0)), rel=1e-15)
+    assert model.getReal([vr["psi"]])[0] == 0.5
+    assert model.getReal([vr["cm_x"]])[0] == pytest.approx(plant.default_parameters()["vx0"] * 0.25, rel=1e-15)
+    with pytest.raises(FMICallException):
+        model.setContinuousStates(state.ctypes.data_as(pointer), 3)
+    model.freeInstance()
+    bad = started("me_nan")
+    bad.setReal([vr["u"]], [math.nan])
+    with pytest.raises(FMICallException):
+        bad.getDerivatives(dx.ctypes.data_as(pointer), 2)
+    bad.freeInstance()

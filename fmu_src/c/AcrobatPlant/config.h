@@ -9,6 +9,8 @@
 #include <stdbool.h>
 
 #define MODEL_IDENTIFIER AcrobatPlant
+/* model exchange: the continuous states psi, theta (their derivatives are the outputs psi_dot, theta_dot) */
+#define N_CONTINUOUS_STATES 2
 
 #include "variables.h"
 

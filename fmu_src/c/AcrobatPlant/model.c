@@ -262,3 +262,34 @@ Status calculateValues(ModelInstance *comp) {
     v[vr_leg_end_y] = joint_y + leg_reach * ly;
     return OK;
 }
+
+/* ---- model exchange: the states psi, theta and (3) -------------------------------------------- */
+void getContinuousStates(ModelInstance *comp, double x[]) {
+    x[0] = comp->data.psi;
+    x[1] = comp->data.theta;
+}
+
+void setContinuousStates(ModelInstance *comp, const double x[]) {
+    comp->data.psi = x[0];
+    comp->data.theta = x[1];
+}
+
+void getNominalsOfContinuousStates(ModelInstance *comp, double nominals[]) {
+    (void)comp;
+    nominals[0] = 1.0; /* rad: psi in [-pi, pi] */
+    nominals[1] = 1.0; /* rad: theta turns by a few rad per somersault */
+}
+
+Status getDerivatives(ModelInstance *comp, double dx[]) {
+    char a[32], b[32], c[32];
+    calculateValues(comp); /* the derivatives are the outputs psi_dot = u and theta_dot of (3) */
+    dx[0] = comp->data.real[vr_psi_dot];
+    dx[1] = comp->data.real[vr_theta_dot];
+    if (!isfinite(dx[0]) || !isfinite(dx[1])) {
+        logError(comp, "fmi2GetDerivatives: (psi', theta') = (%s, %s) rad/s at psi = %s rad is not finite (the input "
+                 "`u` must be a finite joint rate)", formatDouble(a, dx[0]), formatDouble(b, dx[1]),
+                 formatDouble(c, comp->data.psi));
+        return Error;
+    }
+    return OK;
+}

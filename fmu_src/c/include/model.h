@@ -36,11 +36,15 @@ typedef struct {
 typedef enum {
     Instantiated = 1 << 0,
     InitializationMode = 1 << 1,
-    StepComplete = 1 << 2,
+    StepComplete = 1 << 2,       /* co-simulation: between steps */
     Terminated = 1 << 3,
     ErrorState = 1 << 4,
-    FatalState = 1 << 5
+    FatalState = 1 << 5,
+    EventMode = 1 << 6,          /* model exchange */
+    ContinuousTimeMode = 1 << 7  /* model exchange */
 } ModelState;
+
+typedef enum { ModelExchange, CoSimulation } InterfaceType;
 
 typedef void (*LoggerFunction)(void *environment, const char *instanceName, int status, const char *category,
                                const char *message, ...);
@@ -51,6 +55,7 @@ typedef struct ModelInstance {
     LoggerFunction logger;
     void *environment;
     bool logEvents;   /* category logEvents (or logAll) switched on by fmi2SetDebugLogging */
+    InterfaceType type;
     /* the FMU state: saved, restored and serialized whole */
     ModelState state;
     char reason[256]; /* why the instance is in the error state: the first error's message */
@@ -80,5 +85,12 @@ Status calculateValues(ModelInstance *comp);
 /* Advance the state over [t, t + h] (h >= 0, both finite); on a refusal logError and return Error with
  * the state unchanged. */
 Status doStep(ModelInstance *comp, double t, double h);
+
+/* Model exchange (config.h: N_CONTINUOUS_STATES): the continuous states, their nominal values and the
+ * derivatives at comp->time from the states and inputs (Error with a log line when not finite). */
+void getContinuousStates(ModelInstance *comp, double x[]);
+void setContinuousStates(ModelInstance *comp, const double x[]);
+void getNominalsOfContinuousStates(ModelInstance *comp, double nominals[]);
+Status getDerivatives(ModelInstance *comp, double dx[]);
 
 #endif /* MODEL_H */

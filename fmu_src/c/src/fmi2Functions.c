@@ -26,10 +26,11 @@
 #define MESSAGE_SIZE 1024
 
 /* what every FMI 2.0 CS call may meet (the standard's state table, section 4.2.4) */
-#define ALL_STATES (Instantiated | InitializationMode | StepComplete | Terminated | ErrorState | FatalState)
-#define MASK_GET (InitializationMode | StepComplete | Terminated | ErrorState)
-#define MASK_SET (Instantiated | InitializationMode | StepComplete)
-#define MASK_FMU_STATE (Instantiated | InitializationMode | StepComplete | Terminated | ErrorState)
+#define RUNNING (StepComplete | EventMode | ContinuousTimeMode) /* after initialization, CS or ME */
+#define ALL_STATES (Instantiated | InitializationMode | RUNNING | Terminated | ErrorState | FatalState)
+#define MASK_GET (InitializationMode | RUNNING | Terminated | ErrorState)
+#define MASK_SET (Instantiated | InitializationMode | RUNNING)
+#define MASK_FMU_STATE (Instantiated | InitializationMode | RUNNING | Terminated | ErrorState)
 
 /* ---- logging ------------------------------------------------------------------------------------ */
 static void logMessage(ModelInstance *comp, fmi2Status status, const char *category, const char *format, va_list args) {
@@ -103,6 +104,8 @@ static const char *stateName(ModelState state) {
         case Instantiated: return "instantiated";
         case InitializationMode: return "initialization mode";
         case StepComplete: return "step complete";
+        case EventMode: return "event mode";
+        case ContinuousTimeMode: return "continuous-time mode";
         case Terminated: return "terminated";
         case ErrorState: return "error";
         default: return "fatal";
@@ -162,9 +165,9 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
         logError(&probe, "fmi2Instantiate: `instanceName` is empty: give the instance a name");
         return NULL;
     }
-    if (fmuType != fmi2CoSimulation) {
-        logError(&probe, "fmi2Instantiate: `fmuType` = %d: " STRINGIFY(MODEL_IDENTIFIER)
-                 " offers Co-Simulation only (fmi2CoSimulation = 1)", (int)fmuType);
+    if (fmuType != fmi2CoSimulation && fmuType != fmi2ModelExchange) {
+        logError(&probe, "fmi2Instantiate: `fmuType` = %d: allowed fmi2ModelExchange = 0, fmi2CoSimulation = 1",
+                 (int)fmuType);
         return NULL;
     }
     if (!fmuGUID || strcmp(fmuGUID, INSTANTIATION_TOKEN) != 0) {
@@ -184,6 +187,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     comp->logger = probe.logger;
     comp->environment = probe.environment;
     comp->logEvents = loggingOn != fmi2False;
+    comp->type = fmuType == fmi2ModelExchange ? ModelExchange : CoSimulation;
     resetToStart(comp);
     return comp;
 }
@@ -259,14 +263,14 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
     ModelInstance *comp = (ModelInstance *)c;
     if (!allowed(comp, "fmi2ExitInitializationMode", InitializationMode)) return fmi2Error;
     Status status = initialize(comp);
-    if (status <= Warning) comp->state = StepComplete;
+    if (status <= Warning) comp->state = comp->type == CoSimulation ? StepComplete : EventMode;
     comp->outputsValid = false;
     return settle(comp, status);
 }
 
 fmi2Status fmi2Terminate(fmi2Component c) {
     ModelInstance *comp = (ModelInstance *)c;
-    if (!allowed(comp, "fmi2Terminate", StepComplete)) return fmi2Error;
+    if (!allowed(comp, "fmi2Terminate", RUNNING)) return fmi2Error;
     comp->state = Terminated;
     return fmi2OK;
 }
@@ -600,7 +604,7 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2R
     ModelInstance *comp = (ModelInstance *)c;
     char t_text[32], h_text[32];
     (void)noSetFMUStatePriorToCurrentPoint;
-    if (!allowed(comp, "fmi2DoStep", StepComplete)) return fmi2Error;
+    if (!allowed(comp, "fmi2DoStep", StepComplete)) return fmi2Error; /* co-simulation only */
     if (!isfinite(currentCommunicationPoint) || !isfinite(communicationStepSize) || communicationStepSize < 0.0) {
         logError(comp, "fmi2DoStep(currentCommunicationPoint = %s, communicationStepSize = %s): both must be finite "
                  "and the step >= 0 (s)", formatDouble(t_text, currentCommunicationPoint),
@@ -663,4 +667,127 @@ fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boo
 fmi2Status fmi2GetStringStatus(fmi2Component c, const fmi2StatusKind s, fmi2String *value) {
     (void)value;
     return noStatus((ModelInstance *)c, "fmi2GetStringStatus", (int)s);
+}
+
+/* ---- model exchange ----------------------------------------------------------------------------- */
+/* The plant has no events: event mode only passes through, and the integrator never has to stop. */
+fmi2Status fmi2EnterEventMode(fmi2Component c) {
+    ModelInstance *comp = (ModelInstance *)c;
+    if (!allowed(comp, "fmi2EnterEventMode", EventMode | ContinuousTimeMode)) return fmi2Error;
+    comp->state = EventMode;
+    return fmi2OK;
+}
+
+fmi2Status fmi2NewDiscreteStates(fmi2Component c, fmi2EventInfo *eventInfo) {
+    ModelInstance *comp = (ModelInstance *)c;
+    if (!allowed(comp, "fmi2NewDiscreteStates", EventMode)) return fmi2Error;
+    if (!eventInfo) {
+        logError(comp, "fmi2NewDiscreteStates: `eventInfo` is NULL");
+        return fail(comp);
+    }
+    eventInfo->newDiscreteStatesNeeded = fmi2False;
+    eventInfo->terminateSimulation = fmi2False;
+    eventInfo->nominalsOfContinuousStatesChanged = fmi2False;
+    eventInfo->valuesOfContinuousStatesChanged = fmi2False;
+    eventInfo->nextEventTimeDefined = fmi2False;
+    eventInfo->nextEventTime = 0.0;
+    return fmi2OK;
+}
+
+fmi2Status fmi2EnterContinuousTimeMode(fmi2Component c) {
+    ModelInstance *comp = (ModelInstance *)c;
+    if (!allowed(comp, "fmi2EnterContinuousTimeMode", EventMode)) return fmi2Error;
+    comp->state = ContinuousTimeMode;
+    return fmi2OK;
+}
+
+fmi2Status fmi2CompletedIntegratorStep(fmi2Component c, fmi2Boolean noSetFMUStatePriorToCurrentPoint,
+                                       fmi2Boolean *enterEventMode, fmi2Boolean *terminateSimulation) {
+    ModelInstance *comp = (ModelInstance *)c;
+    (void)noSetFMUStatePriorToCurrentPoint;
+    if (!allowed(comp, "fmi2CompletedIntegratorStep", ContinuousTimeMode)) return fmi2Error;
+    if (enterEventMode) *enterEventMode = fmi2False;
+    if (terminateSimulation) *terminateSimulation = fmi2False;
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetTime(fmi2Component c, fmi2Real time) {
+    ModelInstance *comp = (ModelInstance *)c;
+    char text[32];
+    if (!allowed(comp, "fmi2SetTime", EventMode | ContinuousTimeMode)) return fmi2Error;
+    if (!isfinite(time)) {
+        logError(comp, "fmi2SetTime: `time` = %s: must be finite (s)", formatDouble(text, time));
+        return fail(comp);
+    }
+    comp->time = time;
+    comp->outputsValid = false;
+    return fmi2OK;
+}
+
+fmi2Status fmi2SetContinuousStates(fmi2Component c, const fmi2Real x[], size_t nx) {
+    ModelInstance *comp = (ModelInstance *)c;
+    if (!allowed(comp, "fmi2SetContinuousStates", ContinuousTimeMode)) return fmi2Error;
+    if (nx != N_CONTINUOUS_STATES || !x) {
+        logError(comp, "fmi2SetContinuousStates: `nx` = %zu: this FMU has %d continuous states (psi, theta)", nx,
+                 N_CONTINUOUS_STATES);
+        return fail(comp);
+    }
+    setContinuousStates(comp, x);
+    comp->outputsValid = false;
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetDerivatives(fmi2Component c, fmi2Real derivatives[], size_t nx) {
+    ModelInstance *comp = (ModelInstance *)c;
+    if (!allowed(comp, "fmi2GetDerivatives", InitializationMode | EventMode | ContinuousTimeMode | Terminated))
+        return fmi2Error;
+    if (nx != N_CONTINUOUS_STATES || !derivatives) {
+        logError(comp, "fmi2GetDerivatives: `nx` = %zu: this FMU has %d continuous states (psi, theta)", nx,
+                 N_CONTINUOUS_STATES);
+        return fail(comp);
+    }
+    if (comp->state == InitializationMode) {
+        Status status = ensureValues(comp);
+        if (status > Warning) return settle(comp, status);
+    }
+    return settle(comp, getDerivatives(comp, derivatives));
+}
+
+fmi2Status fmi2GetEventIndicators(fmi2Component c, fmi2Real eventIndicators[], size_t ni) {
+    ModelInstance *comp = (ModelInstance *)c;
+    (void)eventIndicators;
+    if (!allowed(comp, "fmi2GetEventIndicators", MASK_GET)) return fmi2Error;
+    if (ni != 0) {
+        logError(comp, "fmi2GetEventIndicators: `ni` = %zu: this FMU has no event indicators", ni);
+        return fail(comp);
+    }
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetContinuousStates(fmi2Component c, fmi2Real x[], size_t nx) {
+    ModelInstance *comp = (ModelInstance *)c;
+    if (!allowed(comp, "fmi2GetContinuousStates", MASK_GET)) return fmi2Error;
+    if (nx != N_CONTINUOUS_STATES || !x) {
+        logError(comp, "fmi2GetContinuousStates: `nx` = %zu: this FMU has %d continuous states (psi, theta)", nx,
+                 N_CONTINUOUS_STATES);
+        return fail(comp);
+    }
+    if (comp->state == InitializationMode) {
+        Status status = ensureValues(comp);
+        if (status > Warning) return settle(comp, status);
+    }
+    getContinuousStates(comp, x);
+    return fmi2OK;
+}
+
+fmi2Status fmi2GetNominalsOfContinuousStates(fmi2Component c, fmi2Real x_nominal[], size_t nx) {
+    ModelInstance *comp = (ModelInstance *)c;
+    if (!allowed(comp, "fmi2GetNominalsOfContinuousStates", ALL_STATES & ~FatalState)) return fmi2Error;
+    if (nx != N_CONTINUOUS_STATES || !x_nominal) {
+        logError(comp, "fmi2GetNominalsOfContinuousStates: `nx` = %zu: this FMU has %d continuous states", nx,
+                 N_CONTINUOUS_STATES);
+        return fail(comp);
+    }
+    getNominalsOfContinuousStates(comp, x_nominal);
+    return fmi2OK;
 }
