@@ -139,6 +139,8 @@ def build_all(out_dir: str | os.PathLike = DEFAULT_OUT) -> dict[str, Path]:
     """:func:`build_fmus` and then :func:`write_system_ssp`: ``{name: path}`` for all three files."""
     built = build_fmus(out_dir)
     built["acrobat (SSP system)"] = write_system_ssp(out_dir)
+    from build_scripts.cross_check import write_cross_check  # noqa: PLC0415  (the cross-check references)
+    built.update(write_cross_check(out_dir))
     return built
 
 

@@ -291,7 +291,6 @@ def reference(case: Case) -> CaseReference:
     starts = case.start_values()
     plant_params = check_parameters({k: v for k, v in starts["plant"].items() if k != "apply_switch"})
     plant_body = case.plant_body or case.body
-    c = solution.canonical
     rows = _rows_times(motion, stop, OUTPUT_INTERVAL)
 
     plant_ref, plant_in, ctrl_ref, ctrl_in, pair_ref = [], [], [], [], []
@@ -303,6 +302,7 @@ def reference(case: Case) -> CaseReference:
         else:
             psi, theta = (float(v) for v in solution.state(t))  # the closed form itself
         out = outputs(t, (psi, theta), u, plant_body, plant_params)
+        out["angular_momentum"] = case.P0  # (1) holds exactly; the formula's rounding would make the band 1e-14 high
         plant_ref.append((t,) + tuple(float(out[n]) for n in PLANT_SIGNALS))
         changes = motion.next_changes(t, left=left)
         plant_in.append((t, u) + tuple(v for change in changes for v in change))
@@ -310,19 +310,29 @@ def reference(case: Case) -> CaseReference:
         if case.feedback:
             ctrl_ref.append((t, u, float(phase), float(solution.k_shift)))
         else:
-            x1, x2 = (float(v) for v in c.x_from_q(psi, theta))
             t_next, u_next = changes[0]
-            ctrl_ref.append((t, u, float(phase), T, t_next, u_next, float(solution.k_shift), x1, x2))
+            ctrl_ref.append((t, u, float(phase), T, t_next, u_next, float(solution.k_shift)))
         pair_ref.append((t, psi, theta, u, float(phase)))
 
+    # (not x1, x2: the controller's are those of the posture it read at the step start, one row late)
     ctrl_names = ("u", "phase", "k_shift") if case.feedback else (
-        "u", "phase", "t_arrival", "t_next_switch", "u_next", "k_shift", "x1", "x2")
+        "u", "phase", "t_arrival", "t_next_switch", "u_next", "k_shift")
     ref = CaseReference(case)
     ref.tables = {
         PAIR_MODEL: {"ref": (("time", "plant.psi", "plant.theta", "controller.u", "controller.phase"), pair_ref)},
         "AcrobatPlant": {"ref": (("time",) + PLANT_SIGNALS, plant_ref), "in": (("time",) + PLANT_INPUTS, plant_in)},
         "AcrobatController": {"ref": (("time",) + ctrl_names, ctrl_ref), "in": (("time", "psi", "theta"), ctrl_in)},
     }
+    if case.feedback:
+        # The sliding correction's pulses of u (~0.3 ms at each communication point) are far below the
+        # band's resolution (span/1000), so the band cannot follow u, phase, psi_dot, theta_dot: keep
+        # the posture and the continuous outputs (the first switch and the arrival are checked
+        # exactly), and leave out the controller alone (its sampled decisions depend on when a host
+        # sets its inputs, not on the problem).
+        del ref.tables["AcrobatController"]
+        ref.tables[PAIR_MODEL]["ref"] = _select(ref.tables[PAIR_MODEL]["ref"], ("plant.psi", "plant.theta"))
+        ref.tables["AcrobatPlant"]["ref"] = _select(ref.tables["AcrobatPlant"]["ref"],
+                                                    tuple(n for n in PLANT_SIGNALS if not n.endswith("_dot")))
     ref.opt = {"StartTime": 0.0, "StopTime": stop, "StepSize": h, "RelTol": REL_TOL, "OutputInterval": OUTPUT_INTERVAL}
     switch_times = list(motion.breaks[:1]) if case.feedback else list(solution.switch_times)
     arrival = _arrival_time(motion) if case.feedback else T
@@ -352,8 +362,18 @@ def reference(case: Case) -> CaseReference:
             "AcrobatController": {"posture": None, "command": "u", "phase": "phase", "arrival": None},
         },
     }
-    ref.readme = {model: _readme(ref, model) for model in MODELS}
+    for model in MODELS:
+        if model not in ref.tables:
+            del ref.meta["models"][model]
+    ref.readme = {model: _readme(ref, model) for model in ref.tables}
     return ref
+
+
+def _select(table, names):
+    """The columns ``time`` + ``names`` of a ``(names, rows)`` table."""
+    all_names, rows = table
+    keep = [0] + [all_names.index(n) for n in names]
+    return ("time",) + tuple(names), [tuple(row[j] for j in keep) for row in rows]
 
 
 def _fmt(value) -> str:
