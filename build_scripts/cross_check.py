@@ -106,7 +106,10 @@ class Case:
         controller = {**body, "P0": self.P0, "u_max": self.u_max, "psi_r": self.q_r[0], "theta_r": self.q_r[1],
                       "fold_margin": self.fold_margin, "feedback": self.feedback,
                       "target_modulo": self.target == "modulo", "robust_margin": self.robust_margin,
-                      "robust_settle": self.robust_settle}
+                      "robust_settle": self.robust_settle,
+                      # the measured posture before the first exchange: a master that steps the
+                      # controller before passing it the plant's outputs (Jacobi) plans from q0 too
+                      "psi": self.q0[0], "theta": self.q0[1]}
         plant = {**plant_body, "P0": self.P0, "psi0": self.q0[0], "theta0": self.q0[1], "psi_r": self.q_r[0],
                  "theta_r": self.q_r[1], "vx0": self.v0[0], "vy0": self.v0[1], "apply_switch": True}
         return {"controller": controller, "plant": plant}
