@@ -107,8 +107,9 @@ class Case:
                       "fold_margin": self.fold_margin, "feedback": self.feedback,
                       "target_modulo": self.target == "modulo", "robust_margin": self.robust_margin,
                       "robust_settle": self.robust_settle,
-                      # the measured posture before the first exchange: a master that steps the
-                      # controller before passing it the plant's outputs (Jacobi) plans from q0 too
+                      # the measured posture before any exchange: a master that starts inputs at their
+                      # start values (fmpy.ssp, docs/fmi-findings.md) plans from q0 too; libcosim and ecos
+                      # pass the plant's outputs first (measured: psi_r_nonzero passes without these)
                       "psi": self.q0[0], "theta": self.q0[1]}
         plant = {**plant_body, "P0": self.P0, "psi0": self.q0[0], "theta0": self.q0[1], "psi_r": self.q_r[0],
                  "theta_r": self.q_r[1], "vx0": self.v0[0], "vy0": self.v0[1], "apply_switch": True}
@@ -197,16 +198,28 @@ def _schedule_motion(case: Case, solution) -> Motion:
     return Motion(0.0, breaks, u, phases, q, case.body, case.P0)
 
 
+def _rising_zero(f, a: float, b: float, xtol: float = 1e-13) -> float:
+    """The smallest ``t`` in ``(a, b]`` found with ``f(t) >= 0``, to ``xtol``, given ``f(a) < 0 <= f(b)``
+    (bisection; scipy.optimize's import alone would cost every build 0.4 s)."""
+    while b - a > xtol:
+        mid = 0.5 * (a + b)
+        if mid <= a or mid >= b:
+            break
+        if f(mid) >= 0.0:
+            b = mid
+        else:
+            a = mid
+    return b
+
+
 def _feedback_motion(case: Case, solution, stop_time: float, h: float) -> Motion:
     """The sampled-data feedback law with located events, flown exactly with the plant's body.
 
     At each evaluation time the law decides from the posture (its memory committed), then ``u`` is
     held until the next communication point ``k h``, the predicted switch or arrival (time events)
-    or the rising zero of the switching function (a state event, located by Brent's method), where
-    it decides again; this is what an event-exact master makes of the pair.
+    or the rising zero of the switching function (a state event, located to 1e-13 s), where it
+    decides again; this is what an event-exact master makes of the pair.
     """
-    from scipy.optimize import brentq  # noqa: PLC0415
-
     law = FeedbackLaw.for_solution(solution, margin=case.robust_margin, settle=case.robust_settle)
     plant_body = case.plant_body or case.body
     P0 = case.P0
@@ -233,8 +246,7 @@ def _feedback_motion(case: Case, solution, stop_time: float, h: float) -> Motion
             return law.decide(flow(q, u, tt - t, plant_body, P0), *memory).switching_function
 
         if memory[0] is not Phase.ARRIVED and sf(t_end) >= 0.0 > sf(t):
-            root = brentq(sf, t, t_end, xtol=1e-13, rtol=4 * np.finfo(float).eps)
-            t_end = root if sf(root) >= 0.0 else min(root + 1e-13, t_end)
+            t_end = _rising_zero(sf, t, t_end)
         q = tuple(float(v) for v in flow(q, u, t_end - t, plant_body, P0))
         t = t_end
     else:
@@ -317,7 +329,7 @@ def reference(case: Case) -> CaseReference:
             ctrl_ref.append((t, u, float(phase), T, t_next, u_next, float(solution.k_shift)))
         pair_ref.append((t, psi, theta, u, float(phase)))
 
-    # (not x1, x2: the controller's are those of the posture it read at the step start, one row late)
+    # (not x1, x2: fmpy records outputs before it sets the next inputs, so these feedthrough outputs come one row late)
     ctrl_names = ("u", "phase", "k_shift") if case.feedback else (
         "u", "phase", "t_arrival", "t_next_switch", "u_next", "k_shift")
     ref = CaseReference(case)

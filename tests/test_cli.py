@@ -248,7 +248,8 @@ def test_build_writes_the_two_fmus_and_the_system_file(tmp_path):
     res = acrobat("build", "--out", "fmus", cwd=tmp_path)
     assert res.returncode == 0, res.stderr
     names = ["AcrobatController", "AcrobatPlant"]
-    assert res.stdout.splitlines() == [f"{n}: fmus/{n}.fmu" for n in names] + ["acrobat (SSP system): fmus/acrobat.ssp"]
+    assert res.stdout.splitlines() == [f"{n}: fmus/{n}.fmu" for n in names] + [
+        "acrobat (SSP system): fmus/acrobat.ssp", "cross-check references: fmus/cross-check"]  # tests/test_cross_check.py
     with zipfile.ZipFile(tmp_path / "fmus" / "acrobat.ssp") as ssp:
         assert set(ssp.namelist()) == {"SystemStructure.ssd", *(f"resources/{n}.fmu" for n in names)}
     for n in names:
@@ -269,7 +270,7 @@ def test_build_into_a_file_fails_in_one_line(tmp_path):
 def test_help_lists_the_subcommands():
     res = acrobat("--help")
     assert res.returncode == 0
-    assert "solve" in res.stdout and "build" in res.stdout
+    assert "solve" in res.stdout and "build" in res.stdout and "compare" in res.stdout
 
 
 # --- the loader in-process: schema, extension, fuzzing ------------------------------------------
