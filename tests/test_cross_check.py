@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import re
 import shutil
 import subprocess
@@ -241,8 +240,14 @@ def _fmpy_alone(case: str, model: str, fmu: Path, folder: Path, out: Path) -> Pa
 
 @pytest.mark.parametrize("case, model", FMU_MODELS)
 def test_fmpy_runs_each_fmu_from_its_input_file_and_passes(case, model, cross_check_dir, built_fmus, tmp_path):
-    result = _fmpy_alone(case, model, built_fmus[model], cross_check_dir / case / model, tmp_path / "fmpy.csv")
+    """fmpy.simulate_fmu, as the cross-check rules run an FMU: passes acrobat compare, and fmpy's own
+    verdict (fmpy.util.validate_result, the share of samples outside the band) is 0."""
+    from fmpy.util import read_csv, validate_result
+
+    folder = cross_check_dir / case / model
+    result = _fmpy_alone(case, model, built_fmus[model], folder, tmp_path / "fmpy.csv")
     print(assert_passes(result, case_name(case, model)))
+    assert validate_result(read_csv(result), read_csv(folder / f"{model}_ref.csv")) == 0
 
 
 @pytest.mark.parametrize("case", list(CASES))
