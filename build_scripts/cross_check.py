@@ -121,7 +121,8 @@ _PI = math.pi
 CASES: dict[str, Case] = {c.name: c for c in (
     Case("diver", "the paper's diver (section III-B): case B, one switch at 0.5939 s, T = 1.1878 s",
          "the plain wiring psi, theta -> controller, u -> plant on a fixed-step master: the switch and the stop "
-         "take effect at the next communication point, up to 0.1 rad off at the arrival on a 10 ms grid; the "
+         "take effect at the next communication point: 0.05 rad in psi and 0.19 rad in theta at the arrival "
+         "on the 10 ms grid (libcosim, ecos); the "
          "announced switches (t_next_switch, u_next -> t_switch, u_after, ...) with apply_switch = true make "
          "it exact",
          170.0, 5.0, (0.0, _PI / 2), (0.0, 3.5 * _PI)),
@@ -447,7 +448,7 @@ def _readme(ref: CaseReference, model: str) -> str:
                      "the target;")
     if meta["models"][model]["command"]:
         lines.append(f"  each switch {meta['checked']['switch_times']} s in the sample interval where the result's u "
-                     f"changes (slack {tol['switch_slack_s']} s).")
+                     f"changes (slack {tol['switch_slack_s']} s); {meta['checked']['note']}.")
     lines += ["", "Write results with at least 9 significant digits (fmpy writes repr floats)."]
     return "\n".join(lines) + "\n"
 

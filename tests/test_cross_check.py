@@ -10,6 +10,8 @@ Every importer run happens in a child process (``importer_helpers.run_isolated``
 """
 from __future__ import annotations
 
+import contextlib
+import io
 import json
 import math
 import re
@@ -34,6 +36,17 @@ FMU_MODELS = [(name, model) for name in CASES for model in ("AcrobatPlant", "Acr
 
 def acrobat(*args, cwd: Path = ROOT) -> subprocess.CompletedProcess:
     return subprocess.run([str(ACROBAT), *map(str, args)], cwd=cwd, capture_output=True, text=True, timeout=300)
+
+
+def compare(*args) -> subprocess.CompletedProcess:
+    """``acrobat compare ARGS`` through ``acrobat.cli.main`` in this process (a second each saved;
+    the bad-input tests, the plain-wiring test and the docs' examples run the real command)."""
+    from acrobat.cli import main
+
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        status = main(["compare", *map(str, args)])
+    return subprocess.CompletedProcess(["acrobat", "compare", *map(str, args)], status, out.getvalue(), err.getvalue())
 
 
 def case_name(case: str, model: str) -> str:
@@ -62,7 +75,7 @@ def write_result(path: Path, time: np.ndarray, columns: dict[str, np.ndarray]) -
 
 
 def assert_passes(result: Path, case: str) -> str:
-    done = acrobat("compare", result, "--case", case)
+    done = compare(result, "--case", case)
     assert done.returncode == 0, f"{result} fails case {case}:\n{done.stdout}{done.stderr}"
     assert done.stderr == ""
     lines = done.stdout.splitlines()
@@ -181,15 +194,11 @@ def test_feedback_reference_switches_on_the_line_and_arrives_at_the_target(cross
 def test_case_start_values_are_acrobat_systems(tmp_path):
     """The cases' start values equal what ``acrobat simulate`` gives the FMUs (acrobat.simulation.acrobat_system
     with the announced switches), plus the controller's measured posture at q0."""
-    from acrobat.problem import Problem
     from acrobat.simulation import acrobat_system
 
     for spec in CASES.values():
-        problem = Problem(body=spec.body, P0=spec.P0, u_max=spec.u_max, q0=spec.q0, q_r=spec.q_r, v0=spec.v0,
-                          target=spec.target, fold_margin=spec.fold_margin, plant_body=spec.plant_body,
-                          mode=spec.mode, robust_margin=spec.robust_margin, robust_settle=spec.robust_settle)
-        system = acrobat_system(problem, {"AcrobatController": tmp_path / "c.fmu", "AcrobatPlant": tmp_path / "p.fmu"},
-                                announce_switch=True)
+        system = acrobat_system(case_problem(spec), {"AcrobatController": tmp_path / "c.fmu",
+                                                     "AcrobatPlant": tmp_path / "p.fmu"}, announce_switch=True)
         ours = spec.start_values()
         for component in system.components:
             theirs = dict(component.parameters)
@@ -250,24 +259,24 @@ def test_fmpy_runs_each_fmu_from_its_input_file_and_passes(case, model, cross_ch
     assert validate_result(read_csv(result), read_csv(folder / f"{model}_ref.csv")) == 0
 
 
+def case_problem(spec):
+    """The case as an acrobat problem (what a problem file with these values gives)."""
+    from acrobat.problem import Problem
+
+    return Problem(body=spec.body, P0=spec.P0, u_max=spec.u_max, q0=spec.q0, q_r=spec.q_r, v0=spec.v0,
+                   target=spec.target, fold_margin=spec.fold_margin, plant_body=spec.plant_body, mode=spec.mode,
+                   step=spec.step, robust_margin=spec.robust_margin, robust_settle=spec.robust_settle)
+
+
 @pytest.mark.parametrize("case", list(CASES))
 def test_our_master_passes(case, built_fmus, tmp_path):
-    """``acrobat simulate`` (the event master) of each case, as a problem file: results.csv passes."""
+    """Our event master (acrobat.simulation.simulate_problem, what ``acrobat simulate`` runs; the
+    docs' worked example runs the command) on each case: its results.csv passes."""
+    from acrobat.simulation import simulate_problem
+
     spec = CASES[case]
-    plant = spec.plant_body
-    text = "\n".join([
-        "[body]", *(f"{n} = {getattr(spec.body, n)!r}" for n in ("M", "L", "J_L", "m", "l", "J_l")),
-        *(["[plant_body]", *(f"{n} = {getattr(plant, n)!r}" for n in ("M", "L", "J_L", "m", "l", "J_l"))] if plant else []),
-        "[motion]", f"P0 = {spec.P0!r}", f"u_max = {spec.u_max!r}", f"q0 = [{spec.q0[0]!r}, {spec.q0[1]!r}]",
-        f"q_r = [{spec.q_r[0]!r}, {spec.q_r[1]!r}]",
-        "[simulation]", f'mode = "{spec.mode}"', f"step = {spec.step!r}", f"stop_time = {reference(spec).opt['StopTime']!r}",
-        "[robustness]", f"margin = {spec.robust_margin!r}", f"settle = {'true' if spec.robust_settle else 'false'}",
-    ]) + "\n"
-    (tmp_path / "case.toml").write_text(text)
-    fmu_dir = Path(built_fmus["AcrobatPlant"]).parent
-    done = acrobat("simulate", tmp_path / "case.toml", "--out", tmp_path / "out", "--fmu-dir", fmu_dir)
-    assert done.returncode == 0, done.stderr
-    print(assert_passes(tmp_path / "out" / "results.csv", case))
+    run = simulate_problem(case_problem(spec), built_fmus, stop_time=reference(spec).opt["StopTime"])
+    print(assert_passes(run.write(tmp_path)["results"], case))
 
 
 def _pair_ssp(case: str, fmus, path: Path) -> Path:
@@ -323,7 +332,7 @@ def test_a_fixed_step_master_fails_the_feedback_case_at_the_arrival(built_fmus, 
     h, n = _n_steps("feedback_mismatch")
     trajectory = run_isolated("libcosim_ssp", ssp=_pair_ssp("feedback_mismatch", built_fmus, tmp_path / "a.ssp"),
                               step=h, n_steps=n, observe=PAIR_OBSERVE, fmus=pair_models(built_fmus))
-    done = acrobat("compare", _pair_result(trajectory, tmp_path / "libcosim.csv"), "--case", "feedback_mismatch")
+    done = compare(_pair_result(trajectory, tmp_path / "libcosim.csv"), "--case", "feedback_mismatch")
     print(done.stdout)
     assert done.returncode == 1, done.stdout + done.stderr
     assert "arrival" in failing(done.stdout)
@@ -346,6 +355,10 @@ def test_the_plain_wiring_is_one_step_late_and_fails_the_arrival(built_fmus, tmp
     assert set(failing(done.stdout)) == {"arrival"}, done.stdout
     d_psi = float(re.search(r"\|d psi\| = ([0-9.e+-]+)", failing(done.stdout)["arrival"]).group(1))
     assert d_psi == pytest.approx(0.05, abs=1e-9)  # switch late by 6.12 ms, stop by 2.24 ms: 5 (2 * 6.12 - 2.24) ms
+    # docs/verify-import.md shows this output
+    doc = (ROOT / "docs" / "verify-import.md").read_text()
+    shown = re.search(r"```text\nlag\.csv against case diver.*?\n(.*?)```", doc, flags=re.S).group(1)
+    assert shown.splitlines() == done.stdout.splitlines()[1:]
 
 
 def test_a_parameter_ten_percent_off_fails_the_arrival(built_fmus, tmp_path):
@@ -361,7 +374,7 @@ def test_a_parameter_ten_percent_off_fails_the_arrival(built_fmus, tmp_path):
     problem = dataclasses.replace(diver_problem(), plant_body=Body(30.0, 0.75, 5.0, 25.0, 0.88, 4.5))
     run = simulate_problem(problem, built_fmus, stop_time=1.5)
     result = run.write(tmp_path)["results"]
-    done = acrobat("compare", result, "--case", "diver")
+    done = compare(result, "--case", "diver")
     print(done.stdout)
     assert done.returncode == 1
     assert set(failing(done.stdout)) == {"arrival"}, done.stdout
@@ -380,7 +393,7 @@ def test_a_wrong_u_max_switches_in_the_wrong_interval(cross_check_dir, built_fmu
     values["start_values"]["controller"]["u_max"] = 5.5
     (wrong.parent / "case.json").write_text(json.dumps(values))
     result = _fmpy_alone("diver", "AcrobatController", built_fmus["AcrobatController"], wrong, tmp_path / "r.csv")
-    done = acrobat("compare", result, "--case", "diver/AcrobatController", "--plot")
+    done = compare(result, "--case", "diver/AcrobatController", "--plot")
     print(done.stdout)
     assert done.returncode == 1
     fails = failing(done.stdout)
@@ -457,8 +470,8 @@ def test_unknown_case_and_reference_without_case_json_are_bad_input(good_result,
 
 def test_reference_file_and_case_give_the_same_verdict(good_result, cross_check_dir):
     """--reference FILE (the files acrobat build wrote) and --case NAME (computed now) are the same reference."""
-    by_file = acrobat("compare", good_result, "--reference", cross_check_dir / "diver" / "acrobat" / "acrobat_ref.csv")
-    by_case = acrobat("compare", good_result, "--case", "diver")
+    by_file = compare(good_result, "--reference", cross_check_dir / "diver" / "acrobat" / "acrobat_ref.csv")
+    by_case = compare(good_result, "--case", "diver")
     assert by_file.returncode == by_case.returncode == 0
     assert by_file.stdout.splitlines()[1:] == by_case.stdout.splitlines()[1:]
 
@@ -469,5 +482,5 @@ def test_non_finite_values_fail_the_signal(good_result, tmp_path):
     cells[1] = "nan"
     lines[20] = ",".join(cells)
     (tmp_path / "r.csv").write_text("\n".join(lines) + "\n")
-    done = acrobat("compare", tmp_path / "r.csv")
+    done = compare(tmp_path / "r.csv")
     assert done.returncode == 1 and "non-finite" in failing(done.stdout)["plant.psi"]
