@@ -22,6 +22,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 
 from fmu_fixtures import ROOT, built_fmus  # noqa: F401  (fixture)
 from importer_helpers import ANNOUNCED_CONNECTIONS, PAIR_CONNECTIONS, pair_models, run_isolated
@@ -484,3 +486,19 @@ def test_non_finite_values_fail_the_signal(good_result, tmp_path):
     (tmp_path / "r.csv").write_text("\n".join(lines) + "\n")
     done = compare(tmp_path / "r.csv")
     assert done.returncode == 1 and "non-finite" in failing(done.stdout)["plant.psi"]
+
+
+@given(text=st.text(alphabet=st.sampled_from(list('time,"psi.0123456789e-+nan\n\r x')), max_size=200))
+def test_any_text_is_a_table_or_one_compare_error(text, tmp_path_factory):
+    """The result reader never lets another exception through: a table (time first, not
+    decreasing) or a CompareError naming the file (what the command prints as one line)."""
+    from acrobat.compare import CompareError, read_table
+
+    path = tmp_path_factory.mktemp("text") / "r.csv"
+    path.write_text(text)
+    try:
+        names, data = read_table(path)
+    except CompareError as err:
+        assert str(path) in str(err) and "\n" not in str(err)
+    else:
+        assert names[0].lower() == "time" and data.shape[1] == len(names) and np.all(np.diff(data[:, 0]) >= 0)
