@@ -1,9 +1,10 @@
 """Build AcrobatPlant.fmu: the plant of plant/ in C, compiled for linux64, win64 and darwin64, with its sources.
 
 The C sources are laid out like the Modelica Reference-FMUs (``fmu_src/c/``): ``include/model.h`` (the
-model interface), ``src/fmi2Functions.c`` (the FMI 2.0 layer: state machine, logging, get/set, FMU
-state; it knows nothing of acrobats) and ``AcrobatPlant/config.h`` + ``AcrobatPlant/model.c`` (the
-physics). The variable table is generated here from ``plant.FMU_VARIABLES`` into ``variables.h``
+model interface), ``src/instance.c`` (what every FMI version's layer shares: logging, state-machine
+checks, get/set checks, the saved state), ``src/fmi2Functions.c`` (the FMI 2.0 layer, co-simulation and
+model exchange; these know nothing of acrobats) and ``AcrobatPlant/config.h`` + ``AcrobatPlant/model.c``
+(the physics). The variable table is generated here from ``plant.FMU_VARIABLES`` into ``variables.h``
 (value references, types, causalities, start values, min/max, units) together with the model's
 constants from their Python definitions, and the modelDescription.xml is written from the same
 table: C, Python and the model description cannot drift.
@@ -48,11 +49,13 @@ MODEL_NAME = "AcrobatPlant"
 #: the files of sources/ (flat), from fmu_src/c/; variables.h is generated beside them
 C_SOURCES: dict[str, Path] = {
     "model.h": C_DIR / "include" / "model.h",
+    "instance.h": C_DIR / "src" / "instance.h",
+    "instance.c": C_DIR / "src" / "instance.c",
     "fmi2Functions.c": C_DIR / "src" / "fmi2Functions.c",
     "config.h": C_DIR / MODEL_NAME / "config.h",
     "model.c": C_DIR / MODEL_NAME / "model.c",
 }
-COMPILED = ("fmi2Functions.c", "model.c")
+COMPILED = ("fmi2Functions.c", "instance.c", "model.c")
 VERSION = "0.1.0"
 DESCRIPTION = (
     "Two-link free-flying acrobat (Mita, Hyon, Nam 2001): constraint dynamics (3) with conserved angular "
@@ -204,7 +207,7 @@ def _documentation() -> str:
 <p>{html.escape(DESCRIPTION)}.</p>
 <p>Needs nothing on the target: compiled C with no interpreter. Binaries: linux64 (x86_64, glibc 2.17 or
 newer), win64 (x86_64, Windows 10 or newer), darwin64 (one universal file for x86_64 and arm64 Macs).
-Any other platform: compile <code>sources/fmi2Functions.c</code> and <code>sources/model.c</code> with the
+Any other platform: compile the files listed under SourceFiles (<code>sources/*.c</code>) with the
 FMI 2.0 headers as a shared library named {MODEL_NAME}.</p>
 <p>Each <code>fmi2DoStep</code> is the exact flow of (3) for the joint rate <code>u</code> held constant over
 the step, so the result does not depend on the step size. With <code>apply_switch = true</code> the

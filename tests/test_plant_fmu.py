@@ -300,7 +300,7 @@ def test_source_fmu_compiles_from_its_sources_alone(tmp_path):
     folder, md = plant_binary()
     sources = Path(folder) / "sources"
     listed = [f for c in md.buildConfigurations for fs in c.sourceFileSets for f in fs.sourceFiles]
-    assert listed == ["fmi2Functions.c", "model.c"]
+    assert listed == ["fmi2Functions.c", "instance.c", "model.c"]
     out = tmp_path / "AcrobatPlant.so"
     job = toolchain.compile_shared(toolchain.PLATFORMS["linux64"][0], [sources / f for f in listed],
                                    [sources, plant_fmu.fmi_headers()], out)

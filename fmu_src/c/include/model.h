@@ -46,14 +46,17 @@ typedef enum {
 
 typedef enum { ModelExchange, CoSimulation } InterfaceType;
 
-typedef void (*LoggerFunction)(void *environment, const char *instanceName, int status, const char *category,
-                               const char *message, ...);
+typedef struct ModelInstance ModelInstance;
 
-typedef struct ModelInstance {
+/* The FMI version's layer hands a message to the host's logger (FMI 2.0 and 3.0 loggers differ). */
+typedef void (*MessageSink)(ModelInstance *comp, Status status, const char *category, const char *text);
+
+struct ModelInstance {
     /* the host's: not part of the FMU state */
     char *instanceName;
-    LoggerFunction logger;
-    void *environment;
+    MessageSink sink;
+    void *hostLogger;  /* the host's logger function, as the FMI version passes it */
+    void *environment; /* the host's componentEnvironment / instanceEnvironment */
     bool logEvents;   /* category logEvents (or logAll) switched on by fmi2SetDebugLogging */
     InterfaceType type;
     /* the FMU state: saved, restored and serialized whole */
@@ -63,7 +66,7 @@ typedef struct ModelInstance {
     double startTime; /* fmi2SetupExperiment's startTime, s */
     bool outputsValid;
     ModelData data;
-} ModelInstance;
+};
 
 /* ---- provided by the FMI layer ---------------------------------------------------------------- */
 /* Messages name the instance and go to the host's logger; errors and warnings always, events only when

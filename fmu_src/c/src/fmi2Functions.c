@@ -21,134 +21,20 @@
 #include <string.h>
 
 #include "fmi2Functions.h"
-#include "model.h"
+#include "instance.h"
 
-#define MESSAGE_SIZE 1024
-
-/* what every FMI 2.0 CS call may meet (the standard's state table, section 4.2.4) */
-#define RUNNING (StepComplete | EventMode | ContinuousTimeMode) /* after initialization, CS or ME */
-#define ALL_STATES (Instantiated | InitializationMode | RUNNING | Terminated | ErrorState | FatalState)
-#define MASK_GET (InitializationMode | RUNNING | Terminated | ErrorState)
-#define MASK_SET (Instantiated | InitializationMode | RUNNING)
-#define MASK_FMU_STATE (Instantiated | InitializationMode | RUNNING | Terminated | ErrorState)
-
-/* ---- logging ------------------------------------------------------------------------------------ */
-static void logMessage(ModelInstance *comp, fmi2Status status, const char *category, const char *format, va_list args) {
-    char text[MESSAGE_SIZE];
-    char escaped[2 * MESSAGE_SIZE];
+/* FMI 2.0's logger is printf-like: the text goes as its format, with '%' doubled. */
+static void sink(ModelInstance *comp, Status status, const char *category, const char *text) {
+    char escaped[2048];
     size_t j = 0;
-    if (!comp || !comp->logger) return;
-    vsnprintf(text, sizeof text, format, args);
-    /* the host's logger formats its message argument like printf: a '%' in the text is doubled */
+    fmi2CallbackLogger logger = (fmi2CallbackLogger)comp->hostLogger;
+    if (!logger) return;
     for (size_t i = 0; text[i] && j + 2 < sizeof escaped; i++) {
         if (text[i] == '%') escaped[j++] = '%';
         escaped[j++] = text[i];
     }
     escaped[j] = '\0';
-    comp->logger(comp->environment, comp->instanceName, status, category, escaped);
-}
-
-void logEvent(ModelInstance *comp, const char *format, ...) {
-    va_list args;
-    if (!comp->logEvents) return;
-    va_start(args, format);
-    logMessage(comp, fmi2OK, "logEvents", format, args);
-    va_end(args);
-}
-
-void logWarning(ModelInstance *comp, const char *format, ...) {
-    va_list args;
-    va_start(args, format);
-    logMessage(comp, fmi2Warning, "logStatusWarning", format, args);
-    va_end(args);
-}
-
-void logError(ModelInstance *comp, const char *format, ...) {
-    va_list args;
-    va_start(args, format);
-    logMessage(comp, fmi2Error, "logStatusError", format, args);
-    va_end(args);
-    if (comp && !comp->reason[0]) { /* kept for the refusals that follow: each says why */
-        va_start(args, format);
-        vsnprintf(comp->reason, sizeof comp->reason, format, args);
-        va_end(args);
-    }
-}
-
-/* An error of the call's own (not of the host's order of calls): the instance cannot go on. */
-static fmi2Status fail(ModelInstance *comp) {
-    comp->state = ErrorState;
-    return fmi2Error;
-}
-
-const char *formatDouble(char buffer[32], double value) {
-    int digits = 1;
-    if (isnan(value)) return strcpy(buffer, "nan");
-    if (isinf(value)) return strcpy(buffer, value > 0 ? "inf" : "-inf");
-    for (; digits < 17; digits++) { /* the shortest digits that read back to the same double */
-        snprintf(buffer, 32, "%.*e", digits - 1, value);
-        if (strtod(buffer, NULL) == value) break;
-    }
-    snprintf(buffer, 32, "%.*e", digits - 1, value);
-    int exponent = atoi(strchr(buffer, 'e') + 1);
-    if (exponent >= -4 && exponent < 16) { /* positional, as Python's repr: 30.0, 0.0001, 1.5707963267948966 */
-        int decimals = digits - 1 - exponent;
-        snprintf(buffer, 32, "%.*f", decimals > 0 ? decimals : 0, value);
-        if (!strchr(buffer, '.')) strcat(buffer, ".0");
-    }
-    return buffer;
-}
-
-static const char *stateName(ModelState state) {
-    switch (state) {
-        case Instantiated: return "instantiated";
-        case InitializationMode: return "initialization mode";
-        case StepComplete: return "step complete";
-        case EventMode: return "event mode";
-        case ContinuousTimeMode: return "continuous-time mode";
-        case Terminated: return "terminated";
-        case ErrorState: return "error";
-        default: return "fatal";
-    }
-}
-
-/* The call is allowed in the instance's state: else an error naming the call and the state. */
-static bool allowed(ModelInstance *comp, const char *function, int mask) {
-    char reason[sizeof comp->reason];
-    if (!comp) return false;
-    if (comp->state & mask) return true;
-    if (comp->state == ErrorState) { /* say why: the error that stopped the instance */
-        strcpy(reason, comp->reason);
-        logError(comp, "%s: not allowed in state error (only fmi2Reset, fmi2SetFMUstate, fmi2FreeInstance and the "
-                 "getters) after: %s", function, reason);
-    } else {
-        logError(comp, "%s: not allowed in state %s", function, stateName(comp->state));
-    }
-    return false;
-}
-
-/* A model function's status becomes the instance's: after Error only reset, restore or free. */
-static fmi2Status settle(ModelInstance *comp, Status status) {
-    if (status == Error) comp->state = ErrorState;
-    if (status <= Warning && !(comp->state & (ErrorState | FatalState))) comp->reason[0] = '\0';
-    if (status == Fatal) comp->state = FatalState;
-    return (fmi2Status)status;
-}
-
-/* ---- instance life cycle ------------------------------------------------------------------------ */
-static void resetToStart(ModelInstance *comp) {
-    for (int vr = 0; vr < N_VARIABLES; vr++) {
-        comp->data.real[vr] = VARIABLES[vr].type == TypeReal ? VARIABLES[vr].start : 0.0;
-        comp->data.boolean[vr] = VARIABLES[vr].type == TypeBoolean && VARIABLES[vr].start != 0.0;
-    }
-    for (int vr = 0; vr < N_VARIABLES; vr++) /* outputs are computed, never read as their table start */
-        if (VARIABLES[vr].causality == CausalityOutput) comp->data.real[vr] = NAN;
-    comp->time = 0.0;
-    comp->startTime = 0.0;
-    comp->outputsValid = false;
-    comp->reason[0] = '\0';
-    setStartValues(comp);
-    comp->state = Instantiated;
+    logger(comp->environment, comp->instanceName, (fmi2Status)status, category, escaped);
 }
 
 fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String fmuGUID,
@@ -159,7 +45,8 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     (void)visible;
     memset(&probe, 0, sizeof probe);
     probe.instanceName = (char *)(instanceName ? instanceName : "");
-    probe.logger = functions ? (LoggerFunction)functions->logger : NULL;
+    probe.sink = sink;
+    probe.hostLogger = functions ? (void *)functions->logger : NULL;
     probe.environment = functions ? functions->componentEnvironment : NULL;
     if (!instanceName || !instanceName[0]) {
         logError(&probe, "fmi2Instantiate: `instanceName` is empty: give the instance a name");
@@ -184,7 +71,8 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
         return NULL;
     }
     comp->instanceName = strcpy(name, instanceName);
-    comp->logger = probe.logger;
+    comp->sink = sink;
+    comp->hostLogger = probe.hostLogger;
     comp->environment = probe.environment;
     comp->logEvents = loggingOn != fmi2False;
     comp->type = fmuType == fmi2ModelExchange ? ModelExchange : CoSimulation;
@@ -239,11 +127,11 @@ fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceDefined, fm
     if (!allowed(comp, "fmi2SetupExperiment", Instantiated)) return fmi2Error;
     if (!isfinite(startTime)) {
         logError(comp, "fmi2SetupExperiment: `startTime` = %s: must be finite (s)", formatDouble(text, startTime));
-        return fail(comp);
+        return (fmi2Status)fail(comp);
     }
     if (stopTimeDefined && !(stopTime >= startTime)) {
         logError(comp, "fmi2SetupExperiment: `stopTime` = %s: must be >= startTime (s)", formatDouble(text, stopTime));
-        return fail(comp);
+        return (fmi2Status)fail(comp);
     }
     comp->startTime = startTime;
     comp->time = startTime;
@@ -265,7 +153,7 @@ fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
     Status status = initialize(comp);
     if (status <= Warning) comp->state = comp->type == CoSimulation ? StepComplete : EventMode;
     comp->outputsValid = false;
-    return settle(comp, status);
+    return (fmi2Status)settle(comp, status);
 }
 
 fmi2Status fmi2Terminate(fmi2Component c) {
@@ -283,53 +171,16 @@ fmi2Status fmi2Reset(fmi2Component c) {
 }
 
 /* ---- get and set -------------------------------------------------------------------------------- */
-static const char *typeName(VariableType type) {
-    return type == TypeReal ? "Real" : type == TypeInteger ? "Integer" : "Boolean";
-}
-
-/* The value reference names a variable of this type: else an error saying what it is. */
-static bool known(ModelInstance *comp, const char *function, fmi2ValueReference vr, VariableType type) {
-    if (vr >= N_VARIABLES) {
-        logError(comp, "%s: `valueReference` = %u: no such variable (this FMU has 0 to %d)", function, vr,
-                 N_VARIABLES - 1);
-        return false;
-    }
-    if (VARIABLES[vr].type != type) {
-        logError(comp, "%s: `valueReference` = %u is `%s`, a%s %s, not a%s %s", function, vr, VARIABLES[vr].name,
-                 VARIABLES[vr].type == TypeInteger ? "n" : "", typeName(VARIABLES[vr].type),
-                 type == TypeInteger ? "n" : "", typeName(type));
-        return false;
-    }
-    return true;
-}
-
-/* The outputs follow the parameters, the inputs and the state: computed once per change. */
-static Status ensureValues(ModelInstance *comp) {
-    if (comp->outputsValid) return OK;
-    if (comp->state & (Instantiated | InitializationMode)) {
-        /* before exitInitializationMode the outputs are the start's, from the parameters set so far */
-        ModelData saved = comp->data;
-        Status status = initialize(comp);
-        if (status > Warning) {
-            comp->data = saved;
-            return status;
-        }
-    }
-    Status status = calculateValues(comp);
-    comp->outputsValid = status <= Warning;
-    return status;
-}
-
 fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Real value[]) {
     ModelInstance *comp = (ModelInstance *)c;
     char value_text[32], time_text[32];
     if (!allowed(comp, "fmi2GetReal", MASK_GET)) return fmi2Error;
     if (nvr > 0 && (!vr || !value)) {
         logError(comp, "fmi2GetReal: `vr` or `value` is NULL with nvr = %zu", nvr);
-        return fail(comp);
+        return (fmi2Status)fail(comp);
     }
     for (size_t i = 0; i < nvr; i++) {
-        if (!known(comp, "fmi2GetReal", vr[i], TypeReal)) return fail(comp);
+        if (!known(comp, "fmi2GetReal", vr[i], TypeReal)) return (fmi2Status)fail(comp);
         bool output = VARIABLES[vr[i]].causality == CausalityOutput;
         if (output && comp->state == ErrorState) { /* nothing is valid after an error: NaN, not stale values */
             value[i] = NAN;
@@ -339,7 +190,7 @@ fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
             Status status = ensureValues(comp);
             if (status > Warning) {
                 for (size_t k = i; k < nvr; k++) value[k] = NAN;
-                return settle(comp, status);
+                return (fmi2Status)settle(comp, status);
             }
         }
         value[i] = comp->data.real[vr[i]];
@@ -348,7 +199,7 @@ fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
                      "the model's range)", VARIABLES[vr[i]].name, formatDouble(value_text, value[i]),
                      formatDouble(time_text, comp->time));
             for (size_t k = i; k < nvr; k++) value[k] = NAN;
-            return settle(comp, Error);
+            return (fmi2Status)settle(comp, Error);
         }
     }
     return fmi2OK;
@@ -359,7 +210,7 @@ fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t
     (void)value;
     if (!allowed(comp, "fmi2GetInteger", MASK_GET)) return fmi2Error;
     for (size_t i = 0; i < nvr; i++)
-        if (!known(comp, "fmi2GetInteger", vr[i], TypeInteger)) return fail(comp);
+        if (!known(comp, "fmi2GetInteger", vr[i], TypeInteger)) return (fmi2Status)fail(comp);
     return fmi2OK;
 }
 
@@ -367,7 +218,7 @@ fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t
     ModelInstance *comp = (ModelInstance *)c;
     if (!allowed(comp, "fmi2GetBoolean", MASK_GET)) return fmi2Error;
     for (size_t i = 0; i < nvr; i++) {
-        if (!known(comp, "fmi2GetBoolean", vr[i], TypeBoolean)) return fail(comp);
+        if (!known(comp, "fmi2GetBoolean", vr[i], TypeBoolean)) return (fmi2Status)fail(comp);
         value[i] = comp->data.boolean[vr[i]] ? fmi2True : fmi2False;
     }
     return fmi2OK;
@@ -380,22 +231,7 @@ fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
     if (!allowed(comp, "fmi2GetString", MASK_GET)) return fmi2Error;
     if (nvr == 0) return fmi2OK;
     logError(comp, "fmi2GetString: `valueReference` = %u: this FMU has no String variables", vr[0]);
-    return fail(comp);
-}
-
-/* The variable may be set now: outputs never, fixed parameters only before exitInitializationMode. */
-static bool settable(ModelInstance *comp, const char *function, fmi2ValueReference vr, bool changes) {
-    const VariableInfo *v = &VARIABLES[vr];
-    if (v->causality == CausalityOutput || v->causality == CausalityLocal) {
-        logError(comp, "%s: `%s` is an output and cannot be set", function, v->name);
-        return false;
-    }
-    if (v->fixed && changes && !(comp->state & (Instantiated | InitializationMode))) {
-        logError(comp, "%s: `%s` is a fixed parameter: set it before fmi2ExitInitializationMode (or after fmi2Reset)",
-                 function, v->name);
-        return false;
-    }
-    return true;
+    return (fmi2Status)fail(comp);
 }
 
 fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Real value[]) {
@@ -403,13 +239,13 @@ fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
     if (!allowed(comp, "fmi2SetReal", MASK_SET)) return fmi2Error;
     if (nvr > 0 && (!vr || !value)) {
         logError(comp, "fmi2SetReal: `vr` or `value` is NULL with nvr = %zu", nvr);
-        return fail(comp);
+        return (fmi2Status)fail(comp);
     }
     for (size_t i = 0; i < nvr; i++) {
-        if (!known(comp, "fmi2SetReal", vr[i], TypeReal)) return fail(comp);
+        if (!known(comp, "fmi2SetReal", vr[i], TypeReal)) return (fmi2Status)fail(comp);
         double old = comp->data.real[vr[i]];
         bool same = old == value[i] || (isnan(old) && isnan(value[i]));
-        if (!settable(comp, "fmi2SetReal", vr[i], !same)) return fail(comp);
+        if (!settable(comp, "fmi2SetReal", vr[i], !same)) return (fmi2Status)fail(comp);
         comp->data.real[vr[i]] = value[i];
         comp->outputsValid = false;
     }
@@ -421,7 +257,7 @@ fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t
     (void)value;
     if (!allowed(comp, "fmi2SetInteger", MASK_SET)) return fmi2Error;
     for (size_t i = 0; i < nvr; i++)
-        if (!known(comp, "fmi2SetInteger", vr[i], TypeInteger)) return fail(comp);
+        if (!known(comp, "fmi2SetInteger", vr[i], TypeInteger)) return (fmi2Status)fail(comp);
     return fmi2OK;
 }
 
@@ -429,9 +265,9 @@ fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t
     ModelInstance *comp = (ModelInstance *)c;
     if (!allowed(comp, "fmi2SetBoolean", MASK_SET)) return fmi2Error;
     for (size_t i = 0; i < nvr; i++) {
-        if (!known(comp, "fmi2SetBoolean", vr[i], TypeBoolean)) return fail(comp);
+        if (!known(comp, "fmi2SetBoolean", vr[i], TypeBoolean)) return (fmi2Status)fail(comp);
         bool next = value[i] != fmi2False;
-        if (!settable(comp, "fmi2SetBoolean", vr[i], next != comp->data.boolean[vr[i]])) return fail(comp);
+        if (!settable(comp, "fmi2SetBoolean", vr[i], next != comp->data.boolean[vr[i]])) return (fmi2Status)fail(comp);
         comp->data.boolean[vr[i]] = next;
         comp->outputsValid = false;
     }
@@ -444,45 +280,7 @@ fmi2Status fmi2SetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
     if (!allowed(comp, "fmi2SetString", MASK_SET)) return fmi2Error;
     if (nvr == 0) return fmi2OK;
     logError(comp, "fmi2SetString: `valueReference` = %u: this FMU has no String variables", vr[0]);
-    return fail(comp);
-}
-
-/* ---- FMU state ---------------------------------------------------------------------------------- */
-/* A saved state: the instance's state part, behind a header that says whose it is. */
-typedef struct {
-    char magic[8];
-    uint32_t size;
-    char token[64];
-    ModelState state;
-    char reason[sizeof(((ModelInstance *)0)->reason)];
-    double time;
-    double startTime;
-    bool outputsValid;
-    ModelData data;
-} SavedState;
-
-static const char MAGIC[8] = {'F', 'M', 'I', '2', 'S', 'T', 'A', 'T'};
-
-static void save(const ModelInstance *comp, SavedState *saved) {
-    memset(saved, 0, sizeof *saved);
-    memcpy(saved->magic, MAGIC, sizeof MAGIC);
-    saved->size = (uint32_t)sizeof *saved;
-    strncpy(saved->token, INSTANTIATION_TOKEN, sizeof saved->token - 1);
-    saved->state = comp->state;
-    memcpy(saved->reason, comp->reason, sizeof saved->reason);
-    saved->time = comp->time;
-    saved->startTime = comp->startTime;
-    saved->outputsValid = comp->outputsValid;
-    saved->data = comp->data;
-}
-
-static bool valid(ModelInstance *comp, const char *function, const SavedState *saved) {
-    if (!saved || memcmp(saved->magic, MAGIC, sizeof MAGIC) != 0 || saved->size != sizeof *saved ||
-        strncmp(saved->token, INSTANTIATION_TOKEN, sizeof saved->token) != 0) {
-        logError(comp, "%s: not a state of this FMU (" STRINGIFY(MODEL_IDENTIFIER) " %s)", function, INSTANTIATION_TOKEN);
-        return false;
-    }
-    return true;
+    return (fmi2Status)fail(comp);
 }
 
 fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
@@ -497,7 +295,7 @@ fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
         logError(comp, "fmi2GetFMUstate: out of memory");
         return fmi2Error;
     }
-    save(comp, saved);
+    saveState(comp, saved);
     *FMUstate = saved;
     return fmi2OK;
 }
@@ -506,13 +304,8 @@ fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate FMUstate) {
     ModelInstance *comp = (ModelInstance *)c;
     const SavedState *saved = (const SavedState *)FMUstate;
     if (!allowed(comp, "fmi2SetFMUstate", MASK_FMU_STATE)) return fmi2Error;
-    if (!valid(comp, "fmi2SetFMUstate", saved)) return fmi2Error;
-    comp->state = saved->state;
-    memcpy(comp->reason, saved->reason, sizeof comp->reason);
-    comp->time = saved->time;
-    comp->startTime = saved->startTime;
-    comp->outputsValid = saved->outputsValid;
-    comp->data = saved->data;
+    if (!validState(comp, "fmi2SetFMUstate", saved)) return fmi2Error;
+    restoreState(comp, saved);
     return fmi2OK;
 }
 
@@ -529,7 +322,7 @@ fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *FMUstate) {
 fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate FMUstate, size_t *size) {
     ModelInstance *comp = (ModelInstance *)c;
     if (!allowed(comp, "fmi2SerializedFMUstateSize", MASK_FMU_STATE)) return fmi2Error;
-    if (!valid(comp, "fmi2SerializedFMUstateSize", (const SavedState *)FMUstate) || !size) return fmi2Error;
+    if (!validState(comp, "fmi2SerializedFMUstateSize", (const SavedState *)FMUstate) || !size) return fmi2Error;
     *size = sizeof(SavedState);
     return fmi2OK;
 }
@@ -537,7 +330,7 @@ fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate FMUstate, si
 fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate FMUstate, fmi2Byte serializedState[], size_t size) {
     ModelInstance *comp = (ModelInstance *)c;
     if (!allowed(comp, "fmi2SerializeFMUstate", MASK_FMU_STATE)) return fmi2Error;
-    if (!valid(comp, "fmi2SerializeFMUstate", (const SavedState *)FMUstate)) return fmi2Error;
+    if (!validState(comp, "fmi2SerializeFMUstate", (const SavedState *)FMUstate)) return fmi2Error;
     if (!serializedState || size < sizeof(SavedState)) {
         logError(comp, "fmi2SerializeFMUstate: `size` = %zu: needs %zu bytes", size, sizeof(SavedState));
         return fmi2Error;
@@ -557,7 +350,7 @@ fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte serializedSta
         return fmi2Error;
     }
     memcpy(&incoming, serializedState, sizeof incoming);
-    if (!valid(comp, "fmi2DeSerializeFMUstate", &incoming)) return fmi2Error;
+    if (!validState(comp, "fmi2DeSerializeFMUstate", &incoming)) return fmi2Error;
     SavedState *saved = *FMUstate ? (SavedState *)*FMUstate : malloc(sizeof(SavedState));
     if (!saved) {
         logError(comp, "fmi2DeSerializeFMUstate: out of memory");
@@ -609,14 +402,14 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2R
         logError(comp, "fmi2DoStep(currentCommunicationPoint = %s, communicationStepSize = %s): both must be finite "
                  "and the step >= 0 (s)", formatDouble(t_text, currentCommunicationPoint),
                  formatDouble(h_text, communicationStepSize));
-        return settle(comp, Error);
+        return (fmi2Status)settle(comp, Error);
     }
     Status status = doStep(comp, currentCommunicationPoint, communicationStepSize);
     if (status <= Warning) {
         comp->time = currentCommunicationPoint + communicationStepSize;
         comp->outputsValid = false;
     }
-    return settle(comp, status);
+    return (fmi2Status)settle(comp, status);
 }
 
 fmi2Status fmi2CancelStep(fmi2Component c) {
@@ -683,7 +476,7 @@ fmi2Status fmi2NewDiscreteStates(fmi2Component c, fmi2EventInfo *eventInfo) {
     if (!allowed(comp, "fmi2NewDiscreteStates", EventMode)) return fmi2Error;
     if (!eventInfo) {
         logError(comp, "fmi2NewDiscreteStates: `eventInfo` is NULL");
-        return fail(comp);
+        return (fmi2Status)fail(comp);
     }
     eventInfo->newDiscreteStatesNeeded = fmi2False;
     eventInfo->terminateSimulation = fmi2False;
@@ -717,7 +510,7 @@ fmi2Status fmi2SetTime(fmi2Component c, fmi2Real time) {
     if (!allowed(comp, "fmi2SetTime", EventMode | ContinuousTimeMode)) return fmi2Error;
     if (!isfinite(time)) {
         logError(comp, "fmi2SetTime: `time` = %s: must be finite (s)", formatDouble(text, time));
-        return fail(comp);
+        return (fmi2Status)fail(comp);
     }
     comp->time = time;
     comp->outputsValid = false;
@@ -730,7 +523,7 @@ fmi2Status fmi2SetContinuousStates(fmi2Component c, const fmi2Real x[], size_t n
     if (nx != N_CONTINUOUS_STATES || !x) {
         logError(comp, "fmi2SetContinuousStates: `nx` = %zu: this FMU has %d continuous states (psi, theta)", nx,
                  N_CONTINUOUS_STATES);
-        return fail(comp);
+        return (fmi2Status)fail(comp);
     }
     setContinuousStates(comp, x);
     comp->outputsValid = false;
@@ -744,13 +537,13 @@ fmi2Status fmi2GetDerivatives(fmi2Component c, fmi2Real derivatives[], size_t nx
     if (nx != N_CONTINUOUS_STATES || !derivatives) {
         logError(comp, "fmi2GetDerivatives: `nx` = %zu: this FMU has %d continuous states (psi, theta)", nx,
                  N_CONTINUOUS_STATES);
-        return fail(comp);
+        return (fmi2Status)fail(comp);
     }
     if (comp->state == InitializationMode) {
         Status status = ensureValues(comp);
-        if (status > Warning) return settle(comp, status);
+        if (status > Warning) return (fmi2Status)settle(comp, status);
     }
-    return settle(comp, getDerivatives(comp, derivatives));
+    return (fmi2Status)settle(comp, getDerivatives(comp, derivatives));
 }
 
 fmi2Status fmi2GetEventIndicators(fmi2Component c, fmi2Real eventIndicators[], size_t ni) {
@@ -759,7 +552,7 @@ fmi2Status fmi2GetEventIndicators(fmi2Component c, fmi2Real eventIndicators[], s
     if (!allowed(comp, "fmi2GetEventIndicators", MASK_GET)) return fmi2Error;
     if (ni != 0) {
         logError(comp, "fmi2GetEventIndicators: `ni` = %zu: this FMU has no event indicators", ni);
-        return fail(comp);
+        return (fmi2Status)fail(comp);
     }
     return fmi2OK;
 }
@@ -770,11 +563,11 @@ fmi2Status fmi2GetContinuousStates(fmi2Component c, fmi2Real x[], size_t nx) {
     if (nx != N_CONTINUOUS_STATES || !x) {
         logError(comp, "fmi2GetContinuousStates: `nx` = %zu: this FMU has %d continuous states (psi, theta)", nx,
                  N_CONTINUOUS_STATES);
-        return fail(comp);
+        return (fmi2Status)fail(comp);
     }
     if (comp->state == InitializationMode) {
         Status status = ensureValues(comp);
-        if (status > Warning) return settle(comp, status);
+        if (status > Warning) return (fmi2Status)settle(comp, status);
     }
     getContinuousStates(comp, x);
     return fmi2OK;
@@ -786,7 +579,7 @@ fmi2Status fmi2GetNominalsOfContinuousStates(fmi2Component c, fmi2Real x_nominal
     if (nx != N_CONTINUOUS_STATES || !x_nominal) {
         logError(comp, "fmi2GetNominalsOfContinuousStates: `nx` = %zu: this FMU has %d continuous states", nx,
                  N_CONTINUOUS_STATES);
-        return fail(comp);
+        return (fmi2Status)fail(comp);
     }
     getNominalsOfContinuousStates(comp, x_nominal);
     return fmi2OK;
