@@ -29,8 +29,8 @@ SUPPORT = FMU_SRC / "acrobat_fmu_support.py"
 SCRIPTS: dict[str, Path] = {
     "AcrobatController": FMU_SRC / "acrobat_controller_fmu.py",
 }
-#: every FMU this builds, by model name
-MODELS = (*SCRIPTS, plant_fmu.MODEL_NAME)
+#: every FMU this builds, by its file's name (the plant in FMI 2.0 and in FMI 3.0)
+MODELS = (*SCRIPTS, *plant_fmu.EDITIONS)
 #: the pure packages bundled into the controller FMU (it takes the variable record from plant)
 BUNDLED_PACKAGES = ("controller", "plant")
 BUNDLE_DIR = "acrobat_bundle"  # must match acrobat_fmu_support.BUNDLE_DIR (checked by a test)
@@ -52,7 +52,7 @@ def capability_flags() -> dict[str, bool]:
 def source_files() -> list[Path]:
     """Every file an FMU is built from: the scripts, the helper, the bundled packages, the C sources, the builders."""
     here = Path(__file__).resolve().parent
-    files = [SUPPORT, *sorted(here.glob("*.py")), *SCRIPTS.values(), *plant_fmu.C_SOURCES.values(),
+    files = [SUPPORT, *sorted(here.glob("*.py")), *SCRIPTS.values(), *plant_fmu.SOURCE_FILES.values(),
              *sorted(controller_loader.LOADER_DIR.iterdir())]
     for package in BUNDLED_PACKAGES:
         files += [p for p in sorted((REPO / package).rglob("*.py")) if "__pycache__" not in p.parts]
@@ -87,8 +87,8 @@ def _stage_bundle(stage: Path) -> list[Path]:
 def build_fmus(out_dir: str | os.PathLike = DEFAULT_OUT) -> dict[str, Path]:
     """Build both FMUs into ``out_dir`` (created if needed); returns ``{model name: path of the .fmu}``.
 
-    The plant is compiled first (:func:`build_scripts.plant_fmu.build_plant_fmu`), then the
-    controller is built by pythonfmu.
+    The plant is compiled first (:func:`build_scripts.plant_fmu.build_plant_fmus`: AcrobatPlant.fmu,
+    FMI 2.0, and AcrobatPlant3.fmu, FMI 3.0), then the controller is built by pythonfmu.
 
     Each FMU is written to a temporary file first and moved into place, so a failed build never
     leaves a truncated FMU that :func:`fmus_are_stale` would take for fresh. The builder imports
@@ -103,7 +103,7 @@ def build_fmus(out_dir: str | os.PathLike = DEFAULT_OUT) -> dict[str, Path]:
     path_before = list(sys.path)
     ours = {p.stem for p in SCRIPTS.values()} | {SUPPORT.stem}
     modules_before = {name: sys.modules[name] for name in ours if name in sys.modules}
-    built: dict[str, Path] = {plant_fmu.MODEL_NAME: plant_fmu.build_plant_fmu(out)}
+    built: dict[str, Path] = plant_fmu.build_plant_fmus(out)
     try:
         with tempfile.TemporaryDirectory(prefix="acrobat_fmus_") as tmp:
             tmp_path = Path(tmp)

@@ -14,7 +14,7 @@ from collections.abc import Mapping, Sequence
 from typing import Any
 from xml.etree.ElementTree import Element, SubElement, indent, tostring
 
-__all__ = ["LOG_CATEGORIES", "format_value", "append_model_parts", "model_description", "to_bytes"]
+__all__ = ["LOG_CATEGORIES", "format_value", "append_model_parts", "model_description", "model_description_3", "to_bytes"]
 
 #: The log categories of the project's FMUs (the C layer and the pythonfmu support both use them).
 LOG_CATEGORIES: dict[str, str] = {
@@ -186,3 +186,93 @@ def to_bytes(root: Element) -> bytes:
     """The document as UTF-8 XML with a declaration, indented with tabs."""
     indent(root, space="\t")
     return b'<?xml version="1.0" encoding="UTF-8"?>\n' + tostring(root, encoding="utf-8") + b"\n"
+
+
+def model_description_3(
+    *,
+    model_name: str,
+    token: str,
+    description: str,
+    version: str,
+    generation_tool: str,
+    co_simulation: Mapping[str, Any],
+    model_exchange: Mapping[str, Any],
+    variables: Sequence,
+    units: Mapping[str, Mapping[str, int]],
+    log_categories: Mapping[str, str] = LOG_CATEGORIES,
+    default_experiment: Mapping[str, float] | None = None,
+    feedthrough: Mapping[str, Sequence[str]] | None = None,
+    states: Mapping[str, str] | None = None,
+    state_dependencies: Mapping[str, Sequence[str]] | None = None,
+    time_value_reference: int,
+) -> Element:
+    """The ``<fmiModelDescription fmiVersion="3.0">`` of a compiled FMU (co-simulation and model exchange).
+
+    The same table as FMI 2.0's (:func:`model_description`) in FMI 3.0's own form: ``Float64`` for Real,
+    the type's attributes on the variable's element, the independent variable ``time`` (at
+    ``time_value_reference``), and a ModelStructure (``Output``, ``ContinuousStateDerivative``,
+    ``InitialUnknown``) whose dependencies are value references.
+    """
+    feedthrough, states, state_dependencies = dict(feedthrough or {}), dict(states or {}), dict(state_dependencies or {})
+    vr = {spec.name: i for i, spec in enumerate(variables)}
+    derivative_of = {d: s for s, d in states.items()}
+    root = Element("fmiModelDescription", {
+        "fmiVersion": "3.0", "modelName": model_name, "instantiationToken": token, "description": description,
+        "author": "acrobat project", "version": version, "license": "MIT", "generationTool": generation_tool,
+        "variableNamingConvention": "structured",
+    })
+    for tag, flags in (("ModelExchange", model_exchange), ("CoSimulation", co_simulation)):
+        attrib = {"modelIdentifier": model_name}
+        attrib.update({k: (("true" if v else "false") if isinstance(v, bool) else str(v)) for k, v in flags.items()})
+        SubElement(root, tag, attrib)
+    used_units = [u for u in units if any(v.type == "Real" and v.unit == u for v in variables)]
+    unit_node = SubElement(root, "UnitDefinitions")
+    for name in used_units:
+        unit = SubElement(unit_node, "Unit", name=name)
+        if units[name]:
+            SubElement(unit, "BaseUnit", {k: str(e) for k, e in units[name].items()})
+    categories = SubElement(root, "LogCategories")
+    for name, text in log_categories.items():
+        SubElement(categories, "Category", name=name, description=text)
+    if default_experiment:
+        SubElement(root, "DefaultExperiment", {k: format_value(v, "Real") for k, v in default_experiment.items()})
+    model_variables = SubElement(root, "ModelVariables")
+    SubElement(model_variables, "Float64", {"name": "time", "valueReference": str(time_value_reference),
+                                            "causality": "independent", "variability": "continuous",
+                                            "description": "Simulation time", "unit": "s"})
+    for i, spec in enumerate(variables):
+        tag = {"Real": "Float64", "Boolean": "Boolean", "Integer": "Int32"}[spec.type]
+        attrib = {"name": spec.name, "valueReference": str(i), "description": spec.description,
+                  "causality": spec.causality, "variability": spec.variability}
+        if spec.causality == "parameter":
+            attrib["initial"] = "exact"
+        elif spec.causality == "output":
+            attrib["initial"] = "calculated"
+        if spec.type == "Real":
+            attrib["unit"] = spec.unit
+            if spec.name in derivative_of:
+                attrib["derivative"] = str(vr[derivative_of[spec.name]])
+        if spec.type != "Boolean":
+            if spec.min is not None:
+                attrib["min"] = format_value(spec.min, spec.type)
+            if spec.max is not None:
+                attrib["max"] = format_value(spec.max, spec.type)
+        if spec.causality != "output":
+            attrib["start"] = format_value(spec.start, spec.type)
+        SubElement(model_variables, tag, attrib)
+
+    def dependencies(name: str) -> str:
+        return " ".join(map(str, sorted(vr[n] for n in (*state_dependencies.get(name, ()), *feedthrough.get(name, ())))))
+
+    structure = SubElement(root, "ModelStructure")
+    outputs = [s for s in variables if s.causality == "output"]
+    parameters = [s.name for s in variables if s.causality == "parameter"]
+    for spec in outputs:
+        SubElement(structure, "Output", valueReference=str(vr[spec.name]), dependencies=dependencies(spec.name))
+    for derivative in states.values():
+        SubElement(structure, "ContinuousStateDerivative", valueReference=str(vr[derivative]),
+                   dependencies=dependencies(derivative))
+    for spec in outputs:  # the states and their derivatives are outputs here
+        deps = sorted({vr[n] for n in parameters} | {vr[n] for n in feedthrough.get(spec.name, ())})
+        SubElement(structure, "InitialUnknown", valueReference=str(vr[spec.name]), dependencies=" ".join(map(str, deps)))
+    return root

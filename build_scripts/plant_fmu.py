@@ -30,6 +30,8 @@ import shutil
 import tempfile
 import uuid
 import zipfile
+from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 
 import controller.body
@@ -39,23 +41,37 @@ import plant.geometry
 import plant.model
 
 from . import toolchain
-from .model_description import model_description, to_bytes
+from .model_description import model_description, model_description_3, to_bytes
 
-__all__ = ["MODEL_NAME", "C_SOURCES", "variables_header", "plant_model_description", "build_plant_fmu"]
+__all__ = ["MODEL_NAME", "C_SOURCES", "EDITIONS", "variables_header", "plant_model_description",
+           "plant_model_description_3", "build_plant_fmus", "build_plant_fmu"]
 
 REPO = Path(__file__).resolve().parent.parent
 C_DIR = REPO / "fmu_src" / "c"
 MODEL_NAME = "AcrobatPlant"
 #: the files of sources/ (flat), from fmu_src/c/; variables.h is generated beside them
-C_SOURCES: dict[str, Path] = {
+SOURCE_FILES: dict[str, Path] = {
     "model.h": C_DIR / "include" / "model.h",
     "instance.h": C_DIR / "src" / "instance.h",
     "instance.c": C_DIR / "src" / "instance.c",
     "fmi2Functions.c": C_DIR / "src" / "fmi2Functions.c",
+    "fmi3Functions.c": C_DIR / "src" / "fmi3Functions.c",
     "config.h": C_DIR / MODEL_NAME / "config.h",
     "model.c": C_DIR / MODEL_NAME / "model.c",
 }
+#: the FMI 2.0 archive's sources (the FMI 3.0 one has fmi3Functions.c instead)
+C_SOURCES: dict[str, Path] = {k: v for k, v in SOURCE_FILES.items() if k != "fmi3Functions.c"}
 COMPILED = ("fmi2Functions.c", "instance.c", "model.c")
+
+
+def compiled_files(edition) -> tuple[str, ...]:
+    """The ``.c`` files of an edition's ``sources/`` (listed in its model description for FMI 2.0)."""
+    return (edition.layer, "instance.c", "model.c")
+
+
+def edition_sources(edition) -> list[str]:
+    """Every file of an edition's ``sources/`` except the generated variables.h."""
+    return [n for n in SOURCE_FILES if not n.startswith("fmi") or n == edition.layer]
 VERSION = "0.1.0"
 DESCRIPTION = (
     "Two-link free-flying acrobat (Mita, Hyon, Nam 2001): constraint dynamics (3) with conserved angular "
@@ -151,14 +167,15 @@ def variables_header(token: str, variables=plant.FMU_VARIABLES) -> str:
     return "\n".join(lines)
 
 
-def _token() -> str:
+def _token(edition=None) -> str:
     """A GUID that changes whenever the table or a C source changes (the same sources, the same GUID)."""
     digest = hashlib.sha256()
+    digest.update((edition.fmi_version if edition else "2.0").encode())
     digest.update(repr(plant.FMU_VARIABLES).encode())
     digest.update(repr(sorted(CO_SIMULATION.items())).encode() + repr(sorted(MODEL_EXCHANGE.items())).encode())
     digest.update(repr(plant.STATES).encode() + repr(plant.STATE_DEPENDENCIES).encode())
     digest.update(repr(sorted(_constants().items())).encode())
-    for name, path in sorted(C_SOURCES.items()):
+    for name, path in sorted(SOURCE_FILES.items()):
         digest.update(name.encode() + b"\0" + path.read_bytes())
     return "{" + str(uuid.UUID(bytes=digest.digest()[:16], version=5)) + "}"
 
@@ -184,8 +201,52 @@ def plant_model_description(token: str) -> bytes:
     return to_bytes(root)
 
 
+CO_SIMULATION_3 = {
+    "canHandleVariableCommunicationStepSize": True,
+    "canGetAndSetFMUState": True,
+    "canSerializeFMUState": True,
+    "hasEventMode": False,  # the model has no events and no clocks
+    "providesIntermediateUpdate": False,
+    "canReturnEarlyAfterIntermediateUpdate": False,
+    "maxOutputDerivativeOrder": 0,
+    "providesDirectionalDerivatives": False,
+    "providesAdjointDerivatives": False,
+}
+MODEL_EXCHANGE_3 = {
+    "needsCompletedIntegratorStep": False,
+    "canGetAndSetFMUState": True,
+    "canSerializeFMUState": True,
+    "providesDirectionalDerivatives": False,
+    "providesAdjointDerivatives": False,
+}
+#: the value reference of FMI 3.0's independent variable ``time`` (after the table's)
+TIME_VALUE_REFERENCE = len(plant.FMU_VARIABLES)
+
+
+def plant_model_description_3(token: str) -> bytes:
+    """modelDescription.xml of AcrobatPlant3.fmu (FMI 3.0), from the same table."""
+    root = model_description_3(
+        model_name=MODEL_NAME,
+        token=token,
+        description=DESCRIPTION.replace("linux64 glibc >= 2.17, win64, darwin64 x86_64 + arm64",
+                                        "x86_64/aarch64 Linux glibc >= 2.17, x86_64 Windows, x86_64/aarch64 macOS"),
+        version=VERSION,
+        generation_tool=f"acrobat {VERSION} (build_scripts/plant_fmu.py, Zig {toolchain.ZIG_VERSION})",
+        co_simulation=CO_SIMULATION_3,
+        model_exchange=MODEL_EXCHANGE_3,
+        variables=plant.FMU_VARIABLES,
+        units=plant.UNIT_DEFINITIONS,
+        default_experiment=DEFAULT_EXPERIMENT,
+        feedthrough=plant.FEEDTHROUGH,
+        states=plant.STATES,
+        state_dependencies=plant.STATE_DEPENDENCIES,
+        time_value_reference=TIME_VALUE_REFERENCE,
+    )
+    return to_bytes(root)
+
+
 def fmi_headers() -> Path:
-    """The FMI 2.0 standard headers (fmpy's copy, ``fmpy/c-code``)."""
+    """The FMI 2.0 and 3.0 standard headers (fmpy's copy, ``fmpy/c-code``)."""
     import fmpy  # noqa: PLC0415  (only the build needs it)
 
     path = Path(fmpy.__file__).resolve().parent / "c-code"
@@ -194,7 +255,7 @@ def fmi_headers() -> Path:
     return path
 
 
-def _documentation() -> str:
+def _documentation(edition) -> str:
     rows = "\n".join(
         f"<tr><td><code>{html.escape(v.name)}</code></td><td>{i}</td><td>{v.causality}</td><td>{v.type}</td>"
         f"<td>{html.escape(v.unit)}</td><td>{html.escape(str(v.start)) if v.causality != 'output' else ''}</td>"
@@ -205,17 +266,19 @@ def _documentation() -> str:
 <html lang="en"><head><meta charset="utf-8"><title>{MODEL_NAME}</title></head><body>
 <h1>{MODEL_NAME}</h1>
 <p>{html.escape(DESCRIPTION)}.</p>
-<p>Needs nothing on the target: compiled C with no interpreter. Binaries: linux64 (x86_64, glibc 2.17 or
-newer), win64 (x86_64, Windows 10 or newer), darwin64 (one universal file for x86_64 and arm64 Macs).
-Any other platform: compile the files listed under SourceFiles (<code>sources/*.c</code>) with the
-FMI 2.0 headers as a shared library named {MODEL_NAME}.</p>
-<p>Each <code>fmi2DoStep</code> is the exact flow of (3) for the joint rate <code>u</code> held constant over
+<p>FMI {edition.fmi_version}, Co-Simulation and Model Exchange. Needs nothing on the target: compiled C
+with no interpreter, binaries for {", ".join(edition.platforms)} (Linux: glibc 2.17 or newer; Windows 10 or
+newer). Any other platform: compile <code>sources/{"</code>, <code>sources/".join(compiled_files(edition))}</code>
+with the FMI {edition.fmi_version} headers as a shared library named {MODEL_NAME}.</p>
+<p>Each <code>DoStep</code> is the exact flow of (3) for the joint rate <code>u</code> held constant over
 the step, so the result does not depend on the step size. With <code>apply_switch = true</code> the
 announced changes of <code>u</code> (<code>t_switch</code>, <code>u_after</code>, ... from
 AcrobatController's outputs of the same names) are applied inside the step that contains them, which keeps a
 coupled run exact on any communication grid. A bad parameter is refused at
-<code>fmi2ExitInitializationMode</code> (fmi2Error, the log names it and the allowed range); a non-finite
-input is refused at <code>fmi2DoStep</code>; a non-finite output is never returned as OK.</p>
+<code>ExitInitializationMode</code> (Error, the log names it and the allowed range); a non-finite
+input is refused at <code>DoStep</code>; a non-finite output is never returned as OK. In Model Exchange
+the states are <code>psi</code>, <code>theta</code> with the derivatives <code>psi_dot</code>,
+<code>theta_dot</code> of (3); there are no events.</p>
 <table border="1"><tr><th>name</th><th>value reference</th><th>causality</th><th>type</th><th>unit</th>
 <th>start</th><th>description</th></tr>
 {rows}
@@ -223,55 +286,91 @@ input is refused at <code>fmi2DoStep</code>; a non-finite output is never return
 """
 
 
-def build_plant_fmu(out_dir: str | Path) -> Path:
-    """Write ``out_dir/AcrobatPlant.fmu`` (all platforms, sources, documentation); returns its path.
+@dataclass(frozen=True)
+class Edition:
+    """One FMI version's archive of the plant: its file, its FMI layer, its platforms, its description."""
 
-    The compiles run in parallel; the archive is written to a temporary name and renamed, so a failed
-    build never leaves a partial FMU under the final name. ``ToolchainError`` names the target and the
-    compiler's first lines when a compile fails.
+    fmi_version: str
+    file_name: str
+    layer: str  #: the FMI layer's source in sources/
+    platforms: dict
+    describe: Callable[[str], bytes]  #: token -> modelDescription.xml
+
+
+EDITIONS: dict[str, Edition] = {
+    "AcrobatPlant": Edition("2.0", "AcrobatPlant.fmu", "fmi2Functions.c", toolchain.PLATFORMS,
+                            lambda token: plant_model_description(token)),
+    "AcrobatPlant3": Edition("3.0", "AcrobatPlant3.fmu", "fmi3Functions.c", toolchain.PLATFORMS_FMI3,
+                             lambda token: plant_model_description_3(token)),
+}
+
+
+def build_plant_fmus(out_dir: str | Path, names=tuple(EDITIONS)) -> dict[str, Path]:
+    """Write the plant's archives (default both: ``AcrobatPlant.fmu``, FMI 2.0, and ``AcrobatPlant3.fmu``,
+    FMI 3.0) into ``out_dir``; returns ``{name: path}``.
+
+    Every compile of every edition runs in parallel; each archive is written to a temporary name and
+    renamed, so a failed build never leaves a partial FMU under the final name. ``ToolchainError``
+    names the target and the compiler's first lines when a compile fails.
     """
     toolchain.zig_version()
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    token = _token()
+    headers = fmi_headers()
     with tempfile.TemporaryDirectory(prefix="acrobat_plant_") as tmp:
-        stage = Path(tmp) / "fmu"
-        sources = stage / "sources"
-        sources.mkdir(parents=True)
-        for name, path in C_SOURCES.items():
-            shutil.copy2(path, sources / name)
-        (sources / "variables.h").write_text(variables_header(token))
-        headers = fmi_headers()
-        jobs = []
-        for platform, targets in toolchain.PLATFORMS.items():
-            for target in targets:
-                output = Path(tmp) / "thin" / target.triple / f"{MODEL_NAME}{target.suffix}"
-                jobs.append((platform, toolchain.compile_shared(
-                    target, [sources / name for name in COMPILED], [sources, headers], output)))
-        built: dict[str, list[Path]] = {}
-        errors = []
-        for platform, job in jobs:
-            try:
-                built.setdefault(platform, []).append(toolchain.finish(job))
-            except toolchain.ToolchainError as exc:
-                errors.append(str(exc))
+        staged = {}
+        for name in names:
+            edition = EDITIONS[name]
+            token = _token(edition)
+            stage = Path(tmp) / name / "fmu"
+            sources = stage / "sources"
+            sources.mkdir(parents=True)
+            for file_name in edition_sources(edition):
+                shutil.copy2(SOURCE_FILES[file_name], sources / file_name)
+            (sources / "variables.h").write_text(variables_header(token))
+            jobs = []
+            for platform, targets in edition.platforms.items():
+                for target in targets:
+                    output = Path(tmp) / name / "thin" / target.triple / f"{MODEL_NAME}{target.suffix}"
+                    jobs.append((platform, toolchain.compile_shared(
+                        target, [sources / f for f in compiled_files(edition)], [sources, headers], output)))
+            staged[name] = (edition, token, stage, jobs)
+        errors, built = [], {}
+        for name, (edition, token, stage, jobs) in staged.items():
+            binaries: dict[str, list[Path]] = {}
+            for platform, job in jobs:
+                try:
+                    binaries.setdefault(platform, []).append(toolchain.finish(job))
+                except toolchain.ToolchainError as exc:
+                    errors.append(str(exc))
+            if errors:
+                continue
+            for platform, files in binaries.items():
+                target = stage / "binaries" / platform / files[0].name
+                if len(files) > 1:
+                    toolchain.write_universal_macho(files, target)
+                else:
+                    target.parent.mkdir(parents=True, exist_ok=True)
+                    shutil.copy2(files[0], target)
+            (stage / "modelDescription.xml").write_bytes(edition.describe(token))
+            (stage / "documentation").mkdir()
+            (stage / "documentation" / "index.html").write_text(_documentation(edition))
+            built[name] = _archive(stage, out / edition.file_name)
         if errors:
             raise toolchain.ToolchainError(errors[0])
-        for platform, files in built.items():
-            target = stage / "binaries" / platform / files[0].name
-            if len(files) > 1:
-                toolchain.write_universal_macho(files, target)
-            else:
-                target.parent.mkdir(parents=True, exist_ok=True)
-                shutil.copy2(files[0], target)
-        (stage / "modelDescription.xml").write_bytes(plant_model_description(token))
-        (stage / "documentation").mkdir()
-        (stage / "documentation" / "index.html").write_text(_documentation())
-        partial = out / f".{MODEL_NAME}.fmu.partial"
-        with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as archive:
-            for path in sorted(stage.rglob("*")):
-                if path.is_file():
-                    archive.write(path, path.relative_to(stage).as_posix())
-        target = out / f"{MODEL_NAME}.fmu"
-        partial.replace(target)
+    return built
+
+
+def _archive(stage: Path, target: Path) -> Path:
+    partial = target.with_name(f".{target.name}.partial")
+    with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as archive:
+        for path in sorted(stage.rglob("*")):
+            if path.is_file():
+                archive.write(path, path.relative_to(stage).as_posix())
+    partial.replace(target)
     return target
+
+
+def build_plant_fmu(out_dir: str | Path) -> Path:
+    """Only ``out_dir/AcrobatPlant.fmu`` (FMI 2.0): :func:`build_plant_fmus` for that edition."""
+    return build_plant_fmus(out_dir, ("AcrobatPlant",))["AcrobatPlant"]

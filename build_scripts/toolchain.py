@@ -27,7 +27,7 @@ import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
-__all__ = ["Target", "PLATFORMS", "ZIG_VERSION", "ToolchainError", "zig_version", "compile_shared", "finish", "write_universal_macho"]
+__all__ = ["Target", "PLATFORMS", "PLATFORMS_FMI3", "ZIG_VERSION", "ToolchainError", "zig_version", "compile_shared", "finish", "write_universal_macho"]
 
 #: the ziglang release the builds are made and tested with (pyproject.toml pins the same)
 ZIG_VERSION = "0.17.1"
@@ -49,6 +49,16 @@ PLATFORMS: dict[str, tuple[Target, ...]] = {
     "linux64": (Target("x86_64-linux-gnu.2.17", ".so", ("-lm",)),),
     "win64": (Target("x86_64-windows-gnu", ".dll"),),
     "darwin64": (Target("x86_64-macos", ".dylib"), Target("aarch64-macos", ".dylib")),  # + its install name
+}
+
+
+#: FMI 3.0 platform tuple -> its target (FMI 3.0 has a folder per architecture: no universal file)
+PLATFORMS_FMI3: dict[str, tuple[Target, ...]] = {
+    "x86_64-linux": (Target("x86_64-linux-gnu.2.17", ".so", ("-lm",)),),
+    "aarch64-linux": (Target("aarch64-linux-gnu.2.17", ".so", ("-lm",)),),
+    "x86_64-windows": (Target("x86_64-windows-gnu", ".dll"),),
+    "x86_64-darwin": (Target("x86_64-macos", ".dylib"),),
+    "aarch64-darwin": (Target("aarch64-macos", ".dylib"),),
 }
 
 

@@ -113,17 +113,19 @@ def same(a, b):
 _PLANT: dict[str, object] = {}
 
 
-def plant_binary():
-    """``(extracted folder, model description)`` of AcrobatPlant.fmu, compiled once per test process."""
+def plant_binary(name: str = "AcrobatPlant"):
+    """``(extracted folder, model description)`` of the plant FMU ``name`` (``AcrobatPlant``, FMI 2.0, or
+    ``AcrobatPlant3``, FMI 3.0), both compiled once per test process."""
     if not _PLANT:
         from fmpy import extract, read_model_description
 
-        from build_scripts.plant_fmu import build_plant_fmu
+        from build_scripts.plant_fmu import build_plant_fmus
 
         tmp = Path(tempfile.mkdtemp(prefix="acrobat_plant_test_"))
-        fmu = build_plant_fmu(tmp)
-        _PLANT.update(fmu=fmu, folder=extract(str(fmu), str(tmp / "x")), md=read_model_description(str(fmu)))
-    return _PLANT["folder"], _PLANT["md"]
+        for key, fmu in build_plant_fmus(tmp).items():
+            _PLANT[key] = (str(fmu), extract(str(fmu), str(tmp / key)), read_model_description(str(fmu)))
+    _, folder, md = _PLANT[name]
+    return folder, md
 
 
 class PlantFMU:

@@ -532,3 +532,129 @@ def test_model_exchange_state_machine_and_refusals():
     with pytest.raises(FMICallException):
         bad.getDerivatives(dx.ctypes.data_as(pointer), 2)
     bad.freeInstance()
+
+
+# ---------------------------------------------------------------------------------------------
+# FMI 3.0: AcrobatPlant3.fmu, the same model behind the FMI 3.0 layer
+# ---------------------------------------------------------------------------------------------
+def test_fmi3_archive_validates_and_has_every_fmi3_platform():
+    from fmpy.validation import validate_fmu
+
+    folder, md = plant_binary("AcrobatPlant3")
+    assert md.fmiVersion == "3.0" and md.coSimulation is not None and md.modelExchange is not None
+    assert validate_fmu(folder) == []
+    binaries = {p.relative_to(folder).as_posix() for p in (Path(folder) / "binaries").rglob("*") if p.is_file()}
+    assert binaries == {"binaries/x86_64-linux/AcrobatPlant.so", "binaries/aarch64-linux/AcrobatPlant.so",
+                        "binaries/x86_64-windows/AcrobatPlant.dll", "binaries/x86_64-darwin/AcrobatPlant.dylib",
+                        "binaries/aarch64-darwin/AcrobatPlant.dylib"}
+    # the same variables, units and descriptions as the FMI 2.0 archive (Real is Float64), and time
+    _, md2 = plant_binary()
+    two = {v.name: (v.valueReference, v.causality, v.unit, v.description) for v in md2.modelVariables}
+    three = {v.name: (v.valueReference, v.causality, v.unit, v.description) for v in md.modelVariables}
+    assert three.pop("time")[1] == "independent" and three == two
+    assert {v.type for v in md.modelVariables} == {"Float64", "Boolean"}
+
+
+def test_fmi3_co_simulation_equals_the_fmi2_one_bit_for_bit():
+    """The same steps through both archives' layers (fmpy's FMU3Slave and FMU2Slave via simulate_fmu,
+    announced switches and odd steps included): every output identical, bit for bit (one model.c)."""
+    from fmpy import simulate_fmu
+
+    import numpy as np
+
+    f2, _ = plant_binary()
+    f3, _ = plant_binary("AcrobatPlant3")
+    start = {"u": -3.0, "psi0": 0.3, "M": 27.5, "P0": -150.0}
+    rows2 = simulate_fmu(f2, stop_time=1.3, output_interval=0.013, start_values=start)
+    rows3 = simulate_fmu(f3, stop_time=1.3, output_interval=0.013, start_values=start)
+    assert rows2.dtype.names == rows3.dtype.names and len(rows2) == len(rows3) > 90
+    for name in rows2.dtype.names:
+        assert np.array_equal(rows2[name], rows3[name]), name
+
+
+def test_fmi3_model_exchange_with_fmpys_cvode_agrees_with_the_closed_form_flow():
+    """As for FMI 2.0: CVode at relative tolerance 1e-10 follows plant.flow to 1e-7 rad over 1.5 s."""
+    from fmpy import simulate_fmu
+
+    import numpy as np
+
+    folder, _ = plant_binary("AcrobatPlant3")
+    rows = simulate_fmu(folder, fmi_type="ModelExchange", solver="CVode", relative_tolerance=1e-10, stop_time=1.5,
+                        output_interval=0.01, start_values={"u": 2.0, "psi0": -0.7})
+    exact = plant.flow((-0.7, PI / 2), 2.0, rows["time"], controller.DIVER, 170.0)
+    assert np.abs(rows["psi"] - exact[0]).max() < 1e-7 and np.abs(rows["theta"] - exact[1]).max() < 1e-7
+
+
+def test_fmi3_refuses_what_it_does_not_offer_by_name():
+    """Event mode in co-simulation (hasEventMode = false), a type with no variables, clocks: refused
+    with a line naming them; a bad parameter: fmi3Error at exitInitializationMode with the same words
+    as FMI 2.0's."""
+    from fmpy.fmi1 import FMICallException
+    from fmpy.fmi3 import FMU3Slave
+
+    folder, md = plant_binary("AcrobatPlant3")
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    log = []
+
+    def logger(env, status, category, message):
+        log.append((status, message.decode()))
+
+    def slave(name):
+        return FMU3Slave(guid=md.instantiationToken, unzipDirectory=folder,
+                         modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
+
+    with pytest.raises(Exception, match="instantiate"):
+        slave("events").instantiate(eventModeUsed=True, logMessage=logger)
+    assert any("`eventModeUsed` = true: this FMU has no event mode" in m for _, m in log)
+    s = slave("bad")
+    s.instantiate(logMessage=logger)
+    s.setFloat64([vr["M"]], [-30.0])
+    s.enterInitializationMode()
+    with pytest.raises(FMICallException):
+        s.exitInitializationMode()
+    assert (3, "`M` = -30.0: must be > 0 (kg)") in log
+    g = slave("types")
+    g.instantiate(logMessage=logger)
+    g.enterInitializationMode()
+    with pytest.raises(FMICallException):
+        g.getInt32([vr["M"]])
+    assert any("this FMU has no Int32 variables" in m for _, m in log)
+
+
+def test_fmi3_binaries_read_aarch64_linux_included():
+    """Every FMI 3.0 binary: the right architecture, every fmi3 function exported, Linux at glibc <= 2.17."""
+    from elftools.elf.elffile import ELFFile
+
+    folder, _ = plant_binary("AcrobatPlant3")
+    for platform, arch in (("x86_64-linux", "x64"), ("aarch64-linux", "AArch64")):
+        with open(Path(folder) / "binaries" / platform / "AcrobatPlant.so", "rb") as f:
+            elf = ELFFile(f)
+            assert elf.get_machine_arch() == arch
+            dynsym = elf.get_section_by_name(".dynsym")
+            exported = {s.name for s in dynsym.iter_symbols() if s["st_shndx"] != "SHN_UNDEF" and s.name.startswith("fmi3")}
+            versions = set()
+            for section in elf.iter_sections():
+                if section.name == ".gnu.version_r":
+                    for _, aux in section.iter_versions():
+                        versions |= {a.name for a in aux}
+        glibc = [tuple(int(x) for x in v.split("_")[1].split(".")) for v in versions if v.startswith("GLIBC_")]
+        assert max(glibc) <= (2, 17), (platform, sorted(versions))
+        assert len(exported) == len(FMI3_FUNCTIONS) and exported == set(FMI3_FUNCTIONS), set(FMI3_FUNCTIONS) ^ exported
+
+
+FMI3_FUNCTIONS = tuple(
+    "fmi3" + n for n in (
+        "GetVersion SetDebugLogging InstantiateModelExchange InstantiateCoSimulation InstantiateScheduledExecution "
+        "FreeInstance EnterInitializationMode ExitInitializationMode EnterEventMode Terminate Reset GetFloat32 "
+        "GetFloat64 GetInt8 GetUInt8 GetInt16 GetUInt16 GetInt32 GetUInt32 GetInt64 GetUInt64 GetBoolean GetString "
+        "GetBinary GetClock SetFloat32 SetFloat64 SetInt8 SetUInt8 SetInt16 SetUInt16 SetInt32 SetUInt32 SetInt64 "
+        "SetUInt64 SetBoolean SetString SetBinary SetClock GetNumberOfVariableDependencies GetVariableDependencies "
+        "GetFMUState SetFMUState FreeFMUState SerializedFMUStateSize SerializeFMUState DeserializeFMUState "
+        "GetDirectionalDerivative GetAdjointDerivative EnterConfigurationMode ExitConfigurationMode "
+        "GetIntervalDecimal GetIntervalFraction GetShiftDecimal GetShiftFraction SetIntervalDecimal "
+        "SetIntervalFraction SetShiftDecimal SetShiftFraction EvaluateDiscreteStates UpdateDiscreteStates "
+        "EnterContinuousTimeMode CompletedIntegratorStep SetTime SetContinuousStates GetContinuousStateDerivatives "
+        "GetEventIndicators GetContinuousStates GetNominalsOfContinuousStates GetNumberOfEventIndicators "
+        "GetNumberOfContinuousStates EnterStepMode GetOutputDerivatives DoStep ActivateModelPartition"
+    ).split()
+)

@@ -57,8 +57,9 @@ struct ModelInstance {
     MessageSink sink;
     void *hostLogger;  /* the host's logger function, as the FMI version passes it */
     void *environment; /* the host's componentEnvironment / instanceEnvironment */
-    bool logEvents;   /* category logEvents (or logAll) switched on by fmi2SetDebugLogging */
+    bool logEvents;   /* category logEvents (or logAll) switched on by the host */
     InterfaceType type;
+    int fmiVersion;   /* 2 or 3: the names of the types in messages (Real or Float64) */
     /* the FMU state: saved, restored and serialized whole */
     ModelState state;
     char reason[256]; /* why the instance is in the error state: the first error's message */

@@ -76,6 +76,7 @@ fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2Str
     comp->environment = probe.environment;
     comp->logEvents = loggingOn != fmi2False;
     comp->type = fmuType == fmi2ModelExchange ? ModelExchange : CoSimulation;
+    comp->fmiVersion = 2;
     resetToStart(comp);
     return comp;
 }

@@ -126,11 +126,11 @@ void resetToStart(ModelInstance *comp) {
 }
 
 
-static const char *typeName(VariableType type) {
-    return type == TypeReal ? "Real" : type == TypeInteger ? "Integer" : "Boolean";
+static const char *typeName(const ModelInstance *comp, VariableType type) {
+    if (type == TypeReal) return comp->fmiVersion == 3 ? "Float64" : "Real";
+    return type == TypeInteger ? "Integer" : "Boolean";
 }
 
-/* The value reference names a variable of this type: else an error saying what it is. */
 bool known(ModelInstance *comp, const char *function, unsigned int vr, VariableType type) {
     if (vr >= N_VARIABLES) {
         logError(comp, "%s: `valueReference` = %u: no such variable (this FMU has 0 to %d)", function, vr,
@@ -139,8 +139,8 @@ bool known(ModelInstance *comp, const char *function, unsigned int vr, VariableT
     }
     if (VARIABLES[vr].type != type) {
         logError(comp, "%s: `valueReference` = %u is `%s`, a%s %s, not a%s %s", function, vr, VARIABLES[vr].name,
-                 VARIABLES[vr].type == TypeInteger ? "n" : "", typeName(VARIABLES[vr].type),
-                 type == TypeInteger ? "n" : "", typeName(type));
+                 VARIABLES[vr].type == TypeInteger ? "n" : "", typeName(comp, VARIABLES[vr].type),
+                 type == TypeInteger ? "n" : "", typeName(comp, type));
         return false;
     }
     return true;
