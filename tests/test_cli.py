@@ -247,15 +247,15 @@ def test_build_writes_the_two_fmus_and_the_system_file(tmp_path):
 
     res = acrobat("build", "--out", "fmus", cwd=tmp_path)
     assert res.returncode == 0, res.stderr
-    names = ["AcrobatController", "AcrobatPlant"]
-    assert res.stdout.splitlines() == [f"{n}: fmus/{n}.fmu" for n in names] + [
+    names = ["AcrobatController", "AcrobatPlant"]  # the FMI 2.0 pair the SSP couples
+    assert res.stdout.splitlines() == [f"{n}: fmus/{n}.fmu" for n in (*names, "AcrobatPlant3")] + [
         "acrobat (SSP system): fmus/acrobat.ssp", "cross-check references: fmus/cross-check"]  # tests/test_cross_check.py
     with zipfile.ZipFile(tmp_path / "fmus" / "acrobat.ssp") as ssp:
         assert set(ssp.namelist()) == {"SystemStructure.ssd", *(f"resources/{n}.fmu" for n in names)}
-    for n in names:
+    for n, version in (("AcrobatController", "2.0"), ("AcrobatPlant", "2.0"), ("AcrobatPlant3", "3.0")):
         with zipfile.ZipFile(tmp_path / "fmus" / f"{n}.fmu") as fmu:
             md = ET.fromstring(fmu.read("modelDescription.xml"))
-        assert (md.get("fmiVersion"), md.get("modelName")) == ("2.0", n)
+        assert (md.get("fmiVersion"), md.get("modelName")) == (version, n.rstrip("3"))
         assert md.find("CoSimulation") is not None
 
 

@@ -67,7 +67,7 @@ def _md_xml(fmu: Path) -> ET.Element:
 # build
 # ---------------------------------------------------------------------------------------------
 def test_build_writes_both_fmus_with_bundled_sources(built_fmus):
-    assert set(built_fmus) == {"AcrobatController", "AcrobatPlant"}
+    assert set(built_fmus) == {"AcrobatController", "AcrobatPlant", "AcrobatPlant3"}
     for name, path in built_fmus.items():
         assert path.name == f"{name}.fmu" and path.is_file()
     for name, path in {"AcrobatController": built_fmus["AcrobatController"]}.items():  # the plant: tests/test_plant_fmu.py
