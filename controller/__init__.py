@@ -1,6 +1,7 @@
 """The closed-form time-optimal posture control of a two-link acrobat (Mita, Hyon, Nam 2001).
 
-Pure numerics (numpy/scipy): no FMI, no files, no plots. The FMUs, the master, the tests and a
+Pure numerics: no FMI, no files, no plots. The scalar law runs on :mod:`math` alone (the controller
+FMU needs no numpy); array paths import numpy on first use. The FMUs, the master, the tests and a
 user's notebook all call this package.
 """
 from .body import DIVER, Body, Inertia, ParameterError

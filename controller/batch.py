@@ -10,8 +10,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import numpy as np
-
+from ._arrays import numpy
 from .body import Body, ParameterError
 from .canonical import Canonical, check_problem
 from .law import ARC_MIN, REACH_TOL, TIE_RTOL
@@ -38,11 +37,13 @@ class BatchSolution:
 
     @property
     def case_names(self) -> np.ndarray:
+        np = numpy()
         return np.asarray(CASES)[self.case]
 
 
 def _candidates(c: Canonical, x1, x2n, gn0, d: float, F_of, F_inv_of):
     """Case A (d = +1) or B (d = -1) over arrays; the scalar twin is ``law._candidate``."""
+    np = numpy()
     um, P = c.u_max, abs(c.P0)
     target = 0.5 * (gn0 - d * um * x2n)  # (30) / (35), normalised
     F_edge = F_of(math.pi - c.fold_margin)
@@ -65,6 +66,7 @@ def _candidates(c: Canonical, x1, x2n, gn0, d: float, F_of, F_inv_of):
 
 def solve_batch(body: Body, P0: float, u_max: float, psi0, theta0, q_r, *, target: str = "nearest", fold_margin: float = 0.0) -> BatchSolution:
     """:func:`~controller.law.solve` for arrays ``psi0``, ``theta0`` (broadcast together) and one target."""
+    np = numpy()
     if target not in ("nearest", "modulo"):
         raise ParameterError("target", target, "must be 'nearest' or 'modulo'")
     psi0, theta0 = np.broadcast_arrays(np.asarray(psi0, dtype=float), np.asarray(theta0, dtype=float))

@@ -1,6 +1,7 @@
 """The two-link body: its parameters, the inertia constants (2) and the primitives of (7) and (23).
 
-Everything here is vectorized over numpy arrays and continuous over the whole real line.
+Everything here is vectorized over numpy arrays and continuous over the whole real line; Python
+floats take :mod:`math` (the scalar law never imports numpy, see :mod:`controller._arrays`).
 
 The one transcendental building block is the primitive of the inverse total inertia,
 
@@ -16,9 +17,10 @@ continuously with ``h`` and equals (9)-(10) exactly; its only branch cut (at ``h
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import dataclass, field
 
-import numpy as np
+from ._arrays import numpy
 
 __all__ = ["Body", "Inertia", "ParameterError", "DIVER"]
 
@@ -36,7 +38,7 @@ class ParameterError(ValueError):
 
 
 def _check_positive(name: str, value: object) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):  # numpy's scalars are registered
         raise ParameterError(name, value, "must be a number")
     v = float(value)
     if not math.isfinite(v) or v <= 0.0:
@@ -67,11 +69,15 @@ class Inertia:
 
     def total(self, psi):
         """Total moment of inertia ``M1 + A1 cos(psi)`` about the CM of the whole robot (8)."""
-        return self.M1 + self.A1 * np.cos(psi)
+        if type(psi) is float:
+            return self.M1 + self.A1 * math.cos(psi)
+        return self.M1 + self.A1 * numpy().cos(psi)
 
     def coupling(self, psi):
         """``M2 + A2 cos(psi)``: the leg's share of (1), multiplying ``d psi/dt``."""
-        return self.M2 + self.A2 * np.cos(psi)
+        if type(psi) is float:
+            return self.M2 + self.A2 * math.cos(psi)
+        return self.M2 + self.A2 * numpy().cos(psi)
 
     # --- the primitive F and its inverse -----------------------------------------------------
     def F(self, phi):
@@ -84,6 +90,7 @@ class Inertia:
             h = 0.5 * phi
             angle = math.atan2(self.ratio * math.sin(h), math.cos(h)) + TWO_PI * round(h / TWO_PI)
             return (2.0 / self.root) * angle
+        np = numpy()
         h = 0.5 * np.asarray(phi, dtype=float)
         angle = np.arctan2(self.ratio * np.sin(h), np.cos(h)) + TWO_PI * np.round(h / TWO_PI)
         return (2.0 / self.root) * angle
@@ -94,6 +101,7 @@ class Inertia:
             angle = 0.5 * self.root * y
             h = math.atan2(math.sin(angle), self.ratio * math.cos(angle)) + TWO_PI * round(angle / TWO_PI)
             return 2.0 * h
+        np = numpy()
         angle = 0.5 * self.root * np.asarray(y, dtype=float)
         h = np.arctan2(np.sin(angle), self.ratio * np.cos(angle)) + TWO_PI * np.round(angle / TWO_PI)
         return 2.0 * h
@@ -106,6 +114,7 @@ class Inertia:
         angle between the two points, ``atan2(r sin(delta/2), cos(a/2)cos(b/2) + r^2 sin(a/2)sin(b/2))``,
         so no cancellation occurs. This is what makes the plant's flow exact for tiny ``u*h``.
         """
+        np = numpy()
         a = np.asarray(a, dtype=float)
         delta = np.asarray(delta, dtype=float)
         r = self.ratio
@@ -128,7 +137,7 @@ class Inertia:
         ``A1 = 0`` (a leg or body of zero length), where (7) divides by zero.
         """
         if type(psi) is not float:
-            psi = np.asarray(psi, dtype=float)
+            psi = numpy().asarray(psi, dtype=float)
         if self.A1 == 0.0:
             return (self.M2 / self.M1) * psi
         k = self.A2 / self.A1
@@ -136,6 +145,7 @@ class Inertia:
 
     def w_increment(self, psi0, delta):
         """``w(psi0 + delta) - w(psi0)`` without cancellation for small ``delta`` (used by the flow)."""
+        np = numpy()
         if self.A1 == 0.0:
             return (self.M2 / self.M1) * np.asarray(delta, dtype=float)
         k = self.A2 / self.A1

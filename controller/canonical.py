@@ -1,7 +1,7 @@
 """Canonical coordinates (6), the drift p(x1) (12), g(x1) (23) and its inverse, for one target.
 
 ``Canonical`` holds everything that is fixed once the body, ``P0``, ``u_max`` and the target
-``q_r`` are known. All functions accept floats (fast path through :mod:`math`) or numpy arrays.
+``q_r`` are known. All functions accept floats (fast path through :mod:`math`, no numpy) or numpy arrays.
 
 On the constant of g: (23) prints ``g(x1) = 2 P0/sqrt(M1^2 - A1^2) * atan(r tan((x1 + psi_r)/2))``,
 which is *not* ``int_0^x1 p`` when ``psi_r != 0``: it is that integral plus ``P0 F(psi_r)``. The
@@ -12,9 +12,8 @@ definite integral (23, first line), so ``g(0) = 0`` and switching lines I and II
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import dataclass, field
-
-import numpy as np
 
 from .body import Body, Inertia, ParameterError
 
@@ -26,7 +25,7 @@ MOTION_RANGE = (1e-9, 1e9)
 
 
 def _finite(name: str, value: object) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):  # numpy's scalars are registered
         raise ParameterError(name, value, "must be a number")
     v = float(value)
     if not math.isfinite(v):

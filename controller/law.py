@@ -27,8 +27,7 @@ import math
 from dataclasses import dataclass
 from enum import IntEnum
 
-import numpy as np
-
+from ._arrays import numpy
 from .body import Body, ParameterError
 from .canonical import Canonical, check_problem
 
@@ -192,6 +191,7 @@ class Solution:
 
     def canonical_state(self, t):
         """The canonical state ``(x1, x2)`` along the optimal motion at time(s) ``t`` (exact)."""
+        np = numpy()
         c = self.canonical
         t = np.asarray(t, dtype=float)
         x1 = np.full(t.shape, 0.0)
