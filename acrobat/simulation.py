@@ -70,7 +70,9 @@ def acrobat_system(problem: Problem, fmus: dict[str, Path], *, mode: str | None 
     Connections: plant ``psi, theta`` -> controller ``psi, theta`` (the measured posture) and
     controller ``u`` -> plant ``u``. With ``announce_switch`` the plant also takes the announced
     switches (``t_next_switch, u_next`` -> ``t_switch, u_after`` and the two after them) and
-    applies them inside its own step, which makes even a fixed-step run grid-independent. ``plant_P0`` gives the plant another
+    applies them inside its own step, which makes even a fixed-step run grid-independent, and the
+    plant's ``valid`` reaches the controller's ``measurement_valid`` (see the controller FMU's
+    docstring: a master without a start-up exchange). ``plant_P0`` gives the plant another
     angular momentum than the controller's (a mismatch study); ``problem.plant_body`` another body.
     ``controller_parameters`` override the controller FMU's parameter values by name.
     """
@@ -105,6 +107,9 @@ def acrobat_system(problem: Problem, fmus: dict[str, Path], *, mode: str | None 
                                          ("t_switch_2", "u_after_2", "t_switch_2", "u_after_2"),
                                          ("t_switch_3", "u_after_3", "t_switch_3", "u_after_3")):
             connections += [Connection("controller", t_out, "plant", t_in), Connection("controller", u_out, "plant", u_in)]
+        # the plant's always-true `valid`: an importer that starts every input at false and exchanges
+        # nothing before its first step (fmpy.ssp) shows the controller that psi, theta are no measurement yet
+        connections.append(Connection("plant", "valid", "controller", "measurement_valid"))
     return System(tuple([controller, plant]), tuple(connections), name="acrobat")
 
 

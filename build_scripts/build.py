@@ -18,6 +18,8 @@ import sys
 import tempfile
 from pathlib import Path
 
+from build_scripts.controller_doc import add_documentation
+
 REPO = Path(__file__).resolve().parent.parent
 FMU_SRC = REPO / "fmu_src"
 SUPPORT = FMU_SRC / "acrobat_fmu_support.py"
@@ -30,6 +32,9 @@ SCRIPTS: dict[str, Path] = {
 BUNDLED_PACKAGES = ("controller", "plant")
 BUNDLE_DIR = "acrobat_bundle"  # must match acrobat_fmu_support.BUNDLE_DIR (checked by a test)
 REQUIREMENTS = "numpy>=2.4\nscipy>=1.17\n"
+#: the controller FMU bundles only ``controller`` (its scalar law runs on math) and needs no package
+CONTROLLER_PACKAGES = ("controller",)
+CONTROLLER_REQUIREMENTS = "# AcrobatController needs CPython >= 3.10 and its standard library only: nothing to install\n"
 DEFAULT_OUT = "build/fmus"
 
 __all__ = ["build_fmus", "build_all", "write_system_ssp", "fmus_are_stale", "source_files", "capability_flags", "main"]
@@ -46,7 +51,7 @@ def capability_flags() -> dict[str, bool]:
 
 def source_files() -> list[Path]:
     """Every file an FMU is built from: the scripts, the helper, the bundled packages and this builder."""
-    files = [SUPPORT, Path(__file__).resolve(), *SCRIPTS.values()]
+    files = [SUPPORT, Path(__file__).resolve(), Path(__file__).resolve().parent / "controller_doc.py", *SCRIPTS.values()]
     for package in BUNDLED_PACKAGES:
         files += [p for p in sorted((REPO / package).rglob("*.py")) if "__pycache__" not in p.parts]
     return files
@@ -62,18 +67,18 @@ def fmus_are_stale(out_dir: str | os.PathLike = DEFAULT_OUT) -> bool:
     return min(f.stat().st_mtime for f in fmus) < newest_source
 
 
-def _stage_bundle(stage: Path) -> list[Path]:
+def _stage_bundle(stage: Path, packages=BUNDLED_PACKAGES, requirements_text=REQUIREMENTS) -> list[Path]:
     """Copy the bundled packages and the helper into ``stage``; returns the builder's project files."""
     bundle = stage / BUNDLE_DIR
     bundle.mkdir(parents=True)
-    for package in BUNDLED_PACKAGES:
+    for package in packages:
         src = REPO / package
         if not (src / "__init__.py").is_file():
             raise FileNotFoundError(f"`{package}` package not found at {src}: the FMUs bundle it")
         shutil.copytree(src, bundle / package, ignore=_IGNORE)
     shutil.copy2(SUPPORT, stage / SUPPORT.name)
     requirements = stage / "requirements.txt"
-    requirements.write_text(REQUIREMENTS)
+    requirements.write_text(requirements_text)
     return [bundle, stage / SUPPORT.name, requirements]
 
 
@@ -98,9 +103,13 @@ def build_fmus(out_dir: str | os.PathLike = DEFAULT_OUT) -> dict[str, Path]:
         with tempfile.TemporaryDirectory(prefix="acrobat_fmus_") as tmp:
             tmp_path = Path(tmp)
             project_files = _stage_bundle(tmp_path / "stage")
+            controller_files = _stage_bundle(tmp_path / "controller_stage", CONTROLLER_PACKAGES, CONTROLLER_REQUIREMENTS)
             for name, script in SCRIPTS.items():
                 staging = tmp_path / f"{name}.fmu"
-                FmuBuilder.build_FMU(script, dest=staging, project_files=project_files, **flags)
+                files = controller_files if name == "AcrobatController" else project_files
+                FmuBuilder.build_FMU(script, dest=staging, project_files=files, **flags)
+                if name == "AcrobatController":
+                    add_documentation(staging)
                 target = out / f"{name}.fmu"
                 shutil.move(str(staging), str(target))
                 built[name] = target

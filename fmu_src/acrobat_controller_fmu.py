@@ -1,10 +1,13 @@
 """AcrobatController: the paper's time-optimal posture control law as an FMI 2.0 co-simulation slave.
 
 A thin wrapper over :mod:`controller` (bundled under ``resources/acrobat_bundle`` and imported in
-isolation). Two modes (Boolean parameter ``feedback``):
+isolation). Its code needs a CPython >= 3.10 and its standard library, nothing else: the scalar law
+runs on :mod:`math` (``controller._arrays``), and no numpy is imported here. Two modes (Boolean
+parameter ``feedback``):
 
-* schedule (``feedback = false``, the default): at the first doStep the time-optimal motion is
-  solved once from the measured state (``controller.solve``, section III) and played back;
+* schedule (``feedback = false``, the default): at the first doStep with a valid measurement the
+  time-optimal motion is solved once from the measured state (``controller.solve``, section III)
+  and played back;
 * state feedback (``feedback = true``): every output follows from the measured state at that
   instant (``controller.FeedbackLaw``: switching lines I/II (28)-(36) and the singular line),
   with the law's memory (phase, direction of the first arc) committed at each doStep.
@@ -21,6 +24,18 @@ All outputs are computed from the inputs when they are read (direct feedthrough 
 ``theta``): the command applied over ``[t, t + h]`` is the one for the state at ``t``, with no
 hidden one-step delay. After arrival ``u = 0`` is held (only ``psi`` can be settled; ``theta``
 keeps turning with the conserved angular momentum).
+
+The first valid measurement (Boolean input ``measurement_valid``, start true: unconnected means
+every measurement is the plant's). An importer that starts every input at 0/false and exchanges
+nothing before the first step (``fmpy.ssp.simulate_ssp``) passes the plant's ``valid = true``
+output as false at its first step: the measured ``psi = theta = 0`` are no measurement. While no
+valid measurement has arrived the controller commands ``u = 0`` and announces nothing (every
+announced time is the current time, which a plant ignores). Such an importer is a Jacobi master
+(every link one step late), so at the first valid measurement ``q(t)`` the plant is flying this
+``u = 0`` over ``[t, t + h]`` as well: the schedule is solved from the state that step reaches,
+``psi(t)``, ``theta(t) + P0 h/(M1 + A1 cos psi(t))`` (the exact flow (3) for ``u = 0``), and starts at
+``t + h``, where its first command reaches the plant. The arrival is then exact, two steps later
+than with a start-up exchange. Feedback mode simply decides from the first valid measurement on.
 """
 from __future__ import annotations
 
@@ -32,12 +47,12 @@ import acrobat_fmu_support as support
 # pythonfmu 0.7.0 re-runs this script's text in the cached module's globals at every
 # instantiation, with ``__file__`` still naming the first extraction folder (which libcosim and
 # ecos delete after a run): import the bundle only once per process, or a second run segfaults.
-_MODULES = globals().get("_MODULES") or support.isolated_import(support.bundle_root(__file__), ("controller", "plant"))
+_MODULES = globals().get("_MODULES") or support.isolated_import(support.bundle_root(__file__), ("controller",))
 _controller = _MODULES["controller"]
 Phase = _controller.Phase
 
 PI = math.pi
-Var = _MODULES["plant"].Variable  # the plant's variable record: one kind of table for both FMUs
+Var = support.Variable  # the same record as plant.Variable (no plant bundled: it needs numpy)
 
 
 def _param(name, unit, description, start, min=None, max=None):  # noqa: A002  (FMI's names)
@@ -105,13 +120,18 @@ _VARIABLES = (
            "Sensor noise added to the measured psi and theta (independent, standard deviation at the noise knots); >= 0",
            0.0, min=0.0),
     Var("noise_seed", "parameter", "fixed", "Integer", "1",
-        "Seed of the sensor noise: the noise is a function of (noise_seed, time), so a rollback replays it", 0),
+        "Seed of the sensor noise: the noise is a function of (noise_seed, time), so a rollback replays it; "
+        "in [0, 2^31)", 0, min=0),
     _param("noise_period", "s",
            "Sensor noise: independent Gaussian values every noise_period, linearly interpolated in between; >= 1e-9",
            1e-3, min=1e-9),
     Var("robust_settle", "parameter", "fixed", "Boolean", "1",
         "Feedback only: where x1 reaches 0 with x2 short of the target, hold u = 0 until x2 reaches it (exact arrival "
         "under model mismatch, O(h) later); false: arrive at x1 = 0", False),
+    # appended last, so that every earlier value reference stays
+    Var("measurement_valid", "input", "discrete", "Boolean", "1",
+        "true: psi, theta are the plant's (connect the plant's output valid); false: no measurement yet (an importer "
+        "that starts inputs at false without a start-up exchange): u = 0, nothing announced", True),
 )
 
 #: how many upcoming changes of u the controller announces (t_next_switch/u_next, t_switch_2/u_after_2,
@@ -234,12 +254,14 @@ class AcrobatController(support.AcrobatSlave):
     """Time-optimal posture control (section III): inputs the measured ``psi, theta``, output ``u`` and its plan."""
 
     VARIABLES = _VARIABLES
-    UNIT_DEFINITIONS = _MODULES["plant"].UNIT_DEFINITIONS
-    FEEDTHROUGH = {name: ("psi", "theta") for name in _OUTPUT_NAMES}
+    UNIT_DEFINITIONS = support.UNIT_DEFINITIONS
+    FEEDTHROUGH = {name: ("psi", "theta", "measurement_valid") for name in _OUTPUT_NAMES}
     DEFAULT_EXPERIMENT = {"startTime": 0.0, "stopTime": 1.5, "stepSize": 0.01}
     MODEL_DESCRIPTION = (
         "Time-optimal posture control of a two-link free-flying acrobat (Mita, Hyon, Nam 2001): "
-        "bang-bang/singular law from the measured posture, as a schedule or as state feedback"
+        "bang-bang/singular law from the measured posture, as a schedule or as state feedback. "
+        "Needs CPython >= 3.10 with its standard library only (no numpy, no other package); "
+        "see documentation/index.html for the variables and how to couple it (acrobat.ssp)"
     )
 
     # ---- helpers ----------------------------------------------------------------------------
@@ -282,13 +304,16 @@ class AcrobatController(support.AcrobatSlave):
             raise _controller.ParameterError("noise_std", values["noise_std"], "must be finite and >= 0 (rad)")
         if not 1e-9 <= values["noise_period"] < math.inf:
             raise _controller.ParameterError("noise_period", values["noise_period"], "must be finite and >= 1e-9 (s)")
+        if not 0 <= values["noise_seed"] < 2**31:  # the problem file's bound (acrobat.problem: natural)
+            raise _controller.ParameterError("noise_seed", values["noise_seed"], "must be an integer in [0, 2^31)")
 
     def rebuild_cache(self, values, internal):
         return {}
 
     def initial_internal(self, values, start_time):
         return {
-            "frozen": False,  # schedule solved / law's k_shift fixed (at the first doStep)
+            "frozen": False,  # schedule solved / law's k_shift fixed (at the first doStep with a valid measurement)
+            "waited": False,  # a doStep came before any valid measurement (no start-up exchange)
             "q_start": (0.0, 0.0),
             "t_start": start_time,
             "phase": int(Phase.FIRST_ARC),  # the feedback law's memory, committed at each doStep
@@ -304,7 +329,22 @@ class AcrobatController(support.AcrobatSlave):
         self._memo = (internal, result)  # the step from this state reuses it (see step)
         return result[0]
 
+    def _waiting_outputs(self, values, internal):
+        """Outputs before the first valid measurement: ``u = 0``, nothing announced (every announced
+        time is now, at or before the step a plant takes next), canonical coordinates of the inputs
+        as they are for the unshifted target, switching function -1 (no switch ahead)."""
+        t = internal["t"]
+        body, q_r = self._problem(values)
+        c = _controller.Canonical(body, values["P0"], values["u_max"], q_r[0], q_r[1], values["fold_margin"])
+        x1, x2 = c.x_from_q(values["psi"], values["theta"])
+        outputs = {"u": 0.0, "phase": int(Phase.FIRST_ARC), "t_arrival": t, "t_next_switch": t, "u_next": 0.0,
+                   "t_switch_2": t, "u_after_2": 0.0, "t_switch_3": t, "u_after_3": 0.0,
+                   "x1": x1, "x2": x2, "switching_function": -1.0, "k_shift": 0}
+        return outputs, None, int(Phase.FIRST_ARC), 0
+
     def _evaluate(self, values, internal):
+        if not internal["frozen"] and not values["measurement_valid"]:
+            return self._waiting_outputs(values, internal)
         t = internal["t"]
         q = _measured(values, t)
         if internal["frozen"]:
@@ -365,14 +405,26 @@ class AcrobatController(support.AcrobatSlave):
         else:
             outputs, solution, phase, direction = self._evaluate(values, internal)
         new = dict(internal)
+        if solution is None:  # no valid measurement yet: u = 0 over this step, nothing frozen
+            if not internal["waited"]:
+                self.event(f"t = {t!r} s: measurement_valid = false (no measurement yet: the importer exchanged no "
+                           "values before this step); u = 0, nothing announced")
+            new["waited"] = True
+            return new
         if not internal["frozen"]:
             new["frozen"] = True
-            new["q_start"] = tuple(float(v) for v in _measured(values, internal["t"]))  # as _evaluate saw it
-            new["t_start"] = t
+            q_start = tuple(float(v) for v in _measured(values, internal["t"]))  # as _evaluate saw it
+            t_start = t
+            if internal["waited"] and not values["feedback"]:
+                # a Jacobi master without a start-up exchange: the plant flies the u = 0 read before
+                # this step over [t, t + h]; the schedule starts where its first command arrives
+                q_start, t_start = self._after_waiting_step(values, q_start, h), t + h
+                solution = self._plan(values, q_start)[0]
+            new["q_start"], new["t_start"] = q_start, t_start
             self.event(
-                f"t = {t!r} s: plan from psi = {values['psi']!r}, theta = {values['theta']!r} rad: case {solution.case}, "
+                f"t = {t_start!r} s: plan from psi = {q_start[0]!r}, theta = {q_start[1]!r} rad: case {solution.case}, "
                 f"k_shift = {solution.k_shift}, T = {solution.T!r} s, switches at "
-                f"{[t + s for s in solution.switch_times]!r} s, mode {'feedback' if values['feedback'] else 'schedule'}"
+                f"{[t_start + s for s in solution.switch_times]!r} s, mode {'feedback' if values['feedback'] else 'schedule'}"
             )
         if values["feedback"]:
             new["phase"], new["direction"] = phase, direction
@@ -386,13 +438,21 @@ class AcrobatController(support.AcrobatSlave):
                     f"t = {t!r} s: {Phase(internal['last_phase']).name} -> {Phase(phase).name}, u = {outputs['u']!r} rad/s"
                 )
             new["last_phase"] = phase
-        if not values["feedback"]:
+        if not values["feedback"] and new["t_start"] <= t:
             t_start = new["t_start"]
             for ts in tuple(solution.switch_times) + (solution.T,):
                 if t < t_start + ts < t + h:
                     self.event(f"t = {t_start + ts!r} s: scheduled switch inside the step [{t!r}, {t + h!r}] s "
                                "(the command changes at the next communication point)")
         return new
+
+
+    def _after_waiting_step(self, values, q, h):
+        """The posture after ``h`` seconds of ``u = 0`` from ``q``: psi held, theta advanced by
+        ``P0 h/(M1 + A1 cos psi)`` (the exact flow of (3) for u = 0, (8))."""
+        body, _ = self._problem(values)
+        psi, theta = q
+        return psi, theta + values["P0"] * (h / body.inertia.total(psi))
 
 
 support.keep_first_definitions()  # pythonfmu re-runs this file per instance: free the copies

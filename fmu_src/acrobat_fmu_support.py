@@ -38,6 +38,7 @@ import os
 import pickle
 import sys
 import threading
+from dataclasses import dataclass
 from pathlib import Path
 from types import ModuleType
 from typing import Any, Callable, Iterable, Mapping
@@ -49,6 +50,8 @@ from pythonfmu.variables import Boolean, Integer, Real
 
 __all__ = [
     "AcrobatSlave",
+    "Variable",
+    "UNIT_DEFINITIONS",
     "BUNDLE_DIR",
     "CAPABILITY_FLAGS",
     "LOG_CATEGORIES",
@@ -86,6 +89,38 @@ LOG_CATEGORIES: dict[str, str] = {
 }
 
 _NAN = math.nan
+
+
+#: SI base-unit exponents of the units the FMUs use (FMI 2.0 ``<BaseUnit>``); equal to
+#: ``plant.UNIT_DEFINITIONS`` (checked by a test): the controller FMU bundles no ``plant``.
+UNIT_DEFINITIONS: dict[str, dict[str, int]] = {
+    "1": {},
+    "s": {"s": 1},
+    "kg": {"kg": 1},
+    "m": {"m": 1},
+    "kg.m2": {"kg": 1, "m": 2},
+    "rad": {"rad": 1},
+    "rad/s": {"rad": 1, "s": -1},
+    "kg.m2/s": {"kg": 1, "m": 2, "s": -1},
+    "m/s": {"m": 1, "s": -1},
+    "m/s2": {"m": 1, "s": -2},
+}
+
+
+@dataclass(frozen=True)
+class Variable:
+    """One row of a slave's variable table (an FMI 2.0 ScalarVariable): the same fields as
+    ``plant.Variable`` (checked by a test), so either kind of table drives :class:`AcrobatSlave`."""
+
+    name: str
+    causality: str  # parameter | input | output
+    variability: str  # fixed | tunable | continuous | discrete
+    type: str  # Real | Integer | Boolean
+    unit: str  # a key of UNIT_DEFINITIONS
+    description: str
+    start: float | int | bool
+    min: float | None = None
+    max: float | None = None
 
 
 # --------------------------------------------------------------------------------------------
@@ -367,6 +402,8 @@ class AcrobatSlave(Fmi2Slave):
         for spec in self.VARIABLES:
             self._register(spec)
         self._vr_of = {v.name: v.value_reference for v in self.vars.values()}
+        self._input_names_all = tuple(v.name for v in self.VARIABLES if v.causality == "input")
+        self._terminated = False  # fmi2Terminate was called: no more steps or sets (FMI 2.0 state machine)
         self._fast = {}
         for t in _PY_TYPES:
             out_vrs = frozenset(self._output_vrs[t])
@@ -377,6 +414,12 @@ class AcrobatSlave(Fmi2Slave):
         # Real, the type read and written at every step, gets its own get_real/set_real
         self._real_table, self._real_outputs, self._real_known, self._real_inputs = self._fast["Real"][:4]
         guard_runtime_exit(self.resources)
+        try:  # the script is imported by now: the host's sys.path is given back at once (in an
+            # extracted FMU only: pythonfmu's builder removes the entry it inserted itself)
+            if self.resources and (Path(self.resources) / "slavemodule.txt").is_file():
+                self._forget_sys_path_entry()
+        except Exception:  # pragma: no cover - never an fmi2Fatal from the bookkeeping
+            pass
 
     # ---- variables ------------------------------------------------------------------------
     def _register(self, spec) -> None:
@@ -454,12 +497,35 @@ class AcrobatSlave(Fmi2Slave):
                     self._outputs = dict(self.compute_outputs(self._values, self._internal))
                 else:
                     self._outputs = self._initial_outputs()
-            except Exception as exc:  # an output that cannot be computed is NaN, and reported once
-                self._report(Fmi2Status.warning, f"outputs not computable (NaN until the inputs change): {exc}")
+            except Exception as exc:  # an output that cannot be computed is NaN: an error of this FMU
                 self._outputs = {}
+                self._not_finite(f"outputs not computable (NaN): {exc}")
             self._drop_unrepresentable(self._outputs)
+            self._check_finite(self._outputs)
             self._fill_table(self._outputs)
         return self._outputs
+
+    def _check_finite(self, outputs: dict) -> None:
+        """A Real output that is not finite is an error of this FMU, never an OK value: an Error
+        line names it, and (after initialization) the run stops at the next doStep (fmi2Discard).
+        pythonfmu's getters cannot return fmi2Error, so the value read is NaN with that log line."""
+        try:
+            bad = [n for n in self._output_names["Real"] if n in outputs and not math.isfinite(float(outputs[n]))]
+            if not bad:
+                return
+            shown = ", ".join(f"`{n}` = {float(outputs[n])!r}" for n in bad[:4]) + (" ..." if len(bad) > 4 else "")
+            inputs = ", ".join(f"`{n}` = {self._values[n]!r}" for n in self._input_names_all)
+            for name in bad:
+                outputs[name] = _NAN
+            self._not_finite(f"output {shown} is not finite (inputs {inputs}); read as NaN")
+        except Exception:  # never an fmi2Fatal from the check itself
+            pass
+
+    def _not_finite(self, message: str) -> None:
+        if self._error is None and self._internal.get("initialized"):
+            self._fail(message)
+        else:
+            self._report(Fmi2Status.error, message)
 
     def _fill_table(self, outputs: Mapping[str, Any]) -> None:
         """Every output into the getters' tables, as its getter returns it (converted, or the default
@@ -634,6 +700,8 @@ class AcrobatSlave(Fmi2Slave):
 
     def _do_step(self, current_time: float, step_size: float) -> bool:
         try:
+            if self._refuse_when_terminated(f"doStep(currentCommunicationPoint = {current_time!r})"):
+                return False
             if not self._internal.get("initialized") and self._error is None:
                 if "t" not in self._internal:
                     self._internal["t"] = float(self._internal.get("start_time", 0.0))
@@ -665,13 +733,24 @@ class AcrobatSlave(Fmi2Slave):
 
     def terminate(self):
         try:
+            self._terminated = True
             self._forget_sys_path_entry()
         except Exception:
             pass
 
+    def _refuse_when_terminated(self, call: str) -> bool:
+        """True (and an Error line) if the instance is terminated: FMI 2.0 allows only the getters,
+        fmi2Reset and fmi2FreeInstance after fmi2Terminate."""
+        if not self._terminated:
+            return False
+        self._report(Fmi2Status.error, f"{call} after fmi2Terminate: refused (FMI 2.0 allows only get*, "
+                     "fmi2Reset and fmi2FreeInstance in the terminated state)", once=False)
+        return True
+
     def _forget_sys_path_entry(self) -> None:
-        """pythonfmu inserts ``resources/`` into ``sys.path`` once per instantiation and never removes
-        it; after the script is imported nothing needs it, so each instance removes one entry."""
+        """pythonfmu's C++ layer inserts ``resources/`` at ``sys.path[0]`` once per instantiation
+        (before it imports the script) and never removes it; nothing needs it after the import (the
+        bundle is imported by absolute path), so each instance removes its entry in ``__init__``."""
         if self._sys_path_cleaned or not self.resources:
             return
         self._sys_path_cleaned = True
@@ -705,6 +784,8 @@ class AcrobatSlave(Fmi2Slave):
         return var
 
     def _set(self, vrs, values, type_: str) -> None:
+        if self._terminated and self._refuse_when_terminated(f"set{type_}(valueReference = {list(vrs)!r})"):
+            return
         for vr, value in zip(vrs, values):
             try:
                 var = self._variable(vr, type_)
@@ -733,6 +814,8 @@ class AcrobatSlave(Fmi2Slave):
         """:meth:`_set` for inputs written directly (parameters and anything unusual take :meth:`_set`)."""
         done = 0
         try:
+            if self._terminated:
+                raise RuntimeError  # _set refuses it with its log line
             table, _, _, inputs, convert, _, _ = self._fast[type_]
             stored = self._values
             for vr, value in zip(vrs, values):
@@ -769,6 +852,8 @@ class AcrobatSlave(Fmi2Slave):
     def set_real(self, vrs, values):
         done = 0
         try:  # _fast_set(vrs, values, "Real"), written out
+            if self._terminated:
+                raise RuntimeError  # _set refuses it with its log line
             inputs, table, stored = self._real_inputs, self._real_table, self._values
             for vr, value in zip(vrs, values):
                 name = inputs[vr]

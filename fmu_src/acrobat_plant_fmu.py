@@ -6,12 +6,17 @@ isolation): the variables are ``plant.PLANT_VARIABLES`` plus the optional announ
 ``u_after_3``); each doStep is the exact flow ``plant.flow`` of (3) for the joint rate held
 constant over the step, so the result does not depend on the step size.
 
-With ``apply_switch = true`` the plant applies the changes of u announced by the controller inside
+With ``apply_switch = true`` (the default) the plant applies the changes of u announced by the controller inside
 its own step: each announced time with ``t < t_k < t + h`` (in order; times at or before the step
 start, or at or after its end, are ignored) starts a piece flown exactly with ``u_after_k``, so the
 coupled result is exact on any communication grid (even a fixed-step master's), also when two or
 three changes (a singular arc shorter than the step, then the arrival) fall into one step. A
-repeated change (same time, same u: the controller's padding) is a no-op.
+repeated change (same time, same u: the controller's padding) is a no-op. The announced times start
+at -inf: an unconnected announced-switch input announces nothing, whatever the start time.
+
+The Boolean output ``valid`` is always true: connected to the controller's ``measurement_valid``,
+it tells the controller that ``psi, theta`` are the plant's, and not the 0 an importer starts every
+input at when it exchanges no values before the first step (``fmpy.ssp``).
 """
 from __future__ import annotations
 
@@ -33,8 +38,8 @@ _EXTRA_PARAMETERS = (
     _plant.Variable(
         "apply_switch", "parameter", "fixed", "Boolean", "1",
         "If true, apply the announced switches (inputs t_switch, u_after, t_switch_2, u_after_2, t_switch_3, "
-        "u_after_3) inside the step that contains them",
-        False,
+        "u_after_3) inside the step that contains them (default); an unconnected one announces nothing",
+        True,
     ),
 )
 _ANNOUNCED = (("t_switch", "u_after"), ("t_switch_2", "u_after_2"), ("t_switch_3", "u_after_3"))
@@ -42,7 +47,7 @@ _EXTRA_INPUTS = (
     _plant.Variable(
         "t_switch", "input", "continuous", "Real", "s",
         "Announced switch time (controller's t_next_switch); used only if apply_switch and t < t_switch < t + h",
-        0.0,
+        -math.inf,
     ),
     _plant.Variable(
         "u_after", "input", "continuous", "Real", "rad/s",
@@ -56,7 +61,7 @@ _MORE_INPUTS = (
         "t_switch_2", "input", "continuous", "Real", "s",
         "Second announced change time (controller's t_switch_2), >= t_switch; used only if apply_switch and "
         "t < t_switch_2 < t + h",
-        0.0,
+        -math.inf,
     ),
     _plant.Variable(
         "u_after_2", "input", "continuous", "Real", "rad/s",
@@ -67,7 +72,7 @@ _MORE_INPUTS = (
         "t_switch_3", "input", "continuous", "Real", "s",
         "Third announced change time (controller's t_switch_3), >= t_switch_2; used only if apply_switch and "
         "t < t_switch_3 < t + h",
-        0.0,
+        -math.inf,
     ),
     _plant.Variable(
         "u_after_3", "input", "continuous", "Real", "rad/s",
@@ -77,11 +82,22 @@ _MORE_INPUTS = (
 )
 
 
+#: appended last, so that every earlier value reference stays
+_VALID = (
+    _plant.Variable(
+        "valid", "output", "discrete", "Boolean", "1",
+        "Always true: psi, theta are the plant's state (connect to the controller's measurement_valid; an importer "
+        "that starts inputs at false without a start-up exchange passes false before its first exchange)",
+        True,
+    ),
+)
+
+
 def _table():
     params = tuple(v for v in _plant.PLANT_VARIABLES if v.causality == "parameter")
     inputs = tuple(v for v in _plant.PLANT_VARIABLES if v.causality == "input")
     outputs = tuple(v for v in _plant.PLANT_VARIABLES if v.causality == "output")
-    return params + _EXTRA_PARAMETERS + inputs + _EXTRA_INPUTS + outputs + _MORE_INPUTS
+    return params + _EXTRA_PARAMETERS + inputs + _EXTRA_INPUTS + outputs + _MORE_INPUTS + _VALID
 
 
 _PLANT_PARAMETERS = tuple(v.name for v in _plant.PLANT_VARIABLES if v.causality == "parameter")
@@ -119,8 +135,8 @@ class AcrobatPlant(support.AcrobatSlave):
         psi, theta, u = internal["psi"], internal["theta"], values["u"]
         if type(t) is float and type(psi) is float and type(theta) is float and type(u) is float:
             # what plant.outputs computes for floats, without its copy into table order
-            return _output_values(t, psi, theta, u, body, params)
-        return _plant.outputs(t, (psi, theta), u, body, params)
+            return dict(_output_values(t, psi, theta, u, body, params), valid=True)
+        return dict(_plant.outputs(t, (psi, theta), u, body, params), valid=True)
 
     def step(self, values, internal, t, h):
         params, body = self._derived
