@@ -78,14 +78,25 @@ def test_build_writes_both_fmus_with_bundled_sources(built_fmus):
             assert "resources/acrobat_fmu_support.py" in names
             assert f"binaries/linux64/{name}.so" in names
             assert not [n for n in names if "__pycache__" in n or n.endswith(".pyc")]
-            # the bundled packages are byte-identical copies of the sources the tests use
+            # the bundled packages are byte-identical copies of the sources the tests use; the
+            # controller bundles only controller/ (its scalar law needs no numpy, the plant's does)
+            bundled = ("controller",) if name == "AcrobatController" else ("controller", "plant")
             for package in ("controller", "plant"):
                 sources = sorted(p for p in (ROOT / package).glob("*.py"))
                 assert sources
                 for src in sources:
-                    assert z.read(f"resources/acrobat_bundle/{package}/{src.name}") == src.read_bytes(), src
+                    entry = f"resources/acrobat_bundle/{package}/{src.name}"
+                    if package in bundled:
+                        assert z.read(entry) == src.read_bytes(), src
+                    else:
+                        assert entry not in names, entry
             assert z.read("resources/acrobat_fmu_support.py") == (ROOT / "fmu_src/acrobat_fmu_support.py").read_bytes()
-            assert b"numpy" in z.read("resources/requirements.txt")
+            requirements = z.read("resources/requirements.txt").decode()
+            if name == "AcrobatController":  # nothing to install: every line is a comment
+                assert requirements.strip() and all(line.startswith("#") for line in requirements.splitlines())
+                assert "documentation/index.html" in names
+            else:
+                assert "numpy" in requirements
 
 
 def test_build_cli_is_quick_and_leaves_no_trace(tmp_path):
@@ -183,7 +194,8 @@ def test_model_description(built_fmus, name):
     assert {u.variable.name for u in md.initialUnknowns} == outputs
     deps = {u.variable.name: {d.name for d in u.dependencies} for u in md.outputs}
     if name == "AcrobatController":
-        assert all(d == {"psi", "theta"} for d in deps.values())  # direct feedthrough of the measured state
+        # direct feedthrough of the measured state (and of whether it is one yet)
+        assert all(d == {"psi", "theta", "measurement_valid"} for d in deps.values())
     else:
         assert deps["psi"] == deps["theta"] == deps["cm_x"] == set()  # state only: no algebraic loop
         assert deps["psi_dot"] == deps["theta_dot"] == deps["angular_momentum"] == {"u"}
@@ -304,8 +316,10 @@ def test_a_nan_measurement_reads_as_nan_outputs_with_the_reason():
     assert c.step(0.0, 0.01)
     c.set(psi=math.nan)
     assert math.isnan(c.get("u")) and math.isnan(c.get("t_next_switch"))
-    warnings = [m.msg for m in c.messages(status=1)]
-    assert any("`psi` = nan: the measured posture must be finite (rad)" in w for w in warnings), warnings
+    # an output that is not finite is an error of the FMU (issue 10), never an OK value
+    errors = [m.msg for m in c.messages(status=3)]
+    assert any("`psi` = nan: the measured posture must be finite (rad)" in e for e in errors), errors
+    assert c.step(0.01, 0.01) is False  # and the run stops there
 
 
 def test_plant_warns_once_when_the_joint_passes_the_folded_posture():
@@ -482,7 +496,7 @@ def test_plant_applies_announced_switch_inside_its_step():
     assert s.get("psi") == pytest.approx(q[0], abs=1e-14) and s.get("theta") == pytest.approx(q[1], abs=1e-12)
     assert any("announced switch applied" in m.msg for m in s.messages())
     # a switch time outside the open step, or apply_switch off, changes nothing
-    off = Slave(AcrobatPlant).init()
+    off = Slave(AcrobatPlant, apply_switch=False).init()
     off.set(u=-5.0, t_switch=0.3, u_after=2.0)
     assert off.step(0.1, 0.5) and off.get("psi") == pytest.approx(-2.5, abs=1e-14)
 

@@ -35,7 +35,8 @@ def fmpy(*args, cwd) -> subprocess.CompletedProcess:
 def read_csv(path: Path) -> dict[str, np.ndarray]:
     with open(path, newline="") as f:
         rows = list(csv.reader(f))
-    header, data = rows[0], np.array([[float(x) for x in r] for r in rows[1:]])
+    booleans = {"True": 1.0, "False": 0.0}  # fmpy writes Boolean outputs (the plant's valid) as True/False
+    header, data = rows[0], np.array([[booleans.get(x) if x in booleans else float(x) for x in r] for r in rows[1:]])
     return {name: data[:, i] for i, name in enumerate(header)}
 
 
