@@ -44,6 +44,7 @@ __all__ = [
     "run_libcosim_ssp",
     "run_ecos",
     "run_ecos_ssp",
+    "run_fmpy_ssp",
     "ssp_parameter_set_names",
     "NATIVE_HOST_SOURCE",
     "compile_native_host",
@@ -51,6 +52,9 @@ __all__ = [
     "extract_fmu",
     "run_native_host",
     "run_isolated",
+    "STOCK_VENV",
+    "stock_python",
+    "run_stock_host",
     "DIVER_PROBLEM",
     "PAIR_CONNECTIONS",
     "ANNOUNCED_CONNECTIONS",
@@ -512,6 +516,37 @@ def ssp_parameter_set_names(ssp: str | os.PathLike) -> list[str]:
     return list(dict.fromkeys(names))
 
 
+# -------------------------------------------------------------------------------------- fmpy.ssp
+
+
+def run_fmpy_ssp(
+    ssp: str | os.PathLike,
+    step: float,
+    stop_time: float,
+    observe: Mapping[str, Sequence[str]],
+) -> Trajectory:
+    """Run an SSP system file through ``fmpy.ssp.simulate_ssp`` as a user would: no
+    ``parameter_set`` (fmpy then ignores the SSP's ParameterBindings: the FMUs' defaults hold).
+
+    fmpy's master (read in ``fmpy/ssp/simulation.py``): every connector starts at 0 (False), the
+    FMUs are stepped one after the other with the inputs set from the connector values before the
+    step, and the connections are applied only after all FMUs stepped (Jacobi, no start-up
+    exchange); its time is a running sum ``time += step_size``, and each row holds the values
+    after the step stamped with the step's start. Here the rows are restamped with their end,
+    ``k h`` (k = 1..n), so that ``time[k]`` is the time the values belong to.
+    """
+    from fmpy.ssp.simulation import simulate_ssp
+
+    started = time.perf_counter()
+    rows = simulate_ssp(os.fspath(ssp), stop_time=stop_time, step_size=step)
+    seconds = time.perf_counter() - started
+    n = len(rows)
+    values = {f"{instance}.{name}": np.asarray(rows[f"{instance}.{name}"], dtype=float)
+              for instance, names in observe.items() for name in names}
+    tool = f"fmpy.ssp.simulate_ssp (fmpy {_version('fmpy')}, SSP {Path(ssp).name}, no parameter_set, h = {step:g} s)"
+    return Trajectory(tool, np.arange(1, n + 1) * step, values, n / seconds if seconds > 0 else float("inf"))
+
+
 # ------------------------------------------------------------------------------------ native host
 
 
@@ -598,10 +633,53 @@ def run_native_host(
     return Trajectory(tool, data[:, 0], values, rate), done.stderr
 
 
+# ------------------------------------------------------------------------ a stock CPython host
+
+#: the second venv: a stock CPython (this interpreter's base) with only libcosimpy and ecospy
+STOCK_VENV = Path(__file__).resolve().parents[1] / ".venv-stock"
+STOCK_HOST = Path(__file__).resolve().parent / "stock_host.py"
+STOCK_PACKAGES = ("libcosimpy", "ecospy")
+
+
+def stock_python() -> Path:
+    """The interpreter of :data:`STOCK_VENV`, created on first use: ``python -m venv`` from this
+    interpreter's base installation (no site-packages of ours) and ``pip install`` of libcosimpy and
+    ecospy at the versions installed here, as a user installs them (they pull no numpy). Raises
+    RuntimeError with pip's message when that fails (no index reachable); a test then fails."""
+    pins = [f"{name}=={_version(name)}" for name in STOCK_PACKAGES]
+    python = STOCK_VENV / "bin" / "python"
+    stamp = STOCK_VENV / ".installed"
+    if python.exists() and stamp.exists() and stamp.read_text() == " ".join(pins):
+        return python
+    base = Path(sys.base_prefix) / "bin" / f"python{sys.version_info.major}.{sys.version_info.minor}"
+    for command in ([str(base), "-m", "venv", "--clear", str(STOCK_VENV)],
+                    [str(python), "-m", "pip", "install", "-q", "--disable-pip-version-check", *pins]):
+        done = subprocess.run(command, capture_output=True, text=True, timeout=600)
+        if done.returncode != 0:
+            raise RuntimeError(f"`{' '.join(command)}` failed ({done.returncode}): {done.stderr.strip()[-2000:]}")
+    stamp.write_text(" ".join(pins))
+    return python
+
+
+def run_stock_host(spec: Mapping, *, timeout: float = 120.0) -> dict:
+    """Run ``tests/stock_host.py`` with ``spec`` in the stock venv; returns its JSON report.
+    A crash of the host (an FMU that imports numpy: exit 139 or an error) is a RuntimeError with its stderr."""
+    python = stock_python()
+    done = subprocess.run([str(python), str(STOCK_HOST), json.dumps(spec, default=os.fspath)],
+                          capture_output=True, text=True, timeout=timeout, env={"PATH": "/usr/bin:/bin"})
+    if done.returncode != 0:
+        how = (f"was killed by {signal.Signals(-done.returncode).name}" if done.returncode < 0
+               else f"exited with {done.returncode}")
+        tail = "\n".join(done.stderr.strip().splitlines()[-15:])
+        raise RuntimeError(f"the stock host ({python}) {how}; its stderr ends with:\n{tail}")
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
 # ------------------------------------------------------------------------ isolated runs
 
 
-_RUNNERS = {"libcosim": run_libcosim, "libcosim_ssp": run_libcosim_ssp, "ecos": run_ecos, "ecos_ssp": run_ecos_ssp}
+_RUNNERS = {"libcosim": run_libcosim, "libcosim_ssp": run_libcosim_ssp, "ecos": run_ecos, "ecos_ssp": run_ecos_ssp,
+            "fmpy_ssp": run_fmpy_ssp}
 
 
 def run_isolated(runner: str, *, timeout: float = 120.0, repeat: int = 1, **kwargs) -> Trajectory:
