@@ -252,6 +252,9 @@ def test_slave_modules_are_isolated_from_the_host():
 # the slave classes, directly (no binary)
 # ---------------------------------------------------------------------------------------------
 BAD_PARAMETERS = [
+    (AcrobatController, "noise_seed", -5, "[0, 2^31)"),  # the problem file's bound (acrobat.problem.natural)
+    (AcrobatController, "noise_period", 0.0, ">= 1e-9"),
+    (AcrobatController, "robust_margin", 1.0, "[0, 1)"),
     (AcrobatController, "M", 0.0, "> 0"),
     (AcrobatController, "J_l", -1.0, "> 0"),
     (AcrobatController, "l", math.nan, "finite"),
@@ -1005,3 +1008,91 @@ def test_target_modulo_and_fold_margin_reach_the_fmu():
                                fold_margin=kwargs.get("fold_margin", 0.0))
         assert c.get("k_shift") == sol.k_shift and c.get("t_arrival") == sol.T, kwargs
     assert Slave(AcrobatController, theta_r=theta_r, target_modulo=True).init().get("k_shift") != 0
+
+
+# ---------------------------------------------------------------------------------------------
+# doors as strict as the command line's, the FMI state machine, finite outputs (issue 10)
+# ---------------------------------------------------------------------------------------------
+def test_controller_parameters_have_the_problem_files_bounds():
+    """Each controller parameter refuses what the problem file refuses (acrobat.problem.SCHEMA), and
+    accepts its edge values: a value the CLI accepts runs, one it refuses is refused by the FMU."""
+    from acrobat.problem import ProblemError, SCHEMA
+
+    cases = {  # FMU name -> (problem-file key, refused values, accepted values)
+        "noise_seed": (("robustness", "noise_seed"), [-5, -1], [0, 2**31 - 1]),
+        "noise_std": (("robustness", "noise_std"), [-1e-3, math.inf, math.nan], [0.0, 0.1]),
+        "noise_period": (("robustness", "noise_period"), [0.0, 1e-10, math.inf], [1e-9, 1e-3]),
+        "robust_margin": (("robustness", "margin"), [-0.1, 1.0, math.nan], [0.0, 0.5]),
+        "fold_margin": (("options", "fold_margin"), [-0.1, PI, math.nan], [0.0, 1.0]),
+        "u_max": (("motion", "u_max"), [0.0, -5.0, math.inf], [5.0]),
+        "P0": (("motion", "P0"), [0.0, math.nan], [170.0, -170.0]),
+        "M": (("body", "M"), [0.0, -1.0, math.inf], [30.0]),
+    }
+    for name, ((section, key), refused, accepted) in cases.items():
+        check = SCHEMA[section].keys[key].check
+        for value in refused:
+            with pytest.raises(ProblemError):
+                check(f"{section}.{key}", value)
+            s = Slave(AcrobatController, **{name: value}).init()
+            assert s.step(0.0, 0.01) is False, (name, value)
+            assert any(f"`{name}`" in m.msg for m in s.messages(status=3)), (name, value)
+        for value in accepted:
+            check(f"{section}.{key}", value)
+            s = Slave(AcrobatController, **{name: value}).init()
+            assert s.step(0.0, 0.01) is True, (name, value, [m.msg for m in s.messages(status=3)])
+
+
+@pytest.mark.parametrize("cls", [AcrobatController, AcrobatPlant], ids=["controller", "plant"])
+def test_do_step_and_set_after_terminate_are_refused_with_a_log_line(cls):
+    """FMI 2.0 (state machine, section 4.2.4): after fmi2Terminate only the getters, fmi2Reset and
+    fmi2FreeInstance; a doStep or a set then is refused with one Error line."""
+    s = Slave(cls).init()
+    assert s.step(0.0, 0.01)
+    before = s.all_values()
+    s.fmu.terminate()
+    assert s.step(0.01, 0.01) is False
+    first_input = next(v.name for v in s.fmu.vars.values() if v.causality.name == "input" and type(v).__name__ == "Real")
+    s.set(**{first_input: 0.25})
+    errors = [m.msg for m in s.messages(status=3)]
+    assert any("doStep(currentCommunicationPoint = 0.01) after fmi2Terminate: refused" in e for e in errors), errors
+    assert any("setReal" in e and "after fmi2Terminate" in e for e in errors), errors
+    assert s.all_values() == before or all(same(before[k], v) for k, v in s.all_values().items())
+
+
+def test_an_output_that_is_not_finite_is_an_error():
+    """The plant with u = 1e308 (finite, so the input is accepted): its rate outputs overflow. Each
+    non-finite output is an Error line naming it, it reads as NaN, and the run stops there."""
+    s = Slave(AcrobatPlant).init()
+    assert s.step(0.0, 0.01)
+    s.set(u=1e308)
+    outputs = {v.name for v in s.fmu.vars.values() if v.causality.name == "output"}
+    values = {name: v for name, v in s.all_values().items() if name in outputs}
+    bad = [name for name, v in values.items() if isinstance(v, float) and not math.isfinite(v)]
+    assert bad and all(math.isnan(values[name]) for name in bad), values
+    errors = [m.msg for m in s.messages(status=3)]
+    assert any("is not finite" in e and "`u` = 1e+308" in e for e in errors), errors
+    assert s.step(0.01, 0.01) is False
+
+
+def test_controller_waits_for_a_valid_measurement_then_plans_past_the_next_step():
+    """measurement_valid = false (an importer's zero start, fmpy.ssp): u = 0, every announced time is
+    now, nothing frozen. At the first valid measurement q(t) the schedule is solved from the posture
+    after one more step of u = 0 (exact flow of (3) for u = 0: psi held, theta + P0 h/(M1 + A1 cos psi))
+    and starts at t + h."""
+    h = 0.01
+    c = Slave(AcrobatController, psi=0.0, theta=0.0, measurement_valid=False).init()
+    assert c.get("u") == 0.0 and c.get("t_next_switch") == 0.0 and c.get("t_switch_3") == 0.0
+    assert c.step(0.0, h)
+    assert c.get("u") == 0.0 and c.get("t_next_switch") == h and c.get("u_next") == 0.0
+    q1 = plant.flow((0.0, PI / 2), 0.0, h, controller.DIVER, 170.0)  # the plant's state after its u = 0 step
+    c.set(psi=float(q1[0]), theta=float(q1[1]), measurement_valid=True)
+    assert c.step(h, h)
+    q2 = (float(q1[0]), float(q1[1]) + 170.0 * (h / (controller.DIVER.inertia.M1 + controller.DIVER.inertia.A1)))
+    expected = controller.solve(controller.DIVER, 170.0, 5.0, q2, (0.0, 3.5 * PI))
+    assert c.get("t_arrival") == 2 * h + expected.T and c.get("u") == expected.arcs[0].u
+    assert c.get("t_next_switch") == 2 * h + expected.arcs[0].t_end
+    # feedback mode: waits the same way, then decides from each valid measurement
+    f = Slave(AcrobatController, feedback=True, measurement_valid=False).init()
+    assert f.step(0.0, h) and f.get("u") == 0.0
+    f.set(measurement_valid=True)
+    assert f.step(h, h) and f.get("u") == -5.0
