@@ -28,9 +28,12 @@ keeps turning with the conserved angular momentum).
 The first valid measurement (Boolean input ``measurement_valid``, start true: unconnected means
 every measurement is the plant's). An importer that starts every input at 0/false and exchanges
 nothing before the first step (``fmpy.ssp.simulate_ssp``) passes the plant's ``valid = true``
-output as false at its first step: the measured ``psi = theta = 0`` are no measurement. While no
-valid measurement has arrived the controller commands ``u = 0`` and announces nothing (every
-announced time is the current time, which a plant ignores). Such an importer is a Jacobi master
+output as false at its first step: the measured ``psi = theta = 0`` are no measurement. A false is
+honoured at the first doStep only, the one place where it can mean "the importer's start values":
+fmpy.ssp sets every input the SSP lists, connected or not, so a listed but unconnected
+``measurement_valid`` stays false for good, and the measurements after the first step are the
+plant's all the same. At that first step the controller commands ``u = 0`` and announces nothing
+(every announced time is the current time, which a plant ignores). Such an importer is a Jacobi master
 (every link one step late), so at the first valid measurement ``q(t)`` the plant is flying this
 ``u = 0`` over ``[t, t + h]`` as well: the schedule is solved from the state that step reaches,
 ``psi(t)``, ``theta(t) + P0 h/(M1 + A1 cos psi(t))`` (the exact flow (3) for ``u = 0``), and starts at
@@ -130,8 +133,9 @@ _VARIABLES = (
         "under model mismatch, O(h) later); false: arrive at x1 = 0", False),
     # appended last, so that every earlier value reference stays
     Var("measurement_valid", "input", "discrete", "Boolean", "1",
-        "true: psi, theta are the plant's (connect the plant's output valid); false: no measurement yet (an importer "
-        "that starts inputs at false without a start-up exchange): u = 0, nothing announced", True),
+        "true: psi, theta are the plant's (connect the plant's output valid); false at the first doStep: no measurement "
+        "yet (an importer that starts inputs at false without a start-up exchange): u = 0 over that step, nothing "
+        "announced; a false at a later step is not used", True),
 )
 
 #: how many upcoming changes of u the controller announces (t_next_switch/u_next, t_switch_2/u_after_2,
@@ -342,9 +346,19 @@ class AcrobatController(support.AcrobatSlave):
                    "x1": x1, "x2": x2, "switching_function": -1.0, "k_shift": 0}
         return outputs, None, int(Phase.FIRST_ARC), 0
 
+    @staticmethod
+    def _waits_now(values, internal) -> bool:
+        """The doStep from this state has no measurement: the first one, with measurement_valid false."""
+        return not values["measurement_valid"] and not internal["frozen"] and not internal["waited"]
+
     def _evaluate(self, values, internal):
-        if not internal["frozen"] and not values["measurement_valid"]:
+        if not internal["frozen"] and (internal["waited"] or not values["measurement_valid"]):
+            # before the first doStep without a measurement, and after it until the next doStep plans:
+            # the u = 0 a Jacobi master hands the plant for the step after the wait
             return self._waiting_outputs(values, internal)
+        return self._evaluate_law(values, internal)
+
+    def _evaluate_law(self, values, internal):
         t = internal["t"]
         q = _measured(values, t)
         if internal["frozen"]:
@@ -405,12 +419,13 @@ class AcrobatController(support.AcrobatSlave):
         else:
             outputs, solution, phase, direction = self._evaluate(values, internal)
         new = dict(internal)
-        if solution is None:  # no valid measurement yet: u = 0 over this step, nothing frozen
-            if not internal["waited"]:
-                self.event(f"t = {t!r} s: measurement_valid = false (no measurement yet: the importer exchanged no "
-                           "values before this step); u = 0, nothing announced")
+        if self._waits_now(values, internal):  # no valid measurement yet: u = 0 over this step, nothing frozen
+            self.event(f"t = {t!r} s: measurement_valid = false (no measurement yet: the importer exchanged no "
+                       "values before this step); u = 0, nothing announced")
             new["waited"] = True
             return new
+        if solution is None:  # the doStep after the wait: the law from this measurement on
+            outputs, solution, phase, direction = self._evaluate_law(values, internal)
         if not internal["frozen"]:
             new["frozen"] = True
             q_start = tuple(float(v) for v in _measured(values, internal["t"]))  # as _evaluate saw it

@@ -456,32 +456,47 @@ def test_libcosim_runs_the_system_file_exactly_with_the_announced_switches(syste
     assert error < EXACT
 
 
-def fmpy_ssp_model(times: np.ndarray, h: float, *, announced: bool) -> np.ndarray:
-    """Our Python model of ``fmpy.ssp.simulate_ssp`` (fmpy 0.3.32) on the acrobat pair in schedule mode.
-
-    Its scheme (read from fmpy/ssp/simulation.py): every connector starts at 0.0 and nothing is exchanged
-    before the first step; each step sets every input from its connector, steps every FMU, reads the
-    outputs, then copies outputs to connectors; the row stamped ``t_k`` (a running sum ``t += h``) holds
-    the values after the step to ``t_k + h``. So the controller's first doStep sees psi = theta = 0 and
-    solves its schedule from (0, 0), not from the plant's q0 = (0, pi/2); the plant flows its first step
-    with u = 0 (and announced times 0: ignored); step k >= 1 gets the schedule's command at t_k (and, if
-    announced, the schedule's remaining arc ends after t_k with the next arc's u, applied inside the step).
-    Returns the plant posture per row, shape (2, len(times)).
-    """
+def fmpy_ssp_plan(times: np.ndarray, h: float):
+    """``(Solution, t_start)``: the schedule the controller FMU solves under fmpy.ssp (see fmpy_ssp_model)."""
     from controller import DIVER, solve
     from plant import flow
 
     p = DIVER_PROBLEM
-    sol = solve(DIVER, p["P0"], p["u_max"], (0.0, 0.0), p["q_r"])
+    q1 = flow(np.array(p["q0"], dtype=float), 0.0, h, DIVER, p["P0"])  # the plant's first step: u = 0
+    inertia = DIVER.inertia.M1 + DIVER.inertia.A1 * np.cos(float(q1[0]))
+    q2 = (float(q1[0]), float(q1[1]) + p["P0"] * (h / inertia))  # and its second: the controller's u = 0
+    return solve(DIVER, p["P0"], p["u_max"], q2, p["q_r"]), times[1] + h
+
+
+def fmpy_ssp_model(times: np.ndarray, h: float, *, announced: bool) -> np.ndarray:
+    """Our Python model of ``fmpy.ssp.simulate_ssp`` (fmpy 0.3.32) on the acrobat pair in schedule mode.
+
+    Its scheme (read from fmpy/ssp/simulation.py): every connector the SSP lists starts at 0.0 and
+    nothing is exchanged before the first step; each step sets every listed input from its connector
+    (an unconnected one stays 0 for good), steps every FMU, reads the outputs, then copies outputs to
+    connectors; the row stamped ``t_k`` (a running sum ``t += h``) holds the values after the step to
+    ``t_k + h``. So the controller's first doStep sees psi = theta = 0 and ``measurement_valid`` false:
+    it commands u = 0 and announces nothing; the plant flies its first step with u = 0 (its inputs are
+    still 0) and its second with the controller's u = 0. At its second doStep the controller has the
+    plant's q(t_1) and solves the schedule from the posture after that second u = 0 step, starting at
+    ``t_1 + h`` (fmpy_ssp_plan); steps k >= 2 get that schedule's command at t_k (and, if announced, its
+    remaining arc ends after t_k with the next arc's u, applied inside the step).
+    Returns the plant posture per row, shape (2, len(times)).
+    """
+    from controller import DIVER
+    from plant import flow
+
+    p = DIVER_PROBLEM
+    sol, t0 = fmpy_ssp_plan(times, h)
     q = np.array(p["q0"], dtype=float)
     out = np.empty((2, len(times)))
     for k, t in enumerate(times):
-        if k == 0:
+        if k <= 1:
             u, inside = 0.0, []
         else:
-            u = sol.control(t)
-            i = sol.arc_index(t)
-            ends = [(a.t_end, sol.arcs[j + 1].u if j + 1 < len(sol.arcs) else 0.0)
+            u = sol.control(t, t0)
+            i = sol.arc_index(t, t0)
+            ends = [(t0 + a.t_end, sol.arcs[j + 1].u if j + 1 < len(sol.arcs) else 0.0)
                     for j, a in enumerate(sol.arcs) if j >= i]
             inside = [(ts, ua) for ts, ua in ends if t < ts < t + h] if announced else []
         t_piece = t
@@ -496,8 +511,9 @@ def fmpy_ssp_model(times: np.ndarray, h: float, *, announced: bool) -> np.ndarra
 def test_fmpy_ssp_runs_the_system_file(system_files, built_fmus, announced):
     """fmpy.ssp.simulate_ssp runs the build's file (its parameters passed as parameter_set, since it
     ignores ParameterBindings: cosim.ssp.fmpy_parameter_set): the result is our model of fmpy.ssp's
-    scheme (fmpy_ssp_model) to rounding. That scheme does not initialize the connectors, so the schedule
-    is solved from the wrong posture (0, 0): the run misses the target (checked), an fmpy.ssp limit."""
+    scheme (fmpy_ssp_model) to rounding. That scheme does not initialize the connectors; the controller
+    waits one step (measurement_valid false, or its first measurement) and plans from the plant's own
+    posture: with the announced switches the run is that plan's closed form, so the arrival is exact."""
     from cosim import read_ssp
     from cosim.ssp import fmpy_parameter_set
     from fmpy.ssp.simulation import simulate_ssp
@@ -513,14 +529,13 @@ def test_fmpy_ssp_runs_the_system_file(system_files, built_fmus, announced):
     print(f"fmpy.ssp, {'announced' if announced else 'plain'}: {deviation:.3g} rad from the model of its scheme")
     assert deviation < ROUNDING
     assert np.abs(rows["plant.angular_momentum"] - DIVER_PROBLEM["P0"]).max() < 1e-10  # (1) conserved
-    # the controller planned from (0, 0): its first switch is that plan's (case B-singular, 0.6283 s), not the
-    # diver's 0.5939 s, and the run ends off the diver's closed form
-    from controller import DIVER, solve
-
-    wrong_plan = solve(DIVER, DIVER_PROBLEM["P0"], DIVER_PROBLEM["u_max"], (0.0, 0.0), DIVER_PROBLEM["q_r"])
-    assert rows["controller.t_next_switch"][0] == wrong_plan.switch_times[0]
-    diver = simulate_problem(diver_problem(), built_fmus, step=h).solution
-    assert np.abs(q[:, -1] - exact_posture(diver, rows["time"][-1] + h)).max() > 1e-2
+    sol, t0 = fmpy_ssp_plan(rows["time"], h)
+    assert rows["controller.t_arrival"][-1] == t0 + sol.T
+    closed_form = exact_posture(sol, rows["time"][2:] + h - t0)
+    if announced:  # the plan's closed form at every row from its start on: the arrival is exact
+        assert np.abs(q[:, 2:] - closed_form).max() < EXACT
+    else:  # no announced switches: each change of u comes at the next grid point, O(h)
+        assert np.abs(q[:, -1] - closed_form[:, -1]).max() > 1e-3
 
 
 @pytest.mark.parametrize("step", (0.01, 0.001), ids=["h=10ms", "h=1ms"])
