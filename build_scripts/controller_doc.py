@@ -84,12 +84,13 @@ runs that problem. Communication step: any; <code>{e(step)}</code> s is the defa
 <ul>
 <li><b>Schedule mode</b> (<code>feedback = false</code>, the default): the time-optimal motion is solved
 once, from the first valid measurement, and played back. The six announced-switch connections let the
-plant change <code>u</code> at the exact switch instants inside its own step, so a fixed-step master
-(Jacobi or Gauss-Seidel) arrives exactly, to rounding, on any grid.</li>
+plant change <code>u</code> at the exact switch instants inside its own step, so a fixed-step Jacobi
+master that exchanges values before its first step (libcosim, ecos) gives the exact motion, to rounding, on any grid.</li>
 <li><b>A master that exchanges no values before its first step</b> (every input starts at 0 / false,
 <code>fmpy.ssp.simulate_ssp</code>): <code>measurement_valid</code> is false at that step; the controller
-commands <code>u = 0</code>, announces nothing, and solves the schedule from the first valid measurement
-carried over the step the plant flies with that <code>u = 0</code>. The arrival is exact, two steps later.</li>
+commands <code>u = 0</code>, announces nothing, and at the next step solves the schedule from the
+measurement carried over the step the plant then flies with that <code>u = 0</code>. The arrival is exact,
+less than two steps later. A false <code>measurement_valid</code> is honoured at the first step only.</li>
 <li>Unconnected <code>measurement_valid</code>: every measurement counts (start value true).</li>
 <li><b>Feedback mode</b> (<code>feedback = true</code>): <code>u</code> from the measured state at every
 step. Under a fixed-step master each decision comes one or two steps late: the arrival error is O(h).</li>

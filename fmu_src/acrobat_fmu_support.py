@@ -67,7 +67,8 @@ BUNDLE_DIR = "acrobat_bundle"
 
 #: Capability flags, set on purpose (the builder is given the same values explicitly).
 CAPABILITY_FLAGS: dict[str, bool] = {
-    # the FMU runs Python code: it needs a Python 3.11 interpreter with numpy and scipy
+    # the FMU runs Python code: the controller needs a CPython >= 3.10 (standard library only),
+    # the pythonfmu plant also numpy
     "needsExecutionTool": True,
     # each doStep integrates exactly over whatever step it is given
     "canHandleVariableCommunicationStepSize": True,

@@ -506,11 +506,14 @@ def test_a_fixed_parameter_changed_after_initialization_stops_the_run(built_fmus
     fmu = built_fmus[model]
     md = read_model_description(str(fmu))
     M, boolean = _vr(md, "M"), next(v.valueReference for v in md.modelVariables if v.type == "Boolean")
+    # its start value (the plant's apply_switch starts true, the controller's feedback false)
+    b_start = int(str(next(v.start for v in md.modelVariables if v.valueReference == boolean and v.type == "Boolean")).lower()
+                  in ("true", "1"))
     reads = [v.valueReference for v in md.modelVariables if v.causality == "output" and v.type == "Real"][:3]
-    same_again = INIT + _steps(1) + [["setReal", [M], [30.0]], ["setBoolean", [boolean], [0]], ["doStep", None, 0.1, True]]
+    same_again = INIT + _steps(1) + [["setReal", [M], [30.0]], ["setBoolean", [boolean], [b_start]], ["doStep", None, 0.1, True]]
     changed = INIT + _steps(1) + [["getReal", reads], ["setReal", [M], [60.0]], ["getReal", [M] + reads], ["doStep", None, 0.1, True],
                                   ["doStep", None, 0.1, True]]
-    flag = INIT + _steps(1) + [["setBoolean", [boolean], [1]], ["getBoolean", [boolean]], ["doStep", None, 0.1, True]]
+    flag = INIT + _steps(1) + [["setBoolean", [boolean], [1 - b_start]], ["getBoolean", [boolean]], ["doStep", None, 0.1, True]]
     # before initialization (and again after reset) any value is taken
     before = [["setReal", [M], [60.0]]] + INIT + _steps(1) + [["reset"], ["setReal", [M], [45.0]]] + INIT + _steps(1) + [["getReal", [M]]]
     r_same, r_changed, r_flag, r_before = (res["calls"][1:-1] for res in _run_cases(fmu, [same_again, changed, flag, before]))
@@ -524,7 +527,7 @@ def test_a_fixed_parameter_changed_after_initialization_stops_the_run(built_fmus
     assert not any(math.isnan(x) for x in read_before["returned"]), read_before
     assert step["statuses"] == step2["statuses"] == [["fmi2DoStep", DISCARD]]
     assert _refusal(step, "M", 60.0) and _refusal(step2, "M", 60.0)
-    assert r_flag[-2]["returned"] == [False] and r_flag[-1]["statuses"] == [["fmi2DoStep", DISCARD]]
+    assert r_flag[-2]["returned"] == [bool(b_start)] and r_flag[-1]["statuses"] == [["fmi2DoStep", DISCARD]]
     assert any("a fixed parameter cannot change after initialization" in m for s, _, m in r_flag[-1]["logs"] if s > OK)
     assert r_before[-1]["returned"] == [45.0] and not [m for c in r_before for s, _, m in c["logs"] if s > OK]
 
