@@ -39,6 +39,11 @@ plant's all the same. At that first step the controller commands ``u = 0`` and a
 ``psi(t)``, ``theta(t) + P0 h/(M1 + A1 cos psi(t))`` (the exact flow (3) for ``u = 0``), and starts at
 ``t + h``, where its first command reaches the plant. The arrival is then exact, two steps later
 than with a start-up exchange. Feedback mode simply decides from the first valid measurement on.
+
+The schedule committed to at the first doStep is the one the outputs already announced when the
+master read them at that time (in initialization mode, say) and changed the inputs afterwards: a
+Gauss-Seidel master that steps the plant first hands the controller ``q(t + h)`` at its time ``t``,
+and the plant is flying the announced schedule, not one planned from that later posture.
 """
 from __future__ import annotations
 
@@ -331,7 +336,14 @@ class AcrobatController(support.AcrobatSlave):
         _check_measured(values)  # a NaN input reads as NaN outputs with this reason, not a conversion error
         result = self._evaluate(values, internal)
         self._memo = (internal, result)  # the step from this state reuses it (see step)
+        if not internal["frozen"] and result[1] is not None and not values["feedback"]:
+            # the schedule these outputs announce: the one the first doStep commits to (see step)
+            self._announced = (internal["t"], _measured(values, internal["t"]))
         return result[0]
+
+    def _set_fmu_state(self, state):
+        self._announced = None  # announced from the state left behind
+        super()._set_fmu_state(state)
 
     def _waiting_outputs(self, values, internal):
         """Outputs before the first valid measurement: ``u = 0``, nothing announced (every announced
@@ -430,6 +442,14 @@ class AcrobatController(support.AcrobatSlave):
             new["frozen"] = True
             q_start = tuple(float(v) for v in _measured(values, internal["t"]))  # as _evaluate saw it
             t_start = t
+            announced = getattr(self, "_announced", None)
+            if (not values["feedback"] and not internal["waited"] and announced is not None
+                    and _same_time(announced[0], t) and announced[1] != q_start):
+                # the master read the outputs (and handed them on) before it changed the inputs: a
+                # Gauss-Seidel master that steps the plant first gives the controller q(t + h) here.
+                # The schedule committed to is the one already announced, which the plant is flying.
+                q_start = tuple(float(v) for v in announced[1])
+                solution = self._plan(values, q_start)[0]
             if internal["waited"] and not values["feedback"]:
                 # a Jacobi master without a start-up exchange: the plant flies the u = 0 read before
                 # this step over [t, t + h]; the schedule starts where its first command arrives

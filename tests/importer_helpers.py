@@ -45,6 +45,7 @@ __all__ = [
     "run_ecos",
     "run_ecos_ssp",
     "run_fmpy_ssp",
+    "run_gauss_seidel",
     "ssp_parameter_set_names",
     "NATIVE_HOST_SOURCE",
     "compile_native_host",
@@ -547,6 +548,71 @@ def run_fmpy_ssp(
     return Trajectory(tool, np.arange(1, n + 1) * step, values, n / seconds if seconds > 0 else float("inf"))
 
 
+# ------------------------------------------------------------------- a Gauss-Seidel master
+
+
+def run_gauss_seidel(
+    models: Mapping[str, str | os.PathLike],
+    connections: Sequence[Connection],
+    order: Sequence[str],
+    step: float,
+    n_steps: int,
+    observe: Mapping[str, Sequence[str]],
+) -> Trajectory:
+    """A fixed-step Gauss-Seidel master over fmpy's ``FMU2Slave`` (the FMUs' own binaries, their
+    default start values). None of the installable importers steps that way, so this loop is ours:
+    in initialization mode the connections are propagated once in ``order`` (each instance's outputs
+    read and written to the inputs they feed); then each step ``[k h, (k+1) h]`` steps the instances
+    one after the other in ``order``, each one's outputs passed on right after its own step, so a
+    later instance steps with the earlier ones' outputs at the step's end."""
+    from fmpy import extract, read_model_description
+    from fmpy.fmi2 import FMU2Slave
+
+    units, refs = {}, {}
+    for instance, path in models.items():
+        md = read_model_description(os.fspath(path))
+        unit = FMU2Slave(guid=md.guid, unzipDirectory=extract(os.fspath(path)),
+                         modelIdentifier=md.coSimulation.modelIdentifier, instanceName=instance)
+        unit.instantiate()
+        unit.setupExperiment(startTime=0.0)
+        unit.enterInitializationMode()
+        units[instance] = unit
+        refs[instance] = {v.name: (v.valueReference, v.type) for v in md.modelVariables}
+
+    def get(instance, name):
+        vr, kind = refs[instance][name]
+        return {"Real": units[instance].getReal, "Integer": units[instance].getInteger,
+                "Boolean": units[instance].getBoolean}[kind]([vr])[0]
+
+    def pass_on(source):
+        for src, output, sink, input_ in connections:
+            if src == source:
+                vr, kind = refs[sink][input_]
+                {"Real": units[sink].setReal, "Integer": units[sink].setInteger,
+                 "Boolean": units[sink].setBoolean}[kind]([vr], [get(source, output)])
+
+    for instance in order:
+        pass_on(instance)
+    for unit in units.values():
+        unit.exitInitializationMode()
+    rows = []
+    started = time.perf_counter()
+    for k in range(n_steps):
+        for instance in order:
+            units[instance].doStep(currentCommunicationPoint=k * step, communicationStepSize=step)
+            pass_on(instance)
+        rows.append([float(get(i, n)) for i, names in observe.items() for n in names])
+    seconds = time.perf_counter() - started
+    for unit in units.values():
+        unit.terminate()
+        unit.freeInstance()
+    data = np.array(rows, dtype=float)
+    keys = [f"{i}.{n}" for i, names in observe.items() for n in names]
+    tool = f"Gauss-Seidel over fmpy {_version('fmpy')} FMU2Slave, order {' -> '.join(order)}, h = {step:g} s"
+    return Trajectory(tool, np.arange(1, n_steps + 1) * step, {key: data[:, j] for j, key in enumerate(keys)},
+                      n_steps / seconds if seconds > 0 else float("inf"))
+
+
 # ------------------------------------------------------------------------------------ native host
 
 
@@ -679,7 +745,7 @@ def run_stock_host(spec: Mapping, *, timeout: float = 120.0) -> dict:
 
 
 _RUNNERS = {"libcosim": run_libcosim, "libcosim_ssp": run_libcosim_ssp, "ecos": run_ecos, "ecos_ssp": run_ecos_ssp,
-            "fmpy_ssp": run_fmpy_ssp}
+            "fmpy_ssp": run_fmpy_ssp, "gauss_seidel": run_gauss_seidel}
 
 
 def run_isolated(runner: str, *, timeout: float = 120.0, repeat: int = 1, **kwargs) -> Trajectory:

@@ -27,7 +27,7 @@ import math
 import numpy as np
 import pytest
 
-from importer_helpers import DIVER_PROBLEM, diver_solution, run_isolated, run_stock_host
+from importer_helpers import ANNOUNCED_CONNECTIONS, DIVER_PROBLEM, diver_solution, run_isolated, run_stock_host
 
 H = 0.01  # s: the issue's communication step
 T_END = 1.5  # s: past the arrival (T = 1.1878 s)
@@ -194,3 +194,27 @@ def test_feedback_under_a_jacobi_master_arrives_within_the_lag(step, built, tmp_
     assert error_psi <= 2 * u_max * step + 1e-12
     assert 0.0 <= late <= 6 * step + 1e-12  # as tests/test_importers.py: two late switches of 2 h, 2 h to notice
     assert math.isfinite(error_theta) and error_theta <= 2 * (2 * u_max + 170.0 / _inertia(0.0)) * 3 * step
+
+
+@pytest.mark.parametrize("order", [("plant", "controller"), ("controller", "plant")], ids=["plant-first", "controller-first"])
+def test_gauss_seidel_master(order, built, event_run):
+    """A Gauss-Seidel master (ours, over fmpy's FMU2Slave: importer_helpers.run_gauss_seidel) with the
+    SSP's ten connections and the FMUs' defaults. Plant first: the plant steps with the commands of
+    the step start, the controller then gets q(t + h) at its time t; it commits to the schedule its
+    outputs already announced (read in initialization mode), so the run is the event master's to 1e-8
+    rad. Controller first: the plant steps [t, t + h] with the commands for t + h (a master's choice
+    that no FMU can undo: each switch comes up to a step early): O(h), measured and bounded."""
+    connections = ANNOUNCED_CONNECTIONS + [("plant", "valid", "controller", "measurement_valid")]
+    run = run_isolated("gauss_seidel", models={"plant": built["plant"], "controller": built["controller"]},
+                       connections=connections, order=list(order), step=H, n_steps=round(T_END / H), observe=OBSERVED)
+    q = np.array([run["plant.psi"], run["plant.theta"]])
+    deviation = np.abs(q - np.asarray(event_run.solution.state(run.time), dtype=float)).max()
+    print(f"{run.tool}: trajectory against the closed form (= the event master's) {deviation:.3g} rad")
+    if order[0] == "plant":
+        assert deviation < EXACT
+        assert run["controller.t_arrival"][-1] == event_run.summary["arrival_time"]
+    else:
+        from importer_helpers import late_switch_bound
+
+        bound = max(late_switch_bound(H, T_END))
+        assert 1e-3 < deviation <= bound
