@@ -85,7 +85,9 @@ runs that problem. Communication step: any; <code>{e(step)}</code> s is the defa
 <li><b>Schedule mode</b> (<code>feedback = false</code>, the default): the time-optimal motion is solved
 once, from the first valid measurement, and played back. The six announced-switch connections let the
 plant change <code>u</code> at the exact switch instants inside its own step, so a fixed-step Jacobi
-master that exchanges values before its first step (libcosim, ecos) gives the exact motion, to rounding, on any grid.</li>
+master that exchanges values before its first step (libcosim, ecos), or a Gauss-Seidel master that steps the
+plant first, gives the exact motion, to rounding, on any grid. (Gauss-Seidel with the controller first hands the
+plant the commands for the end of each step: each switch up to one step early.)</li>
 <li><b>A master that exchanges no values before its first step</b> (every input starts at 0 / false,
 <code>fmpy.ssp.simulate_ssp</code>): <code>measurement_valid</code> is false at that step; the controller
 commands <code>u = 0</code>, announces nothing, and at the next step solves the schedule from the

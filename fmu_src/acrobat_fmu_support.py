@@ -511,6 +511,11 @@ class AcrobatSlave(Fmi2Slave):
         line names it, and (after initialization) the run stops at the next doStep (fmi2Discard).
         pythonfmu's getters cannot return fmi2Error, so the value read is NaN with that log line."""
         try:
+            try:  # the common case in one sum: a NaN or an inf makes it non-finite (an overflow too: checked below)
+                if math.isfinite(sum(self._fast["Real"][6](outputs))):
+                    return
+            except Exception:  # a missing output (not computable): the names below
+                pass
             bad = [n for n in self._output_names["Real"] if n in outputs and not math.isfinite(float(outputs[n]))]
             if not bad:
                 return
