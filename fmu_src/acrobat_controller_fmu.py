@@ -37,8 +37,8 @@ plant's all the same. At that first step the controller commands ``u = 0`` and a
 (every link one step late), so at the first valid measurement ``q(t)`` the plant is flying this
 ``u = 0`` over ``[t, t + h]`` as well: the schedule is solved from the state that step reaches,
 ``psi(t)``, ``theta(t) + P0 h/(M1 + A1 cos psi(t))`` (the exact flow (3) for ``u = 0``), and starts at
-``t + h``, where its first command reaches the plant. The arrival is then exact, two steps later
-than with a start-up exchange. Feedback mode simply decides from the first valid measurement on.
+``t + h``, where its first command reaches the plant. The arrival is then exact, less than two
+steps later than with a start-up exchange (fmpy.ssp, the diver at 10 ms: 15.4 ms). Feedback mode simply decides from the first valid measurement on.
 
 The schedule committed to at the first doStep is the one the outputs already announced when the
 master read them at that time (in initialization mode, say) and changed the inputs afterwards: a
