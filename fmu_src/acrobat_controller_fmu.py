@@ -60,6 +60,10 @@ _controller = _MODULES["controller"]
 Phase = _controller.Phase
 
 PI = math.pi
+#: the law's own bounds (what check() refuses outside), written as the variables' min/max
+BODY_MIN, BODY_MAX = _MODULES["controller.body"].BODY_RANGE
+RATE_MIN, RATE_MAX = _MODULES["controller.canonical"].MOTION_RANGE
+THETA_LIMIT = _MODULES["controller.canonical"].THETA_LIMIT
 Var = support.Variable  # the same record as plant.Variable (no plant bundled: it needs numpy)
 
 
@@ -74,16 +78,18 @@ def _out(name, unit, description, type_="Real", variability="continuous", min=No
 
 _VARIABLES = (
     # body (trunk) and leg, Fig. 1, (2); defaults: the paper's diver (III-B)
-    _param("M", "kg", "Mass of the body (trunk); must be > 0", 30.0, min=0.0),
-    _param("L", "m", "Distance from the joint to the body's CM; must be > 0", 0.75, min=0.0),
-    _param("J_L", "kg.m2", "Moment of inertia of the body about its own CM; must be > 0", 5.0, min=0.0),
-    _param("m", "kg", "Mass of the leg; must be > 0", 25.0, min=0.0),
-    _param("l", "m", "Distance from the joint to the leg's CM; must be > 0", 0.8, min=0.0),
-    _param("J_l", "kg.m2", "Moment of inertia of the leg about its own CM; must be > 0", 4.5, min=0.0),
+    _param("M", "kg", "Mass of the body (trunk); must be > 0", 30.0, min=BODY_MIN, max=BODY_MAX),
+    _param("L", "m", "Distance from the joint to the body's CM; must be > 0", 0.75, min=BODY_MIN, max=BODY_MAX),
+    _param("J_L", "kg.m2", "Moment of inertia of the body about its own CM; must be > 0", 5.0, min=BODY_MIN, max=BODY_MAX),
+    _param("m", "kg", "Mass of the leg; must be > 0", 25.0, min=BODY_MIN, max=BODY_MAX),
+    _param("l", "m", "Distance from the joint to the leg's CM; must be > 0", 0.8, min=BODY_MIN, max=BODY_MAX),
+    _param("J_l", "kg.m2", "Moment of inertia of the leg about its own CM; must be > 0", 4.5, min=BODY_MIN, max=BODY_MAX),
     _param("P0", "kg.m2/s", "Angular momentum about the whole robot's CM, conserved (1); must be != 0", 170.0),
-    _param("u_max", "rad/s", "Bound |u| <= u_max of the joint rate (the control constraint); must be > 0", 5.0, min=0.0),
+    _param("u_max", "rad/s", "Bound |u| <= u_max of the joint rate (the control constraint); must be > 0", 5.0,
+           min=RATE_MIN, max=RATE_MAX),
     _param("psi_r", "rad", "Target joint angle psi_r, in [-pi, pi] (0 straight, +-pi folded)", 0.0, min=-PI, max=PI),
-    _param("theta_r", "rad", "Target body angle theta_r (shifted by 2 k pi unless reachable, see k_shift)", 3.5 * PI),
+    _param("theta_r", "rad", "Target body angle theta_r (shifted by 2 k pi unless reachable, see k_shift)", 3.5 * PI,
+           min=-THETA_LIMIT, max=THETA_LIMIT),
     _param(
         "fold_margin", "rad",
         "Remark 1's margin a: singular arcs at psi = +-(pi - a) instead of the folded posture; in [0, pi)",

@@ -178,7 +178,8 @@ def test_model_description(built_fmus, name):
     # physics bounds
     var = {v.name: v for v in md.modelVariables}
     for positive in ("M", "L", "J_L", "m", "l", "J_l"):
-        assert float(var[positive].min) == 0.0
+        # the controller's bounds are the law's (controller.body.BODY_RANGE): what it refuses outside
+        assert float(var[positive].min) == (1e-9 if name == "AcrobatController" else 0.0)
     joint = "psi" if name == "AcrobatController" else "psi0"
     assert float(var[joint].min) == -PI and float(var[joint].max) == PI
     if name == "AcrobatController":
