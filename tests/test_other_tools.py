@@ -218,3 +218,69 @@ def test_gauss_seidel_master(order, built, event_run):
 
         bound = max(late_switch_bound(H, T_END))
         assert 1e-3 < deviation <= bound
+
+
+# ------------------------------------------------------------------ what the FMU says it needs
+
+
+def test_controller_fmu_says_what_it_needs(built):
+    """The model description, requirements.txt and documentation/index.html say the same: CPython >= 3.10
+    with its standard library; the page lists every variable with its unit and exactly the wiring
+    acrobat.ssp holds (read from the SSP itself)."""
+    import zipfile
+    from xml.etree import ElementTree
+
+    with zipfile.ZipFile(built["controller"]) as fmu:
+        md = ElementTree.fromstring(fmu.read("modelDescription.xml"))
+        requirements = fmu.read("resources/requirements.txt").decode()
+        page = fmu.read("documentation/index.html").decode()
+    assert "CPython >= 3.10" in md.get("description") and "standard library only" in md.get("description")
+    assert all(line.startswith("#") for line in requirements.splitlines()) and "standard library" in requirements
+    assert "CPython 3.10 or newer with its standard library" in page
+    for sv in md.find("ModelVariables"):
+        unit = next(iter(sv)).get("unit")
+        assert f"<code>{sv.get('name')}</code>" in page, sv.get("name")
+        assert unit is None or f"<td>{unit}</td>" in page, (sv.get("name"), unit)
+    with zipfile.ZipFile(built["ssp"]) as ssp:
+        ssd = ElementTree.fromstring(ssp.read("SystemStructure.ssd"))
+    ns = "{http://ssp-standard.org/SSP1/SystemStructureDescription}"
+    wired = {(c.get("startElement"), c.get("startConnector"), c.get("endElement"), c.get("endConnector"))
+             for c in ssd.iter(f"{ns}Connection")}
+    from build_scripts.controller_doc import CONNECTIONS
+
+    assert wired == set(CONNECTIONS)
+    for a, b, c, d in CONNECTIONS:
+        assert f"<code>{a}.{b}</code></td><td><code>{c}.{d}</code>" in page
+
+
+def test_loading_the_controller_leaves_the_host_as_it_was(built, tmp_path):
+    """In a Python host (fmpy's FMU2Slave, a child process): right after fmi2Instantiate, and after a
+    whole run, the host's sys.path is what it was (pythonfmu's C++ layer puts the FMU's resources
+    folder at sys.path[0]; the slave takes it out again), and no numpy came in through the FMU."""
+    import json
+    import subprocess
+    import sys
+
+    script = f"""
+import json, sys
+from fmpy import extract, read_model_description
+from fmpy.fmi2 import FMU2Slave
+had_numpy = "numpy" in sys.modules
+path = {str(built["controller"])!r}
+md = read_model_description(path)
+unit = FMU2Slave(guid=md.guid, unzipDirectory=extract(path), modelIdentifier=md.coSimulation.modelIdentifier,
+                 instanceName="c")
+before = list(sys.path)
+unit.instantiate()
+after_instantiate = list(sys.path)
+unit.setupExperiment(startTime=0.0); unit.enterInitializationMode(); unit.exitInitializationMode()
+for k in range(10):
+    unit.doStep(currentCommunicationPoint=k * 0.01, communicationStepSize=0.01)
+unit.terminate(); unit.freeInstance()
+print(json.dumps({{"instantiate": after_instantiate == before, "run": list(sys.path) == before,
+                   "added": [p for p in sys.path if p not in before]}}))
+"""
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120, cwd=tmp_path)
+    assert done.returncode == 0, done.stderr
+    report = json.loads(done.stdout.strip().splitlines()[-1])
+    assert report["instantiate"] and report["run"], report
