@@ -3,12 +3,13 @@
     python -m build_scripts.build [--out DIR]        (default build/fmus)
 
 AcrobatController.fmu carries, under ``resources/``: its script (``acrobat_controller_fmu.py``, a
-unique module name), the helper ``acrobat_fmu_support.py``, copies of the repository's
-``controller/`` and ``plant/`` packages in ``acrobat_bundle/`` (no ``__pycache__``; imported in
-isolation, see ``fmu_src/acrobat_fmu_support.py``), pythonfmu's runtime and a ``requirements.txt``
-for ``pythonfmu deploy``. Capability flags are passed to the builder explicitly (it rewrites them
-after the slave's ``to_xml``). Its linux64 binary is a small C loader in front of pythonfmu's
-(:mod:`build_scripts.controller_loader`). AcrobatPlant.fmu is compiled C for linux64, win64 and darwin64 with
+unique module name), the helper ``acrobat_fmu_support.py``, a copy of the repository's
+``controller/`` package in ``acrobat_bundle/`` (no ``__pycache__``; imported in isolation, see
+``fmu_src/acrobat_fmu_support.py``; its scalar law runs on ``math``, so a stock CPython >= 3.10 is
+enough), pythonfmu's runtime and a ``requirements.txt`` that asks for nothing; and an FMI
+``documentation/index.html`` (:mod:`build_scripts.controller_doc`). Capability flags are passed to
+the builder explicitly (it rewrites them after the slave's ``to_xml``). Its linux64 binary is a small
+C loader in front of pythonfmu's (:mod:`build_scripts.controller_loader`). AcrobatPlant.fmu is compiled C for linux64, win64 and darwin64 with
 its sources (:mod:`build_scripts.plant_fmu`).
 """
 from __future__ import annotations
@@ -21,6 +22,7 @@ import tempfile
 from pathlib import Path
 
 from . import controller_loader, plant_fmu
+from .controller_doc import add_documentation
 
 REPO = Path(__file__).resolve().parent.parent
 FMU_SRC = REPO / "fmu_src"
@@ -31,10 +33,10 @@ SCRIPTS: dict[str, Path] = {
 }
 #: every FMU this builds, by its file's name (the plant in FMI 2.0 and in FMI 3.0)
 MODELS = (*SCRIPTS, *plant_fmu.EDITIONS)
-#: the pure packages bundled into the controller FMU (it takes the variable record from plant)
-BUNDLED_PACKAGES = ("controller", "plant")
+#: the pure package bundled into the controller FMU (its scalar law runs on math: no numpy)
+BUNDLED_PACKAGES = ("controller",)
 BUNDLE_DIR = "acrobat_bundle"  # must match acrobat_fmu_support.BUNDLE_DIR (checked by a test)
-REQUIREMENTS = "numpy>=2.4\nscipy>=1.17\n"
+REQUIREMENTS = "# AcrobatController needs CPython >= 3.10 and its standard library only: nothing to install\n"
 DEFAULT_OUT = "build/fmus"
 
 __all__ = ["MODELS", "build_fmus", "build_all", "write_system_ssp", "fmus_are_stale", "source_files", "capability_flags", "main"]
@@ -53,7 +55,7 @@ def source_files() -> list[Path]:
     """Every file an FMU is built from: the scripts, the helper, the bundled packages, the C sources, the builders."""
     here = Path(__file__).resolve().parent
     files = [SUPPORT, *sorted(here.glob("*.py")), *SCRIPTS.values(), *plant_fmu.SOURCE_FILES.values(),
-             *sorted(controller_loader.LOADER_DIR.iterdir())]
+             *sorted(controller_loader.LOADER_DIR.iterdir()), *sorted((REPO / "plant").glob("*.py"))]
     for package in BUNDLED_PACKAGES:
         files += [p for p in sorted((REPO / package).rglob("*.py")) if "__pycache__" not in p.parts]
     return files
@@ -112,6 +114,7 @@ def build_fmus(out_dir: str | os.PathLike = DEFAULT_OUT) -> dict[str, Path]:
                 staging = tmp_path / f"{name}.fmu"
                 FmuBuilder.build_FMU(script, dest=staging, project_files=project_files, **flags)
                 controller_loader.install_loader(staging, name)  # linux64: finds a CPython by itself
+                add_documentation(staging)
                 target = out / f"{name}.fmu"
                 shutil.move(str(staging), str(target))
                 built[name] = target

@@ -200,8 +200,8 @@ STATE_DEPENDENCIES: dict[str, tuple[str, ...]] = {
 _APPLY_SWITCH = Variable(
     "apply_switch", "parameter", "fixed", "Boolean", "1",
     "If true, apply the announced switches (inputs t_switch, u_after, t_switch_2, u_after_2, t_switch_3, "
-    "u_after_3) inside the step that contains them",
-    False,
+    "u_after_3) inside the step that contains them (default); an unconnected one announces nothing",
+    True,
 )
 #: (time input, rate input) of each announced change, in the order they must come
 ANNOUNCED_CHANGES: tuple[tuple[str, str], ...] = (
@@ -211,7 +211,7 @@ _FIRST_CHANGE = (
     Variable(
         "t_switch", "input", "continuous", "Real", "s",
         "Announced switch time (controller's t_next_switch); used only if apply_switch and t < t_switch < t + h",
-        0.0,
+        -math.inf,
     ),
     Variable(
         "u_after", "input", "continuous", "Real", "rad/s",
@@ -224,7 +224,7 @@ _LATER_CHANGES = (
         "t_switch_2", "input", "continuous", "Real", "s",
         "Second announced change time (controller's t_switch_2), >= t_switch; used only if apply_switch and "
         "t < t_switch_2 < t + h",
-        0.0,
+        -math.inf,
     ),
     Variable(
         "u_after_2", "input", "continuous", "Real", "rad/s",
@@ -235,7 +235,7 @@ _LATER_CHANGES = (
         "t_switch_3", "input", "continuous", "Real", "s",
         "Third announced change time (controller's t_switch_3), >= t_switch_2; used only if apply_switch and "
         "t < t_switch_3 < t + h",
-        0.0,
+        -math.inf,
     ),
     Variable(
         "u_after_3", "input", "continuous", "Real", "rad/s",
@@ -244,11 +244,20 @@ _LATER_CHANGES = (
     ),
 )
 
+#: Always true: tells a controller that psi, theta are the plant's state, not the 0 an importer starts
+#: every input at when it exchanges nothing before the first step (fmpy.ssp).
+_VALID = Variable(
+    "valid", "output", "discrete", "Boolean", "1",
+    "Always true: psi, theta are the plant's state (connect to the controller's measurement_valid; an importer "
+    "that starts inputs at false without a start-up exchange passes false before its first exchange)",
+    True,
+)
+
 #: The plant FMU's variables in value-reference order (the value reference is the index): the model's
-#: parameters, ``apply_switch``, ``u``, the first announced change, the outputs, then the second and
-#: third announced changes (added after the outputs, so that the earlier value references stayed).
+#: parameters, ``apply_switch``, ``u``, the first announced change, the outputs, the second and third
+#: announced changes, ``valid`` (each group added after the last, so that earlier value references stayed).
 FMU_VARIABLES: tuple[Variable, ...] = (
-    _PARAMETERS + (_APPLY_SWITCH,) + _INPUTS + _FIRST_CHANGE + _OUTPUTS + _LATER_CHANGES
+    _PARAMETERS + (_APPLY_SWITCH,) + _INPUTS + _FIRST_CHANGE + _OUTPUTS + _LATER_CHANGES + (_VALID,)
 )
 
 _BY_NAME = {v.name: v for v in FMU_VARIABLES}

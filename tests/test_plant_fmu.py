@@ -125,10 +125,10 @@ def test_plant_applies_up_to_three_announced_changes_inside_one_step():
     a = PlantFMU(apply_switch=True).init()
     a.set(**two, t_switch_3=0.25, u_after_3=5.0)
     b = PlantFMU(apply_switch=True).init()
-    b.set(**two)  # t_switch_3 left at its start value 0: at or before the step start, ignored
+    b.set(**two)  # t_switch_3 left at its start value -inf: before the step start, ignored
     assert a.step(0.1, 0.5) and b.step(0.1, 0.5)
     assert a.get("psi", "theta") == b.get("psi", "theta")
-    off = PlantFMU().init()  # apply_switch off (the default): the announced inputs change nothing
+    off = PlantFMU(apply_switch=False).init()  # apply_switch off: the announced inputs change nothing
     off.set(u=-5.0, t_switch=0.3, u_after=2.0)
     assert off.step(0.1, 0.5) and off.get("psi") == pytest.approx(-2.5, abs=1e-14)
 

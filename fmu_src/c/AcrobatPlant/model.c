@@ -260,6 +260,7 @@ Status calculateValues(ModelInstance *comp) {
     v[vr_body_end_y] = joint_y + body_reach * by;
     v[vr_leg_end_x] = joint_x + leg_reach * lx;
     v[vr_leg_end_y] = joint_y + leg_reach * ly;
+    comp->data.boolean[vr_valid] = true; /* psi, theta are the plant's own */
     return OK;
 }
 

@@ -220,7 +220,9 @@ fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t
     if (!allowed(comp, "fmi2GetBoolean", MASK_GET)) return fmi2Error;
     for (size_t i = 0; i < nvr; i++) {
         if (!known(comp, "fmi2GetBoolean", vr[i], TypeBoolean)) return (fmi2Status)fail(comp);
-        value[i] = comp->data.boolean[vr[i]] ? fmi2True : fmi2False;
+        /* after an error no output holds: a Boolean output reads false */
+        bool stale = VARIABLES[vr[i]].causality == CausalityOutput && comp->state == ErrorState;
+        value[i] = comp->data.boolean[vr[i]] && !stale ? fmi2True : fmi2False;
     }
     return fmi2OK;
 }

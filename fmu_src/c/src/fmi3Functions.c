@@ -272,7 +272,9 @@ fmi3Status fmi3GetBoolean(fmi3Instance instance, const fmi3ValueReference valueR
     }
     for (size_t i = 0; i < nValueReferences; i++) {
         if (!known(comp, "fmi3GetBoolean", valueReferences[i], TypeBoolean)) return (fmi3Status)fail(comp);
-        values[i] = comp->data.boolean[valueReferences[i]] ? fmi3True : fmi3False;
+        /* after an error no output holds: a Boolean output reads false */
+        bool stale = VARIABLES[valueReferences[i]].causality == CausalityOutput && comp->state == ErrorState;
+        values[i] = comp->data.boolean[valueReferences[i]] && !stale ? fmi3True : fmi3False;
     }
     return fmi3OK;
 }
