@@ -72,6 +72,7 @@ Connection = tuple[str, str, str, str]  # (from_instance, output name, to_instan
 StartValues = Mapping[str, Mapping[str, float | bool | int]]  # instance -> variable name -> value
 
 NATIVE_HOST_SOURCE = Path(__file__).resolve().parent / "native_host" / "fmi2_host.c"
+SYSTEM_HOST_SOURCE = Path(__file__).resolve().parent / "native_host" / "fmi2_system_host.c"
 
 
 # --------------------------------------------------------------------------------------------- FMU
@@ -616,16 +617,17 @@ def run_gauss_seidel(
 # ------------------------------------------------------------------------------------ native host
 
 
-def compile_native_host(out_dir: str | os.PathLike) -> Path:
-    """Compile ``native_host/fmi2_host.c`` with gcc into ``out_dir/fmi2_host`` and return its path.
+def compile_native_host(out_dir: str | os.PathLike, source: Path = NATIVE_HOST_SOURCE) -> Path:
+    """Compile ``native_host/fmi2_host.c`` (or another host ``source``) with gcc into ``out_dir`` and
+    return its path.
 
     Fails (RuntimeError with gcc's message) when gcc is missing or the compilation fails.
     """
     gcc = shutil.which("gcc")
     if gcc is None:
         raise RuntimeError("gcc: not found on PATH; the native-host test needs a C compiler (apt-get install gcc)")
-    binary = Path(out_dir).resolve() / "fmi2_host"
-    command = [gcc, "-O2", "-std=c99", "-Wall", "-Wextra", "-Werror", "-o", str(binary), str(NATIVE_HOST_SOURCE), "-ldl"]
+    binary = Path(out_dir).resolve() / source.stem
+    command = [gcc, "-O2", "-std=c99", "-Wall", "-Wextra", "-Werror", "-o", str(binary), str(source), "-ldl"]
     done = subprocess.run(command, capture_output=True, text=True)
     if done.returncode != 0:
         raise RuntimeError(f"gcc failed ({done.returncode}): {' '.join(command)}\n{done.stderr}")
