@@ -81,7 +81,7 @@ def read_table(path: str | Path) -> tuple[tuple[str, ...], np.ndarray]:
         if len(row) != len(names):
             raise CompareError(f"{where} line {number}", f"{len(row)} fields", f"the header has {len(names)}")
         try:
-            rows.append([float(cell) for cell in row])
+            rows.append([_number(cell) for cell in row])
         except ValueError:
             bad = next(c for c in row if not _is_float(c))
             raise CompareError(f"{where} line {number}", f"{bad.strip()!r}", "every field after the header must be a number") from None
@@ -100,9 +100,18 @@ def read_table(path: str | Path) -> tuple[tuple[str, ...], np.ndarray]:
     return names, data
 
 
+_BOOLEANS = {"true": 1.0, "false": 0.0}
+
+
+def _number(cell: str) -> float:
+    """A CSV field as a number; ``True``/``False`` (how fmpy writes a Boolean output) as 1/0."""
+    text = cell.strip()
+    return _BOOLEANS[text.lower()] if text.lower() in _BOOLEANS else float(text)
+
+
 def _is_float(cell: str) -> bool:
     try:
-        float(cell)
+        _number(cell)
         return True
     except ValueError:
         return False

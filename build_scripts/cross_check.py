@@ -67,6 +67,7 @@ PAIR_CONNECTIONS = (
     ("controller", "t_next_switch", "plant", "t_switch"), ("controller", "u_next", "plant", "u_after"),
     ("controller", "t_switch_2", "plant", "t_switch_2"), ("controller", "u_after_2", "plant", "u_after_2"),
     ("controller", "t_switch_3", "plant", "t_switch_3"), ("controller", "u_after_3", "plant", "u_after_3"),
+    ("plant", "valid", "controller", "measurement_valid"),
 )
 
 
@@ -322,7 +323,7 @@ def reference(case: Case) -> CaseReference:
         plant_ref.append((t,) + tuple(float(out[n]) for n in PLANT_SIGNALS))
         changes = motion.next_changes(t, left=left)
         plant_in.append((t, u) + tuple(v for change in changes for v in change))
-        ctrl_in.append((t, psi, theta))
+        ctrl_in.append((t, psi, theta, 1.0))  # measurement_valid: the posture is the plant's
         if case.feedback:
             ctrl_ref.append((t, u, float(phase), float(solution.k_shift)))
         else:
@@ -337,7 +338,8 @@ def reference(case: Case) -> CaseReference:
     ref.tables = {
         PAIR_MODEL: {"ref": (("time", "plant.psi", "plant.theta", "controller.u", "controller.phase"), pair_ref)},
         "AcrobatPlant": {"ref": (("time",) + PLANT_SIGNALS, plant_ref), "in": (("time",) + PLANT_INPUTS, plant_in)},
-        "AcrobatController": {"ref": (("time",) + ctrl_names, ctrl_ref), "in": (("time", "psi", "theta"), ctrl_in)},
+        "AcrobatController": {"ref": (("time",) + ctrl_names, ctrl_ref),
+                              "in": (("time", "psi", "theta", "measurement_valid"), ctrl_in)},
     }
     if case.feedback:
         # The sliding correction's pulses of u (~0.3 ms at each communication point) are far below the
@@ -425,7 +427,8 @@ def _readme(ref: CaseReference, model: str) -> str:
                   "announced switches (t_switch, u_after, ..., u_after_3), used with apply_switch = true."]
         instances = ("plant",)
     else:
-        lines += ["The controller FMU alone, inputs psi, theta from AcrobatController_in.csv (the reference posture)."]
+        lines += ["The controller FMU alone, inputs psi, theta from AcrobatController_in.csv (the reference posture; "
+                  "measurement_valid = 1)."]
         instances = ("controller",)
     lines += ["", "Start values (all other variables at their defaults):"]
     for inst in instances:

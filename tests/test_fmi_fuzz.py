@@ -615,7 +615,7 @@ def test_plant_refuses_a_fixed_parameter_changed_after_initialization(built_fmus
     initialization and after fmi2Reset any value is taken."""
     fmu, md = _plant_md(built_fmus)
     M, flag = _vr(md, "M"), _vr(md, "apply_switch")
-    same_again = INIT + _steps(1) + [["setReal", [M], [30.0]], ["setBoolean", [flag], [0]], ["doStep", None, 0.1, True]]
+    same_again = INIT + _steps(1) + [["setReal", [M], [30.0]], ["setBoolean", [flag], [1]], ["doStep", None, 0.1, True]]
     changed = INIT + _steps(1) + [["setReal", [M], [60.0]], ["getReal", [M]], ["doStep", None, 0.1, True]]
     before = [["setReal", [M], [60.0]]] + INIT + _steps(1) + [["reset"], ["setReal", [M], [45.0]]] + INIT + _steps(1) + [["getReal", [M]]]
     r_same, r_changed, r_before = (res["calls"][1:-1] for res in _run_cases(fmu, [same_again, changed, before]))

@@ -56,7 +56,7 @@ def fmus(tmp_path_factory):
     from build_scripts.build import build_fmus
 
     built = build_fmus(tmp_path_factory.mktemp("fmus"))
-    assert set(built) == {"AcrobatController", "AcrobatPlant"}, built
+    assert set(built) == {"AcrobatController", "AcrobatPlant", "AcrobatPlant3"}, built
     return built
 
 

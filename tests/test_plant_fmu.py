@@ -290,8 +290,9 @@ def test_variables_header_is_the_python_table():
     start value and bounds (read back from the C text)."""
     text = plant_fmu.variables_header("{token}")
     for vr, v in enumerate(plant.FMU_VARIABLES):
+        start = {math.inf: "HUGE_VAL", -math.inf: "-HUGE_VAL"}.get(float(v.start), repr(float(v.start)))
         assert f"    vr_{v.name} = {vr}," in text
-        assert f'{{"{v.name}", Type{v.type}, ' in text and f", {float(v.start)!r}, \"{v.unit}\"}}" in text
+        assert f'{{"{v.name}", Type{v.type}, ' in text and f", {start}, \"{v.unit}\"}}" in text, v.name
 
 
 def test_source_fmu_compiles_from_its_sources_alone(tmp_path):
