@@ -5,7 +5,7 @@ The slaves (``acrobat_plant_fmu.AcrobatPlant``, ``acrobat_controller_fmu.Acrobat
 subclass :class:`AcrobatSlave` and only say what their variables are, how their outputs follow
 from parameters, inputs and internal state, and what one step does.
 
-Measured facts this module designs around (pythonfmu 0.7.0, see ../../shared/FMI-FIELD-NOTES.md):
+Measured facts this module designs around (pythonfmu 0.7.0, docs/fmi-findings.md):
 
 * Any Python exception that escapes into pythonfmu's C++ layer becomes fmi2Fatal and can leave
   dangling references in the host. So every FMI entry point here catches everything, logs one

@@ -18,7 +18,7 @@ above fmi2Warning; a subclass of ``FMU2Slave`` records every status before that)
 logger callback's messages during that op. ``logging`` says whether debug logging was on for all
 categories during the op (an importer can switch it off with ``fmi2SetDebugLogging``). After an
 fmi2Fatal the sequence is abandoned without freeing anything (the FMI standard allows no further
-call, and pythonfmu may crash on one, FMI-FIELD-NOTES): ``aborted`` says so.
+call, and pythonfmu may crash on one, docs/fmi-findings.md): ``aborted`` says so.
 
 The process's own stdout is redirected to stderr first: the C layer or fmpy printing something
 cannot corrupt the result lines. A crash (signal) is seen by the parent as a negative return code.

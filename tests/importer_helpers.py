@@ -9,7 +9,7 @@ The importers know nothing of this project: value references and types come from
 ``modelDescription.xml`` (read here with the standard library, not with fmpy, so that a fault in
 fmpy's reader cannot hide a fault in the FMU).
 
-Measured conventions (libcosimpy 0.0.6, ecospy 0.7.2, see FMI-FIELD-NOTES.md): both masters are
+Measured conventions (libcosimpy 0.0.6, ecospy 0.7.2, docs/fmi-findings.md): both masters are
 fixed-step Jacobi schemes. Every instance steps ``[t_k, t_k + h]`` with the inputs it got at
 ``t_k``; outputs are transferred to the connected inputs only after all instances stepped. So
 every link carries one step of delay and the input is a zero-order hold of the sender's output
@@ -635,7 +635,7 @@ def compile_native_host(out_dir: str | os.PathLike, source: Path = NATIVE_HOST_S
 
 
 def native_host_environment() -> dict[str, str]:
-    """The environment a non-Python host needs to run a pythonfmu FMU (FMI-FIELD-NOTES, "Native hosts").
+    """The environment a non-Python host needs to run a pythonfmu FMU (docs/fmi-findings.md).
 
     Only these variables (plus a minimal PATH without python): ``LD_PRELOAD`` = the base
     interpreter's shared libpython (``sysconfig`` LIBDIR/INSTSONAME; the FMU binary does not link
@@ -755,7 +755,7 @@ def run_isolated(runner: str, *, timeout: float = 120.0, repeat: int = 1, **kwar
 
     Each importer loads the FMUs' binaries, and with them pythonfmu's embedded interpreter, into
     the calling process: a crash there (pythonfmu answers some faults with a segfault,
-    FMI-FIELD-NOTES) would take the whole test session down, and FMUs loaded by one run would stay
+    docs/fmi-findings.md) would take the whole test session down, and FMUs loaded by one run would stay
     in ``sys.modules`` for the next. A child process per run turns a crash into a RuntimeError
     naming the signal, and keeps runs independent. Arguments must be JSON-serializable (paths are
     sent as strings); the child's stderr (FMU and importer logs) is returned in the error.

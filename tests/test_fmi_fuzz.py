@@ -16,7 +16,7 @@ What each sequence must show (:func:`problems`):
 
 * the child survives (no signal, return code 0) within ``TIMEOUT`` s;
 * no fmi2Fatal: in pythonfmu a Fatal means a Python exception escaped into the C++ layer, which
-  can leave dangling references (FMI-FIELD-NOTES); the FMUs catch everything instead;
+  can leave dangling references (docs/fmi-findings.md); the FMUs catch everything instead;
 * every non-OK status of a call is explained by at least one non-OK log message during that call
   (checked while debug logging is on for all categories: with ``fmi2SetDebugLogging(false)``
   pythonfmu's C++ layer drops every message, and the FMUs can only print to stderr);
@@ -182,7 +182,7 @@ def _same(a, b) -> bool:
 
 def roundtrip_problems(result: dict) -> list[str]:
     """Each ``["note", "roundtrip"]`` block: everything read after restoring the state equals what
-    was read before saving it, bit for bit (the whole state is saved, FMI-FIELD-NOTES)."""
+    was read before saving it, bit for bit (the whole state is saved, docs/fmi-findings.md)."""
     found = []
     calls = result["calls"]
     starts = [k for k, c in enumerate(calls) if c["op"] == ["note", "roundtrip"]]

@@ -1,6 +1,6 @@
 """The generic co-simulation master (``cosim``) on small pythonfmu test FMUs built into tmp_path.
 
-Test FMUs (tests/fmus/, one unique script and class name each, FMI-FIELD-NOTES: shared
+Test FMUs (tests/fmus/, one unique script and class name each, docs/fmi-findings.md: shared
 ``sys.modules``): an exact integrator y' = gain*u, a relay with hysteresis and a switching
 function, a schedule announcing two time events, a static gain (feedthrough by default) and a
 clock that discards or raises at t_fail. Reference values are closed-form solutions of these
@@ -310,7 +310,7 @@ def test_discard_below_min_step_stops_with_partial_result(fmus):
 
 
 def test_fatal_stops_at_once_and_the_host_survives(fmus, tmp_path):
-    """In a child process: after a pythonfmu Fatal a later call can crash the host (FMI-FIELD-NOTES);
+    """In a child process: after a pythonfmu Fatal a later call can crash the host (docs/fmi-findings.md);
     the master must not call the failed instance again and must exit cleanly."""
     script = textwrap.dedent(f"""
         import json, sys

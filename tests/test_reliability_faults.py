@@ -372,7 +372,7 @@ def test_a_killed_parent_leaves_no_hung_child(fmus, tmp_path):
 
 # ---------------------------------------------------------------------------------- fmi2Error
 def test_after_fmi2error_the_instance_only_gets_fmi2freeinstance(fmus):
-    """pythonfmu cannot return fmi2Error (FMI-FIELD-NOTES), so the C functions the generated step
+    """pythonfmu cannot return fmi2Error (docs/fmi-findings.md), so the C functions the generated step
     code calls are wrapped: from t = 0.5 s on, f's fmi2DoStep (or fmi2GetReal) returns fmi2Error
     without calling the FMU, and every call on f is recorded. FMI 2.0 (section 4.2.3): after
     fmi2Error only fmi2FreeInstance (or fmi2Reset) is allowed."""

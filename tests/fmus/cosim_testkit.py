@@ -1,7 +1,7 @@
 """Shared helper of the master's test FMUs (shipped inside each of them as a project file).
 
 Every test FMU carries an identical copy, so the shared ``sys.modules`` entry of pythonfmu's
-single interpreter (FMI-FIELD-NOTES) always holds the same code.
+single interpreter (docs/fmi-findings.md) always holds the same code.
 """
 from __future__ import annotations
 
