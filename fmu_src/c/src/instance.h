@@ -4,6 +4,7 @@
 
 #include <stdbool.h>
 #include <stddef.h>
+#include <stdint.h>
 
 #include "model.h"
 
@@ -45,5 +46,42 @@ Status ensureValues(ModelInstance *comp);
 void saveState(const ModelInstance *comp, SavedState *saved);
 bool validState(ModelInstance *comp, const char *function, const SavedState *saved);
 void restoreState(ModelInstance *comp, const SavedState *saved);
+
+/* A new instance in state Instantiated, or NULL after one line through the host's logger (no name, a
+ * token of another build, no memory). */
+ModelInstance *newInstance(const char *fn, const char *instanceName, const char *token, MessageSink sink,
+                           void *hostLogger, void *environment, bool loggingOn, InterfaceType type, int fmiVersion);
+void freeInstance(ModelInstance *comp);
+/* One line through the host's logger when instantiation is refused before there is an instance. */
+void refuseInstantiation(const char *instanceName, MessageSink sink, void *hostLogger, void *environment,
+                         const char *format, ...);
+
+/* The calls both FMI versions make: `fn` is the version's function name (for the messages). A returned
+ * Error with no change of state is a call out of order or not offered; any other Error is the instance's. */
+Status setLogging(ModelInstance *comp, const char *fn, bool loggingOn, size_t n, const char *const categories[]);
+Status setExperiment(ModelInstance *comp, const char *fn, double startTime, bool stopTimeDefined, double stopTime);
+Status exitInitialization(ModelInstance *comp, const char *fn);
+Status toState(ModelInstance *comp, const char *fn, int from, ModelState to);
+Status resetInstance(ModelInstance *comp, const char *fn);
+/* Real (Float64) values; `timeVr` >= 0 is the value reference of FMI 3.0's independent variable */
+Status getReals(ModelInstance *comp, const char *fn, const unsigned int vr[], size_t n, double value[], long timeVr);
+Status setReals(ModelInstance *comp, const char *fn, const unsigned int vr[], size_t n, const double value[], long timeVr);
+Status getBooleanValue(ModelInstance *comp, const char *fn, unsigned int vr, bool *value);
+Status setBooleanValue(ModelInstance *comp, const char *fn, unsigned int vr, bool value);
+Status noVariablesOfType(ModelInstance *comp, const char *fn, const char *type, int mask, const unsigned int vr[], size_t n);
+Status notOffered(ModelInstance *comp, const char *what);
+Status getState(ModelInstance *comp, const char *fn, void **state);
+Status setState(ModelInstance *comp, const char *fn, const void *state);
+Status freeState(ModelInstance *comp, const char *fn, void **state);
+Status stateSize(ModelInstance *comp, const char *fn, const void *state, size_t *size);
+Status serializeState(ModelInstance *comp, const char *fn, const void *state, unsigned char buffer[], size_t size);
+Status deserializeState(ModelInstance *comp, const char *fn, const unsigned char buffer[], size_t size, void **state);
+Status stepInstance(ModelInstance *comp, const char *fn, double t, double h);
+Status setTimeInstance(ModelInstance *comp, const char *fn, double time);
+Status setStates(ModelInstance *comp, const char *fn, const double x[], size_t n);
+Status getStateDerivatives(ModelInstance *comp, const char *fn, double dx[], size_t n);
+Status getStates(ModelInstance *comp, const char *fn, double x[], size_t n);
+Status getNominals(ModelInstance *comp, const char *fn, double x[], size_t n);
+Status noEventIndicators(ModelInstance *comp, const char *fn, size_t n);
 
 #endif /* INSTANCE_H */
