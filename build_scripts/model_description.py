@@ -41,6 +41,22 @@ def format_value(value: Any, type_: str) -> str:
     return repr(value)
 
 
+def _append_common_parts(root: Element, variables: Sequence, units: Mapping[str, Mapping[str, int]],
+                         log_categories: Mapping[str, str], default_experiment: Mapping[str, float] | None) -> None:
+    """What FMI 2.0 and 3.0 write alike: the units used, the log categories, the default experiment."""
+    used_units = [u for u in units if any(v.type == "Real" and v.unit == u for v in variables)]
+    unit_node = SubElement(root, "UnitDefinitions")
+    for name in used_units:
+        unit = SubElement(unit_node, "Unit", name=name)
+        if units[name]:
+            SubElement(unit, "BaseUnit", {k: str(e) for k, e in units[name].items()})
+    categories = SubElement(root, "LogCategories")
+    for name, text in log_categories.items():
+        SubElement(categories, "Category", name=name, description=text)
+    if default_experiment:
+        SubElement(root, "DefaultExperiment", {k: format_value(v, "Real") for k, v in default_experiment.items()})
+
+
 def append_model_parts(
     root: Element,
     variables: Sequence,
@@ -67,20 +83,7 @@ def append_model_parts(
     states = dict(states or {})
     state_dependencies = dict(state_dependencies or {})
     derivative_of = {d: s for s, d in states.items()}
-    used_units = [u for u in units if any(v.type == "Real" and v.unit == u for v in variables)]
-    unit_node = SubElement(root, "UnitDefinitions")
-    for name in used_units:
-        unit = SubElement(unit_node, "Unit", name=name)
-        if units[name]:
-            SubElement(unit, "BaseUnit", {k: str(e) for k, e in units[name].items()})
-
-    categories = SubElement(root, "LogCategories")
-    for name, text in log_categories.items():
-        SubElement(categories, "Category", name=name, description=text)
-
-    if default_experiment:
-        SubElement(root, "DefaultExperiment", {k: format_value(v, "Real") for k, v in default_experiment.items()})
-
+    _append_common_parts(root, variables, units, log_categories, default_experiment)
     model_variables = SubElement(root, "ModelVariables")
     index = {spec.name: i + 1 for i, spec in enumerate(variables)}
     for i, spec in enumerate(variables):
@@ -225,17 +228,7 @@ def model_description_3(
         attrib = {"modelIdentifier": model_name}
         attrib.update({k: (("true" if v else "false") if isinstance(v, bool) else str(v)) for k, v in flags.items()})
         SubElement(root, tag, attrib)
-    used_units = [u for u in units if any(v.type == "Real" and v.unit == u for v in variables)]
-    unit_node = SubElement(root, "UnitDefinitions")
-    for name in used_units:
-        unit = SubElement(unit_node, "Unit", name=name)
-        if units[name]:
-            SubElement(unit, "BaseUnit", {k: str(e) for k, e in units[name].items()})
-    categories = SubElement(root, "LogCategories")
-    for name, text in log_categories.items():
-        SubElement(categories, "Category", name=name, description=text)
-    if default_experiment:
-        SubElement(root, "DefaultExperiment", {k: format_value(v, "Real") for k, v in default_experiment.items()})
+    _append_common_parts(root, variables, units, log_categories, default_experiment)
     model_variables = SubElement(root, "ModelVariables")
     SubElement(model_variables, "Float64", {"name": "time", "valueReference": str(time_value_reference),
                                             "causality": "independent", "variability": "continuous",

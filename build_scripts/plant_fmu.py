@@ -182,15 +182,17 @@ def _token(edition=None) -> str:
 
 def plant_model_description(token: str) -> bytes:
     """modelDescription.xml of AcrobatPlant.fmu, from ``plant.FMU_VARIABLES``."""
-    root = model_description(
+    root = model_description(guid=token, description=DESCRIPTION, co_simulation=CO_SIMULATION,
+                             model_exchange=MODEL_EXCHANGE, source_files=COMPILED, **_table_parts())
+    return to_bytes(root)
+
+
+def _table_parts() -> dict:
+    """What both FMI versions' model descriptions take from plant/ and this recipe alike."""
+    return dict(
         model_name=MODEL_NAME,
-        guid=token,
-        description=DESCRIPTION,
         version=VERSION,
         generation_tool=f"acrobat {VERSION} (build_scripts/plant_fmu.py, Zig {toolchain.ZIG_VERSION})",
-        co_simulation=CO_SIMULATION,
-        model_exchange=MODEL_EXCHANGE,
-        source_files=COMPILED,
         variables=plant.FMU_VARIABLES,
         units=plant.UNIT_DEFINITIONS,
         default_experiment=DEFAULT_EXPERIMENT,
@@ -198,7 +200,6 @@ def plant_model_description(token: str) -> bytes:
         states=plant.STATES,
         state_dependencies=plant.STATE_DEPENDENCIES,
     )
-    return to_bytes(root)
 
 
 CO_SIMULATION_3 = {
@@ -225,23 +226,11 @@ TIME_VALUE_REFERENCE = len(plant.FMU_VARIABLES)
 
 def plant_model_description_3(token: str) -> bytes:
     """modelDescription.xml of AcrobatPlant3.fmu (FMI 3.0), from the same table."""
-    root = model_description_3(
-        model_name=MODEL_NAME,
-        token=token,
-        description=DESCRIPTION.replace("linux64 glibc >= 2.17, win64, darwin64 x86_64 + arm64",
-                                        "x86_64/aarch64 Linux glibc >= 2.17, x86_64 Windows, x86_64/aarch64 macOS"),
-        version=VERSION,
-        generation_tool=f"acrobat {VERSION} (build_scripts/plant_fmu.py, Zig {toolchain.ZIG_VERSION})",
-        co_simulation=CO_SIMULATION_3,
-        model_exchange=MODEL_EXCHANGE_3,
-        variables=plant.FMU_VARIABLES,
-        units=plant.UNIT_DEFINITIONS,
-        default_experiment=DEFAULT_EXPERIMENT,
-        feedthrough=plant.FEEDTHROUGH,
-        states=plant.STATES,
-        state_dependencies=plant.STATE_DEPENDENCIES,
-        time_value_reference=TIME_VALUE_REFERENCE,
-    )
+    description = DESCRIPTION.replace("linux64 glibc >= 2.17, win64, darwin64 x86_64 + arm64",
+                                      "x86_64/aarch64 Linux glibc >= 2.17, x86_64 Windows, x86_64/aarch64 macOS")
+    root = model_description_3(token=token, description=description, co_simulation=CO_SIMULATION_3,
+                               model_exchange=MODEL_EXCHANGE_3, time_value_reference=TIME_VALUE_REFERENCE,
+                               **_table_parts())
     return to_bytes(root)
 
 
