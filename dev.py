@@ -10,7 +10,7 @@ main job or the whole test suite.
 The main job (``run`` alone) is the paper's diver example co-simulated through both FMUs:
 ``acrobat simulate --out results --plot --animate``. ``run`` with arguments runs ``acrobat`` with
 them instead (``python3 dev.py run solve --json``); ``test`` passes its arguments to pytest
-(``python3 dev.py test -k paper``).
+(``python3 dev.py test -k paper``), which runs on every core (``-n auto``) unless they say ``-n``.
 """
 from __future__ import annotations
 
@@ -94,7 +94,9 @@ def main(argv: list[str]) -> int:
     if argv[0] == "run":
         cmd = [str(BIN / "acrobat"), *(argv[1:] or MAIN_JOB)]
     else:
-        cmd = [str(BIN / "python"), "-m", "pytest", *argv[1:]]
+        # the suite runs on every core (pytest-xdist) unless the arguments choose otherwise
+        parallel = [] if any(a.startswith("-n") or a == "--numprocesses" for a in argv[1:]) else ["-n", "auto"]
+        cmd = [str(BIN / "python"), "-m", "pytest", *parallel, *argv[1:]]
     return subprocess.run(cmd, cwd=ROOT, env=env).returncode
 
 
