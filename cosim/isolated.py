@@ -49,7 +49,7 @@ def simulate_isolated(system: System, *, max_wall_time: float | None = None, gra
     names, t_stop = check.record_names, check.t_stop
 
     plain = ([(c.name, str(c.fmu_path), dict(c.parameters)) for c in system.components],
-             [(c.src_comp, c.src_var, c.dst_comp, c.dst_var) for c in system.connections], system.name)
+             [(c.src_comp, c.src_var, c.dst_comp, c.dst_var, c.factor, c.offset) for c in system.connections], system.name)
     down_r, down_w = os.pipe()   # parent -> child: the job
     up_r, up_w = os.pipe()       # child -> parent: progress rows, the result
     wall0 = time.perf_counter()

@@ -62,10 +62,12 @@ Failures
     fmi2Discard: roll back and retry with half the step, down to ``min_step``, then
     :class:`MasterError`. fmi2Error / fmi2Fatal: stop at once with :class:`MasterError` naming the
     FMU, function, time and log lines and carrying the partial :class:`Result`; the failed
-    instance is then only freed (Error) or left alone (Fatal). A NaN or infinite Real output about
-    to be set on a connected input stops the run with status 'non-finite', naming the output, the
-    input and the time (checked when the value changes; recorded outputs that drive nothing are
-    recorded as they are). ``max_wall_time`` is checked before every step: a slow step ends the
+    instance is then only freed (Error) or left alone (Fatal). A NaN or infinite Real output is an
+    error of the FMU that returned it, whether it drives an input or is only recorded: the run
+    stops with status 'non-finite', naming the FMU, the output, the time and the FMU's last log
+    lines (every value read is checked, at every read; a value that a connection's linear
+    transformation makes infinite is refused naming the input it would drive). A time-event
+    output may be +inf: "no event announced". ``max_wall_time`` is checked before every step: a slow step ends the
     run at the next step boundary; a doStep that never returns cannot be interrupted in-process,
     :func:`cosim.simulate_isolated` runs the master in a child process and kills it.
 """
@@ -84,6 +86,11 @@ from .result import Event, Result, make_samples
 from .system import System
 
 ProgressCallback = Callable[[float, float], object]
+
+#: The shortest step accepted, in spacings of doubles at the run's largest |time|: every grid point
+#: t0 + n*h distinct and every step exact to 2**-20 (1e-6) of itself. Larger times with shorter
+#: steps are refused (start_time = 1e16 with h = 0.01 would give one time for every row).
+GRID_RESOLUTION = 2 ** 20
 _log = logging.getLogger("cosim")
 
 
@@ -92,7 +99,7 @@ def simulate(system: System, *, stop_time: float, step_size: float, start_time: 
              events: bool = True,
              time_event_outputs: Mapping[str, str | Sequence[str]] | None = None,
              state_event_outputs: Mapping[str, str | Sequence[str] | Mapping[str, int]] | None = None,
-             event_tolerance: float = 1e-12, min_step: float | None = None,
+             event_tolerance: float | None = None, min_step: float | None = None,
              state_saving: str = "predict", checkpoint_interval: int = 100,
              respect_terminated: bool = False, max_wall_time: float | None = None,
              progress: ProgressCallback | None = None, log_lines: int = 50,
@@ -105,7 +112,8 @@ def simulate(system: System, *, stop_time: float, step_size: float, start_time: 
     'step-end'). ``time_event_outputs``: {component: output or [outputs]} holding absolute next
     event times. ``state_event_outputs``: {component: output, [outputs] or {output: direction}}
     with direction -1 (falling only), +1 (rising only) or 0 (either). ``event_tolerance``: width
-    of the final bracket in seconds. ``min_step``: shortest retry after fmi2Discard (default
+    of the final bracket in seconds (default 1e-12 s, or 4 spacings of doubles at the largest time
+    if that is wider; a smaller value is refused). ``min_step``: shortest retry after fmi2Discard (default
     h / 2**20). ``respect_terminated``: stop on a Discard whose fmi2Terminated status is true (the
     FMI 2.0 reading; pythonfmu sets it on every Discard, so the default retries). ``max_wall_time``:
     seconds of wall clock after which the run stops with :class:`MasterError` (checked before
@@ -146,8 +154,11 @@ def _check_parameter(unit: Unit, var: str, value, field: str) -> None:
         raise ConfigurationError(field, shown, "Real needs a finite number")
     if kind == "Integer" and (isinstance(value, str) or not math.isfinite(float(value)) or float(value) != int(value)):
         raise ConfigurationError(field, shown, "Integer needs a whole number")
-    if kind == "Boolean" and isinstance(value, str) and value.lower() not in ("true", "false", "1", "0"):
-        raise ConfigurationError(field, shown, "Boolean needs true or false")
+    if kind == "Boolean" and not (isinstance(value, bool) or (isinstance(value, str) and value.lower() in
+                                                              ("true", "false", "1", "0"))):
+        raise ConfigurationError(field, shown, "Boolean needs true or false (a number is not taken for a Boolean)")
+    if kind in ("Real", "Integer") and isinstance(value, bool):
+        raise ConfigurationError(field, shown, f"{kind} needs a number, not true/false")
 
 
 def exact_step(t: float, t_end: float) -> float:
@@ -167,7 +178,7 @@ class Master:
     def __init__(self, system: System, *, stop_time: float, step_size: float, start_time: float = 0.0,
                  output_interval: float | None = None, record: Sequence[str] | None = None,
                  events: bool = True, time_event_outputs=None, state_event_outputs=None,
-                 event_tolerance: float = 1e-12, min_step: float | None = None,
+                 event_tolerance: float | None = None, min_step: float | None = None,
                  state_saving: str = "predict", checkpoint_interval: int = 100,
                  respect_terminated: bool = False, max_wall_time: float | None = None,
                  progress: ProgressCallback | None = None, log_lines: int = 50,
@@ -180,6 +191,13 @@ class Master:
         if self.t_stop <= self.t0:
             raise ConfigurationError("stop_time", stop_time, f"must be > start_time = {start_time}")
         self.h = _number("step_size", step_size, positive=True)
+        t_big = max(abs(self.t0), abs(self.t_stop))
+        spacing = math.ulp(t_big)
+        if self.h < GRID_RESOLUTION * spacing:
+            raise ConfigurationError("step_size", step_size,
+                                     f"too short for times up to {t_big!r} s, where doubles are {spacing!r} s apart: "
+                                     f"the grid t0 + n*h needs h >= {GRID_RESOLUTION * spacing!r} s there ({GRID_RESOLUTION} "
+                                     "spacings, every step exact to 1e-6); use a longer step or a start time nearer 0")
         span = self.t_stop - self.t0
         n = span / self.h
         self.n_steps = max(1, round(n)) if abs(n - round(n)) <= 1e-9 * max(1.0, n) else math.ceil(n)
@@ -189,7 +207,14 @@ class Master:
             raise ConfigurationError("output_interval", output_interval, f"must be a whole multiple of step_size = {step_size}")
         self.record_every = int(round(k))
         self.events_on = bool(events)
+        tol_floor = 4.0 * spacing
+        if event_tolerance is None:
+            event_tolerance = max(1e-12, tol_floor)
         self.tol = _number("event_tolerance", event_tolerance, positive=True)
+        if self.tol < tol_floor:
+            raise ConfigurationError("event_tolerance", event_tolerance,
+                                     f"smaller than 4 spacings of doubles at t = {t_big!r} s: needs >= {tol_floor!r} s "
+                                     "(an event cannot be bracketed closer than the time can be written)")
         self.min_step = self.h / 2.0 ** 20 if min_step is None else _number("min_step", min_step, positive=True)
         if state_saving not in ("predict", "always", "checkpoint"):
             raise ConfigurationError("state_saving", state_saving, "must be 'predict', 'always' or 'checkpoint'")
@@ -213,6 +238,7 @@ class Master:
             for p, value in c.parameters.items():
                 _check_parameter(self.by_name[c.name], p, value, f"{c.name}.parameters")
         conns = []
+        transforms = {}
         for c in system.connections:
             su, du = self.by_name[c.src_comp], self.by_name[c.dst_comp]
             sv = su.variable(c.src_var, "Connection")
@@ -224,8 +250,14 @@ class Master:
             if su.kind(c.src_var) != du.kind(c.dst_var):
                 raise ConfigurationError("Connection", f"{c.source} -> {c.destination}",
                                          f"types differ ({sv.type} -> {dv.type})")
+            if not c.is_identity and su.kind(c.src_var) != "Real":
+                raise ConfigurationError("Connection", f"{c.source} -> {c.destination}",
+                                         f"a linear transformation (factor {c.factor!r}, offset {c.offset!r}) needs "
+                                         f"Real variables (these are {sv.type})")
             conns.append((c.src_comp, c.src_var, c.dst_comp, c.dst_var))
+            transforms[(c.dst_comp, c.dst_var)] = (c.factor, c.offset)
         self.connections = conns
+        self.transforms = transforms
 
         self.time_event_vars = self._event_names("time_event_outputs", time_event_outputs, directions=False)
         self.state_event_vars = self._event_names("state_event_outputs", state_event_outputs, directions=True)
@@ -350,7 +382,7 @@ class Master:
                 for i, name in enumerate(names):
                     sc, sv = next((a, b) for a, b, dc, dv in self.connections if dc == comp and dv == name)
                     sbuf, si = slot[(sc, sv)]
-                    copies.append((i, sbuf, si))
+                    copies.append((i, sbuf, si) + self.transforms[(comp, name)])
                 marks = tuple(f for (fc, _k), f in flags.items() if fc == comp)
                 plan.append((True, fn, c, vr, n, buf, tuple(copies), u, marks, None))
         self.plan = plan
@@ -397,6 +429,18 @@ class Master:
                 raise _NonFinite(sc, sv, dst_unit.name, dst_var, value, clock[0])
             return nonfinite
 
+        vr_names = {u.name: {v.valueReference: v.name for v in u.md.modelVariables} for u in self.units}
+        time_event_vars = set(self.time_event_vars)
+        env["NEGINF"] = -math.inf
+
+        def bad_output_fn(unit, vr, n, buf, announcing):
+            names = vr_names[unit.name]
+
+            def bad_output():
+                i = next(i for i in range(n) if not (math.isfinite(buf[i]) or (i in announcing and buf[i] == math.inf)))
+                raise _BadOutput(unit.name, names[vr[i]], buf[i], clock[0])
+            return bad_output
+
         def exchange_src(fname, ops):
             lines = [f"def {fname}():", "    global FORCE"]
             for k, (is_set, fn, c, vr, n, buf, copies, u, reset, test) in enumerate(ops):
@@ -409,19 +453,34 @@ class Master:
                     lines.append(f"    if {test}:")
                     ind = "        "
                 if is_set:
+                    values = []
+                    for i, sbuf, si, factor, offset in copies:
+                        env[f"s_{key}_{i}"] = sbuf
+                        v = f"s_{key}_{i}[{si}]"
+                        if factor != 1.0:
+                            v = f"{factor!r} * {v}"
+                        if offset != 0.0:
+                            v = f"({v} + {offset!r})"
+                        values.append((i, v))
                     if skip:  # the set buffer still holds the values set last time
-                        cond = " or ".join(f"b_{key}[{i}] != s_{key}_{i}[{si}]" for i, _sb, si in copies)
+                        cond = " or ".join(f"b_{key}[{i}] != {v}" for i, v in values)
                         lines.append(f"    if FORCE or {cond}:")
                         ind = "        "
-                    for i, sbuf, si in copies:
-                        env[f"s_{key}_{i}"] = sbuf
-                        lines.append(f"{ind}b_{key}[{i}] = s_{key}_{i}[{si}]")
+                    for i, v in values:
+                        lines.append(f"{ind}b_{key}[{i}] = {v}")
                     if fn.__name__ == "fmi2SetReal":  # x - x is 0.0 for every finite x, NaN for NaN and inf
                         env[f"n_{key}"] = nonfinite_fn(u, vr)
-                        for i, _sb, _si in copies:
+                        for i, _v in values:
                             lines.append(f"{ind}if b_{key}[{i}] - b_{key}[{i}] != 0.0: n_{key}({i}, b_{key}[{i}])")
                 lines.append(f"{ind}st = f_{key}(c_{key}, v_{key}, {n}, b_{key})")
                 lines.append(f"{ind}if st > 1: x_{key}({fn.__name__!r}, st)")
+                if not is_set and fn.__name__ == "fmi2GetReal":  # x * 0.0 is 0.0 for finite x, NaN otherwise
+                    announcing = [i for i in range(n) if (u.name, vr_names[u.name][vr[i]]) in time_event_vars]
+                    env[f"o_{key}"] = bad_output_fn(u, vr, n, buf, announcing)
+                    probe = " + ".join(f"b_{key}[{i}] * 0.0" for i in range(n) if i not in announcing)
+                    tests = [f"{probe} != 0.0"] if probe else []
+                    tests += [f"not b_{key}[{i}] > NEGINF" for i in announcing]  # +inf: no event announced
+                    lines.append(f"{ind}if {' or '.join(tests)}: o_{key}()")
                 if is_set:
                     lines.extend(f"{ind}{f} = True" for f in reset)
                 elif reset is not None and fname != "xgets":
@@ -593,6 +652,13 @@ class Master:
                 raise MasterError(f"{e.function} of `{u.name}` returned fmi2{STATUS[e.status]} at t = {self._t!r} s",
                                   status=STATUS[e.status].lower(), component=u.name, function=e.function,
                                   time=self._t, log=list(u.log)) from None
+            except _BadOutput as e:
+                u = self.by_name[e.comp]
+                raise MasterError(f"output `{e.comp}.{e.var}` = {e.value!r} at t = {e.time!r} s: an error of `{e.comp}` "
+                                  "(FMU outputs must be finite); the run stopped, rows before are kept",
+                                  status="non-finite",
+                                  component=e.comp, function="fmi2GetReal", time=e.time,
+                                  log=list(u.log) or ["(the FMU logged nothing)"]) from None
             except _NonFinite as e:
                 src = self.by_name[e.src_comp]
                 raise MasterError(f"output `{e.src_comp}.{e.src_var}` = {e.value!r} at t = {e.time!r} s cannot drive "
@@ -825,6 +891,14 @@ class Master:
                 u = e.unit
                 self._rollback_to_snapshot()
                 h_new = hh / 2.0
+
+
+class _BadOutput(Exception):
+    """Internal: an FMU returned a NaN or infinite Real output (an error of that FMU)."""
+
+    def __init__(self, comp, var, value, time):
+        self.comp, self.var, self.value, self.time = comp, var, float(value), float(time)
+        super().__init__(f"{comp}.{var} = {value!r}")
 
 
 class _NonFinite(Exception):

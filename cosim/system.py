@@ -5,6 +5,7 @@ descriptions when it sets up.
 """
 from __future__ import annotations
 
+import math
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -42,12 +43,29 @@ class Component:
 
 @dataclass(frozen=True)
 class Connection:
-    """Output ``src_comp.src_var`` drives input ``dst_comp.dst_var``."""
+    """Output ``src_comp.src_var`` drives input ``dst_comp.dst_var``.
+
+    Real connections may carry a linear map ``input = factor * output + offset`` (an SSP
+    ``LinearTransformation`` composed with a unit conversion, see :func:`cosim.read_ssp`); the
+    default is the identity. Integer and Boolean connections carry the value unchanged."""
 
     src_comp: str
     src_var: str
     dst_comp: str
     dst_var: str
+    factor: float = 1.0
+    offset: float = 0.0
+
+    def __post_init__(self):
+        for name in ("factor", "offset"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+                raise ConfigurationError(f"Connection.{name}", value, "must be a finite number")
+            object.__setattr__(self, name, float(value))
+
+    @property
+    def is_identity(self) -> bool:
+        return self.factor == 1.0 and self.offset == 0.0
 
     @property
     def source(self) -> str:

@@ -154,12 +154,13 @@ def test_a_fatal_failure_stops_and_the_instance_is_never_called_again(fmus, tmp_
 # ---------------------------------------------------------------------------------- NaN, inf
 @pytest.mark.parametrize("mode, text", [(3, "nan"), (4, "inf")])
 def test_a_non_finite_output_on_a_connection_stops_the_run_naming_it(fmus, tmp_path, mode, text):
-    """Decision: the master refuses to set a NaN or infinite value on a connected input (it would
-    poison every FMU downstream and the results silently); the step that produced it is not kept."""
+    """A NaN or infinite output is an error of the FMU that returned it (it would poison every FMU
+    downstream and the results silently); the step that produced it is not kept."""
     out, calls, _ = run_child(fmus, tmp_path, mode)
     assert (out["status"], out["component"], out["function"]) == ("non-finite", "f", "fmi2GetReal")
     assert out["at"] == pytest.approx(0.51, abs=1e-15)  # the end of the step that produced it
-    assert f"output `f.y` = {text} at t = 0.51" in out["message"] and "`plant.u`" in out["message"]
+    assert f"output `f.y` = {text} at t = 0.51" in out["message"] and "an error of `f`" in out["message"]
+    assert "last FMU log: " in out["message"]  # the FMU's own last lines, or a note that it logged none
     assert_rows_up_to_the_last_good_step(out)
     assert calls_after_last(calls, "do_step") == ["get_real", "terminate"]  # read once, then only terminated
     assert_the_same_process_runs_a_good_simulation(out)
@@ -172,11 +173,16 @@ def test_the_non_finite_check_holds_for_both_input_policies(fmus, skip_unchanged
     assert info.value.status == "non-finite" and len(info.value.result.samples) == 51
 
 
-def test_a_non_finite_recorded_output_that_drives_nothing_is_recorded(fmus):
-    """Only connections are guarded: an output nobody reads is data, recorded as it is."""
-    r = simulate(System([Component("f", fmus["faults"], {"t_fail": T_FAIL, "mode": 3.0})]), stop_time=1.0,
+@pytest.mark.parametrize("mode", [3, 4])
+def test_a_non_finite_recorded_output_that_drives_nothing_is_an_error_too(fmus, mode):
+    """Never an OK value: a recorded output that drives nothing is refused like a connected one."""
+    with pytest.raises(MasterError) as info:
+        simulate(System([Component("f", fmus["faults"], {"t_fail": T_FAIL, "mode": float(mode)})]), stop_time=1.0,
                  step_size=0.1)
-    assert r.success and np.isnan(r.samples["f.y"][-1]) and r.samples["f.y"][5] == pytest.approx(0.5, abs=1e-15)
+    err = info.value
+    assert (err.status, err.component, err.result.status) == ("non-finite", "f", "non-finite")
+    assert "output `f.y` = " in str(err) and err.time == pytest.approx(0.6, abs=1e-15)  # the first step past 0.5
+    assert err.result.samples["f.y"][5] == pytest.approx(0.5, abs=1e-15) and len(err.result.samples) == 6
 
 
 # ---------------------------------------------------------------------------------- slow, hung

@@ -2,10 +2,10 @@
 
 v(t) = 1 for t_on <= t < t_off, else 0, evaluated at the end of each step with an exact
 comparison (no tolerance): it switches exactly at t_on only if the master ends a step exactly
-there. Outputs t_next_on / t_next_off hold the absolute announced instants until they pass
-(then +inf), as time-event outputs.
+there. Outputs t_next_on / t_next_off hold the absolute announced instants, as time-event
+outputs (once passed, an instant not after the current time announces nothing; every output
+stays finite, as the master requires of outputs it records).
 """
-import math
 
 from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
 from pythonfmu.enums import Fmi2Initial
@@ -32,13 +32,13 @@ class CosimTestSchedule(Fmi2Slave):
                                        description="v as an Integer", getter=lambda: int(self.v)))
         self.register_variable(Boolean("on", causality=Fmi2Causality.output, variability=Fmi2Variability.discrete,
                                        description="v as a Boolean", getter=lambda: self.v == 1.0))
-        self.register_variable(Real("t_next_on", causality=Fmi2Causality.output, description="announced t_on or inf"))
-        self.register_variable(Real("t_next_off", causality=Fmi2Causality.output, description="announced t_off or inf"))
+        self.register_variable(Real("t_next_on", causality=Fmi2Causality.output, description="announced t_on"))
+        self.register_variable(Real("t_next_off", causality=Fmi2Causality.output, description="announced t_off"))
 
     def _update(self, t):
         self.v = 1.0 if self.t_on <= t < self.t_off else 0.0
-        self.t_next_on = self.t_on if t < self.t_on else math.inf
-        self.t_next_off = self.t_off if t < self.t_off else math.inf
+        self.t_next_on = self.t_on
+        self.t_next_off = self.t_off
 
     def exit_initialization_mode(self):
         self._update(self._t0)
