@@ -14,10 +14,11 @@ reported, the rows so far kept). Systems can also be read from and written to SS
 """
 from .errors import AlgebraicLoopError, ConfigurationError, MasterError
 from .isolated import simulate_isolated
-from .master import Master, simulate
-from .result import Event, Result
+from .master import Master, StopRequest, simulate
+from .result import CsvSink, Event, OutputError, Result
 from .ssp import read_ssp, write_ssp
 from .system import Component, Connection, System
 
-__all__ = ["AlgebraicLoopError", "ConfigurationError", "MasterError", "Master", "simulate", "simulate_isolated", "Event", "Result",
+__all__ = ["AlgebraicLoopError", "ConfigurationError", "MasterError", "Master", "StopRequest", "simulate",
+           "simulate_isolated", "CsvSink", "Event", "OutputError", "Result",
            "read_ssp", "write_ssp", "Component", "Connection", "System"]

@@ -103,7 +103,8 @@ def simulate(system: System, *, stop_time: float, step_size: float, start_time: 
              state_saving: str = "predict", checkpoint_interval: int = 100,
              respect_terminated: bool = False, max_wall_time: float | None = None,
              progress: ProgressCallback | None = None, log_lines: int = 50,
-             skip_unchanged_inputs: bool = True, validate: bool = True) -> Result:
+             skip_unchanged_inputs: bool = True, validate: bool = True,
+             sink=None, keep_samples: bool = True, flush_interval: float = 0.25, stop=None) -> Result:
     """Run ``system`` from ``start_time`` to ``stop_time`` and return a :class:`Result`.
 
     ``step_size``: the communication grid step h, also the longest step taken. ``output_interval``:
@@ -122,6 +123,16 @@ def simulate(system: System, *, stop_time: float, step_size: float, start_time: 
     input keeps its value, FMI 2.0 section 4.2.1); set False for FMUs whose setters do more than
     store the value. After every rollback all inputs are set again. ``validate``: check each
     modelDescription.xml with fmpy's validator first (a failure is a ConfigurationError).
+
+    Streaming: ``sink`` (e.g. :class:`cosim.result.CsvSink`) gets ``sink.write(rows)`` with the
+    rows made since the last call, at least every ``flush_interval`` seconds of wall clock, at
+    every progress point and at the end, whatever the way out (so a long run loses at most
+    ``flush_interval`` of work when killed); with ``keep_samples=False`` the rows are not also
+    kept in memory (``Result.samples`` is empty, ``Result.n_rows`` and ``Result.last_time`` count
+    them): memory stays bounded whatever the run's length. A failing ``sink.write`` ends the run
+    (status 'exception', its message). ``stop``: an object whose ``requested`` attribute, once
+    true, ends the run at the next step boundary with status 'interrupted' (set it from a signal
+    handler: nothing is raised inside an FMU call).
     """
     return Master(system, stop_time=stop_time, step_size=step_size, start_time=start_time,
                   output_interval=output_interval, record=record, events=events,
@@ -129,7 +140,8 @@ def simulate(system: System, *, stop_time: float, step_size: float, start_time: 
                   event_tolerance=event_tolerance, min_step=min_step, state_saving=state_saving,
                   checkpoint_interval=checkpoint_interval, respect_terminated=respect_terminated,
                   max_wall_time=max_wall_time, progress=progress, log_lines=log_lines,
-                  skip_unchanged_inputs=skip_unchanged_inputs, validate=validate).run()
+                  skip_unchanged_inputs=skip_unchanged_inputs, validate=validate, sink=sink,
+                  keep_samples=keep_samples, flush_interval=flush_interval, stop=stop).run()
 
 
 def _number(field: str, value, *, positive=False, allow_none=False):
@@ -182,7 +194,8 @@ class Master:
                  state_saving: str = "predict", checkpoint_interval: int = 100,
                  respect_terminated: bool = False, max_wall_time: float | None = None,
                  progress: ProgressCallback | None = None, log_lines: int = 50,
-                 skip_unchanged_inputs: bool = True, validate: bool = True):
+                 skip_unchanged_inputs: bool = True, validate: bool = True,
+                 sink=None, keep_samples: bool = True, flush_interval: float = 0.25, stop=None):
         if not isinstance(system, System):
             raise ConfigurationError("system", type(system).__name__, "must be a cosim.System")
         self.system = system
@@ -228,6 +241,14 @@ class Master:
             raise ConfigurationError("progress", progress, "must be callable(t, stop_time)")
         self.progress = progress
         self.skip_unchanged_inputs = bool(skip_unchanged_inputs)
+        if sink is not None and not callable(getattr(sink, "write", None)):
+            raise ConfigurationError("sink", sink, "must have a write(rows) method")
+        self.sink = sink
+        self.keep_samples = bool(keep_samples) or sink is None
+        self.flush_interval = _number("flush_interval", flush_interval, positive=True)
+        if stop is not None and not hasattr(stop, "requested"):
+            raise ConfigurationError("stop", stop, "must have a `requested` attribute (e.g. cosim.StopRequest())")
+        self.stop = stop
         self._ran = False
         self._exchange_time = [self.t0]
 
@@ -624,7 +645,11 @@ class Master:
         self._ran = True
         wall0 = _time.perf_counter()
         self.result = Result(samples=make_samples(self.record_names, []))
-        self.rows: list = []
+        self.rows: list = []        # rows not yet given to the sink (all rows without a sink)
+        self._kept: list = []       # rows kept in memory when they also went to the sink
+        self._n_rows = 0
+        self._last_time = None
+        self._sink_failed = False
         self._snap = None
         self._snap_t = None
         self._replay = []
@@ -673,6 +698,12 @@ class Master:
         except ConfigurationError as err:  # a refusal found while setting up (a parameter value)
             self._finish(wall0, status="refused", message=str(err))
             raise
+        except _Stopped as e:  # stop.requested: a signal handler asked for it
+            err = MasterError(f"interrupted ({e.reason}) at t = {self._t!r} s of {self.t_stop!r} s", status="interrupted",
+                              time=self._t)
+            self._finish(wall0, status=err.status, message=str(err))
+            err.result = self.result
+            raise err from None
         except KeyboardInterrupt:  # Ctrl-C: stop like any other early end, with the rows computed so far
             err = MasterError(f"interrupted (KeyboardInterrupt) at t = {self._t!r} s of {self.t_stop!r} s",
                               status="interrupted", time=self._t)
@@ -704,10 +735,38 @@ class Master:
         for u in self.units:
             u.close()
         res = self.result
-        res.samples = make_samples(self.record_names, getattr(self, "rows", []))
+        try:
+            self._flush()
+        except Exception as e:  # the sink failed: the run's status says so (it was a success otherwise)
+            if status == "success":
+                status, message = "exception", f"stopped by {type(e).__name__}: {e}"
+        res.samples = make_samples(self.record_names, self._kept if self.sink is not None else self.rows)
+        res.n_rows, res.last_time = self._n_rows, self._last_time
         res.status = status
         res.message = message or "; ".join(self.notes)
         res.wall_time_s = _time.perf_counter() - wall0
+
+    def _flush(self):
+        """The rows made since the last call to the sink (kept too if ``keep_samples``)."""
+        rows = self.rows
+        if not rows:
+            return
+        self._n_rows += len(rows)
+        self._last_time = rows[-1][0]
+        if self.sink is None:
+            return
+        if self.keep_samples:
+            self._kept.extend(rows)
+        if self._sink_failed:
+            rows.clear()
+            return
+        try:
+            self.sink.write(list(rows))
+        except BaseException:
+            self._sink_failed = True
+            raise
+        finally:
+            rows.clear()
 
     def _loop(self, wall0):
         res = self.result
@@ -730,6 +789,12 @@ class Master:
         progress = self.progress
         next_progress = t0
         dprog = (t_stop - t0) / 100.0
+        sink = self.sink
+        flush = self._flush
+        clock = _time.perf_counter
+        flush_dt = self.flush_interval
+        next_flush = clock() + flush_dt
+        stop = self.stop
         K = self.checkpoint_interval
         replay = None
         best = math.inf
@@ -746,6 +811,8 @@ class Master:
         steps = res.steps
         try:
             while n < N:
+                if stop is not None and stop.requested:
+                    raise _Stopped(getattr(stop, "reason", None) or "stop requested")
                 # every step (a step can be slow), after the first one (a slow set-up still gives one row past t0)
                 if deadline is not None and t > t0 and _time.perf_counter() > deadline:
                     raise MasterError(f"wall-clock budget max_wall_time = {self.max_wall_time} s used up at t = {t!r} s "
@@ -853,9 +920,17 @@ class Master:
                     rows.append(row_fn(t))
                 elif t == t_grid and (n % record_every == 0 or n == N):
                     rows.append(row_fn(t))
-                if progress is not None and (t >= next_progress or n == N):
-                    res.steps = steps  # live for a reporter that reads the result (simulate_isolated)
-                    progress(t, t_stop)
+                at_progress = t >= next_progress or n == N
+                if sink is not None:  # by wall clock, and at every progress point
+                    now = clock()
+                    if at_progress or now >= next_flush:
+                        res.steps = steps
+                        flush()
+                        next_flush = now + flush_dt
+                if at_progress:
+                    if progress is not None:
+                        res.steps = steps  # live for a reporter that reads the result (simulate_isolated)
+                        progress(t, t_stop)
                     next_progress = t + dprog
         finally:
             self._t = t
@@ -891,6 +966,25 @@ class Master:
                 u = e.unit
                 self._rollback_to_snapshot()
                 h_new = hh / 2.0
+
+
+class StopRequest:
+    """``simulate(stop=StopRequest())``: set ``requested = True`` (and a ``reason``, e.g. 'SIGTERM')
+    from anywhere, a signal handler included, to end the run at the next step boundary."""
+
+    def __init__(self):
+        self.requested = False
+        self.reason: str | None = None
+
+    def request(self, reason: str) -> None:
+        self.reason = self.reason or reason
+        self.requested = True
+
+
+class _Stopped(Exception):
+    def __init__(self, reason):
+        self.reason = reason
+        super().__init__(reason)
 
 
 class _BadOutput(Exception):

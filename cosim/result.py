@@ -1,7 +1,8 @@
-"""Result of a co-simulation run: samples, event log, counters."""
+"""Result of a co-simulation run: samples, event log, counters; rows streamed to a CSV file."""
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Sequence
@@ -43,6 +44,10 @@ class Result:
     wall_time_s: float = 0.0
     status: str = "success"
     message: str = ""
+    #: rows made in all (``samples`` holds them all unless the run streamed them to a sink only)
+    n_rows: int | None = None
+    #: time of the last row made (None before the first)
+    last_time: float | None = None
 
     @property
     def n_events(self) -> int:
@@ -85,9 +90,11 @@ class Result:
             return float(x) if math.isfinite(x) else None
 
         times = self.samples["time"]
+        last = self.last_time if self.last_time is not None else (times[-1] if len(times) else None)
         return {
-            "status": self.status, "message": self.message, "rows": int(len(self.samples)),
-            "last_time": num(times[-1]) if len(times) else None, "steps": int(self.steps),
+            "status": self.status, "message": self.message,
+            "rows": int(self.n_rows if self.n_rows is not None else len(self.samples)),
+            "last_time": None if last is None else num(float(last)), "steps": int(self.steps),
             "rollbacks": int(self.rollbacks), "n_events": self.n_events,
             "events": [{"time": e.time, "kind": e.kind, "component": e.component, "variable": e.variable,
                         "left": num(e.left), "right": num(e.right)} for e in self.events],
@@ -107,3 +114,57 @@ def make_samples(columns: Sequence[str], rows: list) -> np.ndarray:
         for j, name in enumerate(out.dtype.names):
             out[name] = data[:, j]
     return out
+
+
+class OutputError(OSError):
+    """A result file that cannot be written: the message names the file and the errno."""
+
+    def __init__(self, path, err: OSError):
+        super().__init__(err.errno, f"cannot write {path}: [Errno {err.errno}] {err.strerror or err}")
+        self.path = str(path)
+
+    def __str__(self) -> str:
+        return self.strerror
+
+
+class CsvSink:
+    """Rows written to a CSV file as they are made, in the layout of :meth:`Result.write_csv`
+    (``fmpy.util.read_csv`` reads it). The master calls :meth:`write` at least every
+    ``flush_interval`` seconds of wall clock (``cosim.simulate(sink=...)``); each call ends in a
+    flush to the operating system, so a killed process loses at most that much work. ``close``
+    syncs the file to the disk. A failing write raises :class:`OutputError` naming the file."""
+
+    def __init__(self, path, columns: Sequence[str]):
+        self.path = os.fspath(path)
+        self.rows = 0
+        self.last_time: float | None = None
+        try:
+            self._f = open(self.path, "w", buffering=1 << 16)
+            self._f.write(",".join(f'"{n}"' for n in ("time", *columns)) + "\n")
+        except OSError as e:
+            raise OutputError(self.path, e) from None
+
+    def write(self, rows: list) -> None:
+        if not rows:
+            return
+        try:
+            self._f.write("".join(",".join(map(repr, row)) + "\n" for row in rows))
+            self._f.flush()
+        except OSError as e:
+            raise OutputError(self.path, e) from None
+        self.rows += len(rows)
+        self.last_time = rows[-1][0]
+
+    def close(self) -> None:
+        if self._f.closed:
+            return
+        try:
+            self._f.flush()
+            os.fsync(self._f.fileno())
+            self._f.close()
+        except OSError as e:
+            try:
+                self._f.close()
+            except OSError:
+                pass
+            raise OutputError(self.path, e) from None

@@ -276,7 +276,7 @@ def cosim_cli(ssp, out, *args):
 @pytest.mark.parametrize("mode, params, args, status, text", [
     (1, {"h_ok": 0.0}, (), "discard", "kept returning fmi2Discard"),
     (2, {}, (), "fatal", "returned fmi2Fatal at t = 0.5 s"),
-    (3, {}, (), "non-finite", "output `f.y` = nan at t = 0.51 s cannot drive `plant.u`"),
+    (3, {}, (), "non-finite", "output `f.y` = nan at t = 0.51 s: an error of `f`"),
     (6, {}, ("--max-wall-time", "1"), "timeout", "did not return"),
     (7, {}, (), "crash", "signal SIGSEGV"),
 ])
