@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import shutil
 import sys
 import traceback
 from pathlib import Path
@@ -27,6 +28,7 @@ from typing import Callable, Sequence
 
 from controller.body import ParameterError
 
+from .output import EXIT_SIGNAL
 from .problem import ProblemError, load_problem, solve_problem
 from .report import solution_json, solution_table
 
@@ -93,9 +95,17 @@ def _add_build(sub) -> None:
 def _run_build(args: argparse.Namespace) -> int:
     from build_scripts.build import build_all  # lazy: pythonfmu is only needed here
 
-    built = build_all(args.out)  # {name: path}: the two FMUs and the SSP system file
-    for name, path in built.items():
-        print(f"{name}: {path}")
+    from .output import OutputFolder
+
+    with OutputFolder(args.out) as out:  # checked and locked before the build; published when complete
+        built = build_all(out.staging)  # {name: path}: the two FMUs and the SSP system file
+        names = {name: Path(path).relative_to(out.staging).as_posix() for name, path in built.items()}
+        for staged in out.staging.iterdir():  # the builder's own scratch files stay behind
+            if staged.name not in names.values():
+                shutil.rmtree(staged, ignore_errors=True) if staged.is_dir() else staged.unlink()
+        published = out.publish(names.values())
+    for name, rel in names.items():
+        print(f"{name}: {published[rel]}")
     return EXIT_OK
 
 
@@ -136,31 +146,82 @@ def _option(name: str, raw: str | None, check):
     return check(f"--{name}", value)
 
 
-class _Progress:
-    """A one-line progress bar on stderr, for long runs on a terminal."""
+def _progress_bar(enabled: bool, start: float, stop: float):
+    """A tqdm bar on stderr over simulated time, redrawn by wall clock (tqdm's own ``mininterval``;
+    the master hands rows over at least every 0.25 s). None when disabled."""
+    if not enabled:
+        return None
+    from tqdm import tqdm
 
-    def __init__(self, enabled: bool):
-        self.enabled = enabled
-        self.last = -1
+    bar = tqdm(total=stop - start, unit="s", unit_scale=False, file=sys.stderr, mininterval=0.5,
+               bar_format="  {l_bar}{bar}| t = {postfix} s [{elapsed}<{remaining}]", leave=True)
+    bar.set_postfix_str(f"{start:g}", refresh=False)
 
-    def __call__(self, t: float, stop: float) -> None:
-        if not self.enabled:
-            return
-        pct = int(100 * min(max(t / stop, 0.0), 1.0)) if stop > 0 else 100
-        if pct != self.last:
-            self.last = pct
-            bar = "#" * (pct // 4)
-            print(f"\r  [{bar:<25}] {pct:3d}%  t = {t:.3f} s", end="" if pct < 100 else "\n", file=sys.stderr, flush=True)
+    def update(t: float) -> None:
+        bar.n = min(max(t - start, 0.0), stop - start)
+        bar.set_postfix_str(f"{t:.6g}", refresh=False)
+        bar.update(0)
+    update.bar = bar
+    return update
+
+
+#: bytes per result row in results.csv (23 columns of repr floats, measured on the diver: 430 B)
+ROW_BYTES = 440
+#: steps per second of the acrobat pair on the event master (bench/bench_cosim.py: 48 us per step)
+STEPS_PER_S = 20_000
+
+
+def _estimate(command: str, steps: float, columns: int, out: Path, rate: float | None) -> None:
+    """Say the size of a large run before it starts: steps, results.csv size, time at the
+    measured rate, free space where it goes (stderr, one line)."""
+    if steps < 1e6:
+        return
+    size = steps * (columns + 1) * 19
+    free = shutil.disk_usage(out).free
+    parts = [f"{steps:.3g} steps", f"results.csv about {_bytes(size)} ({_bytes(free)} free in {out})"]
+    if rate:
+        parts.append(f"about {_duration(steps / rate)} at ~{rate:,.0f} steps/s")
+    warn = "; more than the free space: the run will stop when the disk is full" if size > free else ""
+    print(f"acrobat {command}: a large run: {', '.join(parts)}{warn} (memory stays bounded: rows go to disk as "
+          "they are made)", file=sys.stderr, flush=True)
+
+
+def _bytes(n: float) -> str:
+    for unit in ("B", "kB", "MB", "GB", "TB", "PB"):
+        if n < 1000 or unit == "PB":
+            return f"{n:.3g} {unit}"
+        n /= 1000.0
+    return f"{n:.3g} PB"  # pragma: no cover
+
+
+def _duration(seconds: float) -> str:
+    for unit, size in (("days", 86400.0), ("h", 3600.0), ("min", 60.0)):
+        if seconds >= size:
+            return f"{seconds / size:.3g} {unit}"
+    return f"{seconds:.3g} s"
+
+
+def _interrupted(command: str, reason: str, t, t_stop, out: Path) -> int:
+    print(f"acrobat {command}: interrupted by {reason} at t = {_plain(t)} s of {_plain(t_stop)} s; the results so far "
+          f"are in {out} (summary.json status interrupted)", file=sys.stderr, flush=True)
+    return EXIT_SIGNAL.get(reason, EXIT_FAILED)
+
+
+def _plain(x) -> str:
+    """A number as a plain float (``0.53``, not ``np.float64(0.53)``), or '-'."""
+    return "-" if x is None else repr(float(x))
 
 
 def _run_simulate(args: argparse.Namespace) -> int:
     import dataclasses
 
-    from cosim import MasterError
+    from cosim import CsvSink, MasterError, StopRequest
 
     from . import problem as pf
+    from .output import OutputFolder, stop_on_signals
     from .report import simulation_table
-    from .simulation import PAPER, ensure_fmus, simulate_problem
+    from .simulation import OUTPUT_NAMES, PAPER, PLANT_OUTPUTS, CONTROLLER_OUTPUTS, default_stop_time, ensure_fmus
+    from .simulation import simulate_problem
 
     problem = load_problem(args.file)
     overrides = {
@@ -173,24 +234,86 @@ def _run_simulate(args: argparse.Namespace) -> int:
     if problem.stop_time and problem.stop_time <= problem.start_time:
         raise ProblemError("--stop-time", problem.stop_time, f"must be > the start time {problem.start_time!r} s")
     max_wall = _option("max-wall-time", args.max_wall_time, pf.positive)
-    fmus = ensure_fmus(args.fmu_dir)
-    expected_steps = (problem.stop_time or 2.0) / problem.step
-    progress = _Progress(sys.stderr.isatty() and expected_steps > 20_000)
-    try:
-        run = simulate_problem(problem, fmus, progress=progress, max_wall_time=max_wall)
-        failure = None
-    except MasterError as err:
-        run, failure = getattr(err, "run", None), err
-        if run is None:
-            raise
-    paths = run.write(args.out)
-    if args.plot or args.animate:
-        paths.update(run.pictures(args.out, animate=args.animate))
+    stop_time = problem.stop_time or default_stop_time(solve_problem(problem), problem.start_time)
+    columns = [f"plant.{v}" for v in PLANT_OUTPUTS] + [f"controller.{v}" for v in CONTROLLER_OUTPUTS]
+    stop = StopRequest()
+    with OutputFolder(args.out) as out, stop_on_signals(stop):  # --out checked and locked before the run
+        fmus = ensure_fmus(args.fmu_dir)
+        steps = (stop_time - problem.start_time) / problem.step
+        _estimate("simulate", steps, len(columns), out.path, STEPS_PER_S)
+        progress = _progress_bar(sys.stderr.isatty() and steps > 20_000, problem.start_time, stop_time)
+        csv = CsvSink(out.file("results.csv"), columns)
+        sink = _Notify(csv, progress)
+        try:
+            run = simulate_problem(problem, fmus, stop_time=stop_time, max_wall_time=max_wall, sink=sink,
+                                   keep_samples=False, stop=stop)
+            failure = None
+        except MasterError as err:
+            run, failure = getattr(err, "run", None), err
+            if run is None:
+                raise
+        finally:
+            if progress is not None:
+                progress.bar.close()
+        if failure is not None and _output_error(failure) is not None:
+            raise _output_error(failure)  # the disk is full: the earlier results stay as they were
+        csv.close()
+        if stop.requested and failure is not None and failure.status == "interrupted":
+            run.summary["message"] = str(failure)
+        written = run.write(out.staging, results=False)
+        names = ["results.csv", "events.csv", "summary.json"]
+        picture_note = None
+        if (args.plot or args.animate) and not stop.requested:
+            from fmpy.util import read_csv
+
+            try:
+                pictures = run.pictures(out.staging, animate=args.animate, samples=read_csv(written["results"]))
+                names += [p.name for p in pictures.values()]
+            except Exception as err:
+                if failure is None:
+                    raise
+                picture_note = f"no pictures: {' '.join(str(err).split())}"  # the run's failure is the message
+        published = out.publish(names, known=OUTPUT_NAMES)
+    paths = {_PATH_LABEL.get(name, name): path for name, path in published.items()}
     paper = PAPER if args.file is None else None
     print(simulation_table(run.summary, paper=paper, paths=paths))
+    last_t = run.result.last_time
+    if stop.requested:
+        return _interrupted("simulate", stop.reason, last_t, stop_time, args.out)
     if failure is not None:
-        raise RuntimeError(f"the co-simulation stopped: {failure} (results up to t = {run.result.samples['time'][-1] if len(run.result.samples) else 'start'!r} s are in {args.out})")
+        note = f"; {picture_note}" if picture_note else ""
+        raise RuntimeError(f"the co-simulation stopped: {failure} (results up to t = {_plain(last_t)} s are in "
+                           f"{args.out}{note})")
     return EXIT_OK
+
+
+_PATH_LABEL = {"results.csv": "results", "events.csv": "events", "summary.json": "summary",
+               "time_responses.png": "time_responses", "phase_plane.png": "phase_plane", "strobe.png": "strobe",
+               "flight.gif": "animation"}
+
+
+class _Notify:
+    """A master sink: rows to ``sink``, then the time reached to ``notify`` (a progress bar)."""
+
+    def __init__(self, sink, notify):
+        self.sink, self.notify = sink, notify
+
+    def write(self, rows) -> None:
+        self.sink.write(rows)
+        if self.notify is not None and rows:
+            self.notify(rows[-1][0])
+
+
+def _output_error(err: BaseException):
+    """The :class:`cosim.OutputError` that ended a run, if one did."""
+    from cosim import OutputError
+
+    cause = err
+    while cause is not None:
+        if isinstance(cause, OutputError):
+            return cause
+        cause = cause.__cause__ or cause.__context__
+    return None
 
 
 # --- acrobat cosim ---------------------------------------------------------------------------------
@@ -216,51 +339,74 @@ def _add_cosim(sub) -> None:
 
 def _run_cosim(args: argparse.Namespace) -> int:
     import json
-    import tempfile
 
     import cosim
     from cosim.ssp import read_default_experiment
 
     from . import problem as pf
+    from .output import OutputFolder, stop_on_signals
 
     step = _option("step", args.step, pf.positive) or 0.01
-    stop = _option("stop-time", args.stop_time, pf.positive)
+    stop_t = _option("stop-time", args.stop_time, pf.positive)
     max_wall = _option("max-wall-time", args.max_wall_time, pf.positive)
-    with tempfile.TemporaryDirectory(prefix="acrobat_cosim_") as unzipped:  # the FMUs, removed afterwards
+    if not args.ssp.is_file():  # a folder, a FIFO, nothing: say which before anything else
+        what = "no such file" if not args.ssp.exists() else "is not a regular file (give the .ssp archive)"
+        raise ProblemError("SSPFILE", str(args.ssp), what)
+    stop = cosim.StopRequest()
+    with OutputFolder(args.out) as out, stop_on_signals(stop):  # --out checked and locked before the run
+        unzipped = out.file(".fmus")  # the FMUs, removed with the staging folder on every way out
         try:
             system = cosim.read_ssp(args.ssp, extract_to=unzipped)
             start, file_stop = read_default_experiment(args.ssp)
             start = start or 0.0
-            if stop is None and file_stop is None:
+            if stop_t is None and file_stop is None:
                 raise ProblemError("--stop-time", None, "needed: the SSP file has no DefaultExperiment stopTime")
-            stop = stop if stop is not None else file_stop
-            if stop <= start:
-                raise ProblemError("--stop-time", stop, f"must be > the start time {start!r} s")
-            progress = _Progress(sys.stderr.isatty() and (stop - start) / step > 20_000)
+            stop_t = stop_t if stop_t is not None else file_stop
+            if stop_t <= start:
+                raise ProblemError("--stop-time", stop_t, f"must be > the start time {start!r} s")
+            steps = (stop_t - start) / step
+            columns = cosim.Master(system, start_time=start, stop_time=stop_t, step_size=step).record_names
+            _estimate("cosim", steps, len(columns), out.path, None)
+            progress = _progress_bar(sys.stderr.isatty() and steps > 20_000, start, stop_t)
             try:
-                result, failure = cosim.simulate_isolated(system, start_time=start, stop_time=stop, step_size=step,
-                                                          max_wall_time=max_wall, progress=progress), None
+                result, failure = cosim.simulate_isolated(
+                    system, start_time=start, stop_time=stop_t, step_size=step, max_wall_time=max_wall,
+                    progress=(lambda t, _stop: progress(t)) if progress else None,
+                    stream_to=out.file("results.csv"), stop=stop), None
             except cosim.MasterError as err:
                 result, failure = err.result, err
+            finally:
+                if progress is not None:
+                    progress.bar.close()
         except cosim.ConfigurationError as err:  # bad input: the same one line and exit status 2 as a problem file
             raise ProblemError(err.field, err.value, err.allowed) from err
-    args.out.mkdir(parents=True, exist_ok=True)
-    summary = {"ssp": str(args.ssp), "system": system.name, "start_time": start, "stop_time": stop, "step": step,
-               **result.summary_dict()}
-    if failure is not None:
-        summary.update(status=failure.status, message=str(failure), component=failure.component,
-                       function=failure.function, failure_time=failure.time)
-    paths = {"results": result.write_csv(args.out / "results.csv"),
-             "events": result.write_events_csv(args.out / "events.csv"), "summary": args.out / "summary.json"}
-    paths["summary"].write_text(json.dumps(summary, indent=2, allow_nan=False) + "\n")
-    print(f"{system.name}: {summary['status']}: {summary['rows']} rows up to t = {summary['last_time']!r} s, "
+        if failure is not None and _output_error(failure) is not None:
+            raise _output_error(failure)
+        if not out.file("results.csv").exists():  # the child died before it opened the file
+            result.write_csv(out.file("results.csv"))
+        summary = {"ssp": str(args.ssp), "system": system.name, "start_time": start, "stop_time": stop_t,
+                   "step": step, **result.summary_dict()}
+        if failure is not None:
+            summary.update(status=failure.status, message=str(failure), component=failure.component,
+                           function=failure.function, failure_time=_number_or_none(failure.time))
+        result.write_events_csv(out.file("events.csv"))
+        out.file("summary.json").write_text(json.dumps(summary, indent=2, allow_nan=False) + "\n")
+        published = out.publish(["results.csv", "events.csv", "summary.json"],
+                                known=["results.csv", "events.csv", "summary.json"])
+    print(f"{system.name}: {summary['status']}: {summary['rows']} rows up to t = {_plain(summary['last_time'])} s, "
           f"{summary['steps']} steps, {summary['rollbacks']} rollbacks, {summary['wall_time_s']:.3f} s")
-    for name, path in paths.items():
-        print(f"{name}: {path}")
+    for name, path in published.items():
+        print(f"{name.rsplit('.', 1)[0]}: {path}")
+    if stop.requested:
+        return _interrupted("cosim", stop.reason, summary["last_time"], stop_t, args.out)
     if failure is not None:
-        raise RuntimeError(f"the co-simulation stopped: {failure} (results up to t = {summary['last_time']!r} s "
+        raise RuntimeError(f"the co-simulation stopped: {failure} (results up to t = {_plain(summary['last_time'])} s "
                            f"are in {args.out})")
     return EXIT_OK
+
+
+def _number_or_none(x):
+    return None if x is None else float(x)
 
 
 #: subcommand name -> function adding its parser (in the order of ``acrobat --help``).

@@ -369,15 +369,10 @@ def load_problem(path: str | Path | None = None) -> Problem:
     """Read a problem file; ``None`` gives :func:`diver_problem`. Raises :class:`ProblemError`."""
     if path is None:
         return diver_problem()
+    from .output import read_input_file  # regular files only, a size limit, a BOM accepted
+
     source = str(path)
-    try:
-        text = Path(path).read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ProblemError("FILE", source, "no such file; give a TOML problem file such as examples/diver.toml") from None
-    except IsADirectoryError:
-        raise ProblemError("FILE", source, "is a directory; give a TOML problem file") from None
-    except (OSError, UnicodeDecodeError) as err:
-        raise ProblemError("FILE", source, f"cannot be read as UTF-8 text: {err}") from None
+    text = read_input_file(Path(path), "FILE")
     try:
         return parse_problem(text, source)
     except ProblemError as err:
@@ -393,7 +388,12 @@ def parse_problem(text: str, source: str = "<string>") -> Problem:
         if duplicate is not None:
             raise duplicate from None
         raise ProblemError("FILE", source, f"is not valid TOML: {err}") from None
-    return _build(check_document(doc))
+    except RecursionError:  # tomllib recurses per nesting level (5,000 nested arrays)
+        raise ProblemError("FILE", source, "is not a problem file: values nested too deeply") from None
+    try:
+        return _build(check_document(doc))
+    except RecursionError:  # a deeply nested value under a known key, shown in the message
+        raise ProblemError("FILE", source, "is not a problem file: values nested too deeply") from None
 
 
 def check_document(doc: Mapping[str, Any], schema: Mapping[str, Section] = SCHEMA) -> dict[str, Any]:

@@ -31,7 +31,12 @@ from controller import Phase, Solution
 
 from .problem import Problem, solve_problem
 
-__all__ = ["SimulationRun", "acrobat_system", "simulate_problem", "default_stop_time", "ensure_fmus", "PAPER"]
+__all__ = ["SimulationRun", "RunTracker", "acrobat_system", "simulate_problem", "default_stop_time", "ensure_fmus",
+           "PAPER", "OUTPUT_NAMES"]
+
+#: every file ``acrobat simulate`` may write into its output folder
+OUTPUT_NAMES = ("results.csv", "events.csv", "summary.json", "time_responses.png", "phase_plane.png", "strobe.png",
+                "flight.gif")
 
 #: The paper's printed numbers for its example (section III-B).
 PAPER = {"switch_times": (0.5939,), "T": 1.1878, "x_switch": (-2.9694, -4.7124)}
@@ -120,25 +125,27 @@ class SimulationRun:
     step: float
     summary: dict = field(default_factory=dict)
 
-    def write(self, out_dir: str | Path) -> dict[str, Path]:
-        """``results.csv`` (fmpy.util.read_csv reads it), ``events.csv`` and ``summary.json``."""
+    def write(self, out_dir: str | Path, *, results: bool = True) -> dict[str, Path]:
+        """``results.csv`` (fmpy.util.read_csv reads it; ``results=False``: already streamed
+        there), ``events.csv`` and ``summary.json``."""
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
         paths = {
-            "results": self.result.write_csv(out / "results.csv"),
+            "results": self.result.write_csv(out / "results.csv") if results else out / "results.csv",
             "events": self.result.write_events_csv(out / "events.csv"),
             "summary": out / "summary.json",
         }
         paths["summary"].write_text(json.dumps(self.summary, indent=2, allow_nan=False, default=_json_default) + "\n")
         return paths
 
-    def pictures(self, out_dir: str | Path, *, animate: bool = False) -> dict[str, Path]:
-        """Fig. 6 (time responses), Figs. 3-5 (phase plane), Fig. 7 (strobe; GIF with ``animate``)."""
+    def pictures(self, out_dir: str | Path, *, animate: bool = False, samples=None) -> dict[str, Path]:
+        """Fig. 6 (time responses), Figs. 3-5 (phase plane), Fig. 7 (strobe; GIF with ``animate``),
+        from ``samples`` (default ``result.samples``; the command line reads back results.csv)."""
         from . import plots
 
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
-        series = plots.series_from_table(self.result.samples)
+        series = plots.series_from_table(self.result.samples if samples is None else samples)
         paths = {
             "time_responses": plots.plot_time_responses(series, self.solution, out / "time_responses.png").path,
             "phase_plane": plots.plot_phase_plane(series, self.solution, out / "phase_plane.png").path,
@@ -159,26 +166,61 @@ def _finite_or_none(x: float):
     return float(x) if math.isfinite(x) else None
 
 
-def summarize(problem: Problem, solution: Solution, result, *, mode: str, master: str, step: float) -> dict:
-    """The numbers a user checks: switches, arrival, its error, and the master's counters."""
-    s = result.samples
-    t = s["time"]
-    u = s["controller.u"]
-    phase = s["controller.phase"]
-    arrived = np.flatnonzero(phase == int(Phase.ARRIVED))
+class RunTracker:
+    """What :func:`summarize` needs, read from the rows as the master makes them (a master sink):
+    the first row in phase ARRIVED and every change of ``controller.u`` before it. Memory stays
+    bounded whatever the run's length; ``downstream`` (e.g. a :class:`cosim.CsvSink`) gets the
+    rows next, and ``on_rows(t)`` is called after each batch (a progress bar)."""
+
+    def __init__(self, columns, downstream=None, on_rows: Callable[[float], object] | None = None):
+        names = ("time", *columns)
+        self.i_u, self.i_phase = names.index("controller.u"), names.index("controller.phase")
+        self.i_psi, self.i_theta = names.index("plant.psi"), names.index("plant.theta")
+        self.downstream, self.on_rows = downstream, on_rows
+        self.prev_u = None
+        self.switch_times: list[float] = []
+        self.arrival: tuple[float, float, float] | None = None  # (t, psi, theta)
+        self.arrived = float(int(Phase.ARRIVED))
+
+    def write(self, rows) -> None:
+        if self.arrival is None:
+            iu, ip = self.i_u, self.i_phase
+            for r in rows:
+                if r[ip] == self.arrived:
+                    self.arrival = (float(r[0]), float(r[self.i_psi]), float(r[self.i_theta]))
+                    break
+                u = r[iu]
+                if self.prev_u is not None and u != self.prev_u:
+                    self.switch_times.append(float(r[0]))  # on the event master these are event rows
+                self.prev_u = u
+        if self.downstream is not None:
+            self.downstream.write(rows)
+        if self.on_rows is not None and len(rows):
+            self.on_rows(float(rows[-1][0]))
+
+    @classmethod
+    def of_samples(cls, samples) -> "RunTracker":
+        tracker = cls(samples.dtype.names[1:])
+        names = samples.dtype.names
+        tracker.write(np.column_stack([samples[n] for n in names]).tolist() if len(samples) else [])
+        return tracker
+
+
+def summarize(problem: Problem, solution: Solution, result, *, mode: str, master: str, step: float,
+              tracker: RunTracker | None = None) -> dict:
+    """The numbers a user checks: switches, arrival, its error, and the master's counters (from
+    ``tracker``, which saw the rows as they were made, or from ``result.samples``)."""
+    if tracker is None:
+        tracker = RunTracker.of_samples(result.samples)
     q_target = solution.q_target
     start = problem.start_time
-    if arrived.size:
-        i = int(arrived[0])
-        arrival_time = float(t[i])
-        q_arr = (float(s["plant.psi"][i]), float(s["plant.theta"][i]))
+    if tracker.arrival is not None:
+        arrival_time, psi, theta = tracker.arrival
+        q_arr = (psi, theta)
         arrival_error = max(abs(q_arr[0] - q_target[0]), abs(q_arr[1] - q_target[1]))
     else:
-        i = len(t)
         arrival_time, q_arr, arrival_error = None, None, None
-    # switches: every change of u before the arrival (on the event master these are event rows)
-    changes = np.flatnonzero(u[1:i] != u[: max(i - 1, 0)]) + 1 if i > 1 else np.array([], dtype=int)
-    switch_times = [float(t[j]) for j in changes]
+    switch_times = list(tracker.switch_times)
     ref_switches = [start + ts for ts in solution.switch_times]
     events = [
         {"time": e.time, "kind": e.kind, "component": e.component, "variable": e.variable,
@@ -218,12 +260,15 @@ def simulate_problem(problem: Problem, fmus: dict[str, Path], *, step: float | N
                      master: str | None = None, stop_time: float | None = None, plant_P0: float | None = None,
                      announce_switch: bool = False, controller_parameters: dict | None = None,
                      progress: Callable[[float, float], object] | None = None,
-                     max_wall_time: float | None = None, state_saving: str = "predict") -> SimulationRun:
+                     max_wall_time: float | None = None, state_saving: str = "predict", sink=None,
+                     keep_samples: bool = True, stop=None) -> SimulationRun:
     """Co-simulate ``problem`` through the two FMUs under :mod:`cosim` and summarize the run.
 
     Arguments left ``None`` come from the problem's ``[simulation]`` section. A run that the master
-    stops (an FMU error, a timeout) raises :class:`cosim.MasterError`, whose ``.result`` holds the
-    rows computed so far.
+    stops (an FMU error, a timeout, ``stop`` requested) raises :class:`cosim.MasterError`, whose
+    ``.result`` holds the rows computed so far and ``.run`` the summarized run. ``sink`` gets the
+    rows as they are made (``cosim.simulate(sink=...)``, e.g. a :class:`cosim.CsvSink`); with
+    ``keep_samples=False`` they are not also kept in memory (a long run in bounded memory).
     """
     from cosim import MasterError, simulate
 
@@ -239,17 +284,19 @@ def simulate_problem(problem: Problem, fmus: dict[str, Path], *, step: float | N
     events = master == "event"
     wall = time.perf_counter()
     failure = None
+    tracker = RunTracker(record, downstream=sink)
     try:
         result = simulate(
             system, start_time=problem.start_time, stop_time=stop_time, step_size=step, record=record, events=events,
             time_event_outputs={"controller": ["t_next_switch", "t_arrival"]} if events else None,
             state_event_outputs={"controller": {"switching_function": +1}},
             progress=progress, max_wall_time=max_wall_time, state_saving=state_saving,
+            sink=tracker, keep_samples=keep_samples, stop=stop,
         )
     except MasterError as err:  # keep what was computed: the caller may write it
         failure, result = err, err.result
     run = SimulationRun(problem, solution, result, mode, master, step)
-    run.summary = summarize(problem, solution, result, mode=mode, master=master, step=step)
+    run.summary = summarize(problem, solution, result, mode=mode, master=master, step=step, tracker=tracker)
     run.summary["wall_time_total_s"] = time.perf_counter() - wall
     if failure is not None:
         run.summary["status"], run.summary["message"] = failure.status, str(failure)

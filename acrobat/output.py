@@ -1,0 +1,189 @@
+"""Output folders as transactions, signals as a clean stop, input files read with limits.
+
+``--out DIR`` of ``acrobat simulate``, ``cosim`` and ``build``:
+
+* checked before anything runs: a path that is a file, lies under a file, cannot be created or
+  is not writable is bad input (exit status 2, ``--out`` named);
+* locked: ``DIR/.acrobat.lock`` (``fcntl.flock``) is held for the whole run; a second run into
+  a folder in use is refused at once (exit status 2), it never interleaves its files;
+* staged: every file is written into a new folder ``DIR/.acrobat-run-*`` and published by
+  ``os.replace`` (atomic on one file system), ``summary.json`` last, when the run is complete,
+  failed or interrupted; outputs of an earlier run that this run did not write are removed, so
+  the folder never mixes two runs. A failing write (disk full) leaves the earlier results as
+  they were and names the file and the errno. The staging folder is removed on every way out;
+  one left by a killed process (SIGKILL) is removed by the next run into the folder.
+
+Signals: :func:`stop_on_signals` turns SIGINT and SIGTERM into a :class:`cosim.StopRequest` (the
+run ends at its next step boundary, its rows kept); a second signal of the same kind ends the
+process at once. Exit status 130 (SIGINT) or 143 (SIGTERM), as a shell reports them.
+"""
+from __future__ import annotations
+
+import contextlib
+import errno as _errno
+import fcntl
+import os
+import shutil
+import signal
+import stat
+import tempfile
+from pathlib import Path
+from typing import Iterable
+
+from .problem import ProblemError
+
+#: input files (problem files) larger than this are refused: a problem file is a few hundred bytes
+MAX_INPUT_BYTES = 1 << 20
+EXIT_SIGNAL = {"SIGINT": 130, "SIGTERM": 143}
+_STAGING_PREFIX = ".acrobat-run-"
+LOCK_NAME = ".acrobat.lock"
+
+
+def check_out_dir(path: Path, option: str = "--out") -> Path:
+    """``path`` as a folder this process can write into (created if missing), or ProblemError."""
+    path = Path(path)
+    shown = str(path)
+    for parent in [path, *path.parents]:
+        if parent.exists() and not parent.is_dir():
+            where = "is a file" if parent == path else f"is under {parent}, which is a file"
+            raise ProblemError(option, shown, f"{where}; give a folder")
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise ProblemError(option, shown, f"cannot be created: {e.strerror or e}") from None
+    if not os.access(path, os.W_OK | os.X_OK):
+        raise ProblemError(option, shown, "is not writable by this user; give another folder")
+    return path
+
+
+class OutputFolder:
+    """``--out`` as a transaction: see the module docstring. Use as a context manager."""
+
+    def __init__(self, path: Path, option: str = "--out"):
+        self.path = check_out_dir(path, option)
+        self.option = option
+        self._lock = None
+        self.staging: Path | None = None
+
+    def __enter__(self) -> "OutputFolder":
+        try:
+            self._lock = open(self.path / LOCK_NAME, "a+")
+        except OSError as e:
+            raise ProblemError(self.option, str(self.path), f"cannot be written: {e.strerror or e}") from None
+        try:
+            fcntl.flock(self._lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            self._lock.seek(0)
+            holder = self._lock.read().strip() or "?"
+            self._lock.close()
+            self._lock = None
+            raise ProblemError(self.option, str(self.path), f"another acrobat run (pid {holder}) is writing into "
+                                                            "this folder; wait for it or give another folder") from None
+        self._lock.seek(0)
+        self._lock.truncate()
+        self._lock.write(f"{os.getpid()}\n")
+        self._lock.flush()
+        for stale in self.path.glob(_STAGING_PREFIX + "*"):  # left by a killed run: we hold the lock
+            shutil.rmtree(stale, ignore_errors=True)
+        try:
+            self.staging = Path(tempfile.mkdtemp(prefix=_STAGING_PREFIX, dir=self.path))
+        except OSError as e:
+            self.__exit__(None, None, None)
+            raise ProblemError(self.option, str(self.path), f"cannot be written: {e.strerror or e}") from None
+        return self
+
+    def file(self, name: str) -> Path:
+        """Where to write ``name`` now (inside the staging folder)."""
+        return self.staging / name
+
+    def publish(self, names: Iterable[str], known: Iterable[str] = ()) -> dict[str, Path]:
+        """Move the staged files ``names`` into the folder (``summary.json`` last), each synced to
+        disk first; remove the ``known`` outputs of an earlier run that are not among them."""
+        names = sorted(names, key=lambda n: n == "summary.json")
+        for name in names:
+            with open(self.file(name), "rb") as f:
+                os.fsync(f.fileno())
+        for name in names:
+            os.replace(self.file(name), self.path / name)
+        for name in set(known) - set(names):
+            with contextlib.suppress(FileNotFoundError):
+                os.remove(self.path / name)
+        fd = os.open(self.path, os.O_RDONLY)
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+        return {name: self.path / name for name in names}
+
+    def __exit__(self, *exc) -> None:
+        if self.staging is not None:
+            shutil.rmtree(self.staging, ignore_errors=True)
+            self.staging = None
+        if self._lock is not None:
+            with contextlib.suppress(OSError):
+                self._lock.seek(0)
+                self._lock.truncate()
+            self._lock.close()  # closing releases the flock
+            self._lock = None
+
+
+@contextlib.contextmanager
+def stop_on_signals(stop):
+    """SIGINT and SIGTERM request ``stop`` (a :class:`cosim.StopRequest`) instead of raising
+    inside whatever runs (an FMU call); a second signal of the same kind acts as the default."""
+    previous = {}
+
+    def handler(signum, frame):
+        name = signal.Signals(signum).name
+        if stop.requested and stop.reason == name:
+            signal.signal(signum, signal.SIG_DFL)
+            os.kill(os.getpid(), signum)
+            return
+        stop.request(name)
+
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        previous[sig] = signal.signal(sig, handler)
+    try:
+        yield stop
+    finally:
+        for sig, old in previous.items():
+            signal.signal(sig, old)
+
+
+def read_input_file(path: Path, field: str = "FILE", limit: int = MAX_INPUT_BYTES) -> str:
+    """The UTF-8 text of a small regular file (a byte-order mark accepted), or ProblemError:
+    not a regular file (a FIFO, a device, a folder), larger than ``limit``, not UTF-8."""
+    shown = str(path)
+    try:
+        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK)  # a FIFO must not block the open
+    except FileNotFoundError:
+        raise ProblemError(field, shown, "no such file; give a TOML problem file such as examples/diver.toml") from None
+    except IsADirectoryError:
+        raise ProblemError(field, shown, "is a directory; give a TOML problem file") from None
+    except OSError as e:
+        raise ProblemError(field, shown, f"cannot be read: {e.strerror or e}") from None
+    try:
+        st = os.fstat(fd)
+        if stat.S_ISDIR(st.st_mode):
+            raise ProblemError(field, shown, "is a directory; give a TOML problem file")
+        if not stat.S_ISREG(st.st_mode):
+            raise ProblemError(field, shown, "is not a regular file (a pipe, a device or a socket); give a file")
+        if st.st_size > limit:
+            raise ProblemError(field, shown, f"is {st.st_size} bytes; a problem file is at most {limit} bytes")
+        with os.fdopen(fd, "rb", closefd=False) as f:
+            data = f.read(limit + 1)
+    except OSError as e:
+        raise ProblemError(field, shown, f"cannot be read: {e.strerror or e}") from None
+    finally:
+        os.close(fd)
+    if len(data) > limit:
+        raise ProblemError(field, shown, f"is larger than {limit} bytes; a problem file is at most {limit} bytes")
+    try:
+        return data.decode("utf-8-sig")  # a byte-order mark (Windows editors) is not part of the text
+    except UnicodeDecodeError as e:
+        raise ProblemError(field, shown, f"is not UTF-8 text ({e.reason} at byte {e.start})") from None
+
+
+def is_disk_error(err: BaseException) -> bool:
+    return isinstance(err, OSError) and err.errno in (_errno.ENOSPC, _errno.EFBIG, _errno.EDQUOT, _errno.EIO,
+                                                      _errno.EROFS)
