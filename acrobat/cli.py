@@ -274,7 +274,7 @@ def _run_simulate(args: argparse.Namespace) -> int:
                     raise
                 picture_note = f"no pictures: {' '.join(str(err).split())}"  # the run's failure is the message
         published = out.publish(names, known=OUTPUT_NAMES)
-    paths = {_PATH_LABEL.get(name, name): path for name, path in published.items()}
+    paths = {_PATH_LABEL.get(name, name): published[name] for name in names}  # in the order they were made
     paper = PAPER if args.file is None else None
     print(simulation_table(run.summary, paper=paper, paths=paths))
     last_t = run.result.last_time
@@ -351,7 +351,7 @@ def _run_cosim(args: argparse.Namespace) -> int:
     max_wall = _option("max-wall-time", args.max_wall_time, pf.positive)
     if not args.ssp.is_file():  # a folder, a FIFO, nothing: say which before anything else
         what = "no such file" if not args.ssp.exists() else "is not a regular file (give the .ssp archive)"
-        raise ProblemError("SSPFILE", str(args.ssp), what)
+        raise ProblemError("read_ssp.path", str(args.ssp), what)
     stop = cosim.StopRequest()
     with OutputFolder(args.out) as out, stop_on_signals(stop):  # --out checked and locked before the run
         unzipped = out.file(".fmus")  # the FMUs, removed with the staging folder on every way out

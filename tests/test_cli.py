@@ -6,6 +6,7 @@ Most tests run the installed ``acrobat`` script (``.venv/bin/acrobat``, put ther
 from __future__ import annotations
 
 import json
+import time
 import math
 import re
 import subprocess
@@ -258,12 +259,15 @@ def test_build_writes_the_two_fmus_and_the_system_file(tmp_path):
         assert md.find("CoSimulation") is not None
 
 
-def test_build_into_a_file_fails_in_one_line(tmp_path):
+def test_build_into_a_file_is_bad_input_checked_before_the_build(tmp_path):
     (tmp_path / "taken").write_text("")
-    res = acrobat("build", "--out", "taken/fmus", cwd=tmp_path)
-    assert res.returncode == 1
-    assert len(res.stderr.splitlines()) == 1 and "Traceback" not in res.stderr
-    assert res.stderr.startswith("acrobat build: error: ") and "taken/fmus" in res.stderr
+    for out, text in (("taken/fmus", "is under taken, which is a file"), ("taken", "is a file")):
+        t0 = time.perf_counter()
+        res = acrobat("build", "--out", out, cwd=tmp_path)
+        assert res.returncode == 2 and time.perf_counter() - t0 < 20  # refused before building (a build takes longer)
+        assert len(res.stderr.splitlines()) == 1 and "Traceback" not in res.stderr
+        assert res.stderr.startswith(f'acrobat build: error: `--out` = "{out}": {text}')
+    assert (tmp_path / "taken").read_text() == ""
 
 
 def test_help_lists_the_subcommands():

@@ -309,7 +309,8 @@ def wait_for(predicate, timeout=60.0, what="condition"):
 
 def test_ctrl_c_on_the_command_line_keeps_the_results(fmus, tmp_path):
     """SIGINT to `acrobat cosim` while a slow FMU runs (0.2 s per step past t_fail): the child is
-    stopped, the rows streamed so far are written with status 'interrupted', exit status 1."""
+    stopped at its next step boundary, the rows streamed so far are written with status
+    'interrupted', exit status 130 (as a shell reports SIGINT)."""
     import os
     import signal
 
@@ -330,10 +331,10 @@ def test_ctrl_c_on_the_command_line_keeps_the_results(fmus, tmp_path):
     finally:
         if proc.poll() is None:
             proc.kill()
-    assert proc.returncode == 1, err
-    assert err.strip().splitlines()[-1].startswith("acrobat cosim: error: ") and "interrupted (Ctrl-C)" in err
+    assert proc.returncode == 130, err
+    assert err.strip().splitlines()[-1].startswith("acrobat cosim: interrupted by SIGINT at t = ")
     summary = json.loads((tmp_path / "out" / "summary.json").read_text())
-    assert summary["status"] == "interrupted" and summary["steps"] >= 50
+    assert summary["status"] == "interrupted" and summary["steps"] >= 50 and "SIGINT" in summary["message"]
     table = read_csv(tmp_path / "out" / "results.csv")
     assert T_FAIL <= table["time"][-1] < 1.0
     np.testing.assert_allclose(table["time"], np.arange(len(table)) * H, rtol=0, atol=1e-15)
