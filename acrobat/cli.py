@@ -343,8 +343,10 @@ def _run_cosim(args: argparse.Namespace) -> int:
     import cosim
     from cosim.ssp import read_default_experiment
 
+    import tempfile
+
     from . import problem as pf
-    from .output import OutputFolder, stop_on_signals
+    from .output import OutputFolder, check_out_dir, stop_on_signals
 
     step = _option("step", args.step, pf.positive) or 0.01
     stop_t = _option("stop-time", args.stop_time, pf.positive)
@@ -352,10 +354,10 @@ def _run_cosim(args: argparse.Namespace) -> int:
     if not args.ssp.is_file():  # a folder, a FIFO, nothing: say which before anything else
         what = "no such file" if not args.ssp.exists() else "is not a regular file (give the .ssp archive)"
         raise ProblemError("read_ssp.path", str(args.ssp), what)
+    check_out_dir(args.out)  # before anything runs or is written
     stop = cosim.StopRequest()
-    with OutputFolder(args.out) as out, stop_on_signals(stop):  # --out checked and locked before the run
-        unzipped = out.file(".fmus")  # the FMUs, removed with the staging folder on every way out
-        try:
+    with stop_on_signals(stop), tempfile.TemporaryDirectory(prefix="acrobat_cosim_") as unzipped:
+        try:  # the FMUs go to `unzipped`, removed on every way out but SIGKILL
             system = cosim.read_ssp(args.ssp, extract_to=unzipped)
             start, file_stop = read_default_experiment(args.ssp)
             start = start or 0.0
@@ -366,6 +368,9 @@ def _run_cosim(args: argparse.Namespace) -> int:
                 raise ProblemError("--stop-time", stop_t, f"must be > the start time {start!r} s")
             steps = (stop_t - start) / step
             columns = cosim.Master(system, start_time=start, stop_time=stop_t, step_size=step).record_names
+        except cosim.ConfigurationError as err:  # bad input: the same one line and exit status 2 as a problem file
+            raise ProblemError(err.field, err.value, err.allowed) from err
+        with OutputFolder(args.out) as out:  # created and locked; files published when complete
             _estimate("cosim", steps, len(columns), out.path, None)
             progress = _progress_bar(sys.stderr.isatty() and steps > 20_000, start, stop_t)
             try:
@@ -375,24 +380,24 @@ def _run_cosim(args: argparse.Namespace) -> int:
                     stream_to=out.file("results.csv"), stop=stop), None
             except cosim.MasterError as err:
                 result, failure = err.result, err
+            except cosim.ConfigurationError as err:
+                raise ProblemError(err.field, err.value, err.allowed) from err
             finally:
                 if progress is not None:
                     progress.bar.close()
-        except cosim.ConfigurationError as err:  # bad input: the same one line and exit status 2 as a problem file
-            raise ProblemError(err.field, err.value, err.allowed) from err
-        if failure is not None and _output_error(failure) is not None:
-            raise _output_error(failure)
-        if not out.file("results.csv").exists():  # the child died before it opened the file
-            result.write_csv(out.file("results.csv"))
-        summary = {"ssp": str(args.ssp), "system": system.name, "start_time": start, "stop_time": stop_t,
-                   "step": step, **result.summary_dict()}
-        if failure is not None:
-            summary.update(status=failure.status, message=str(failure), component=failure.component,
-                           function=failure.function, failure_time=_number_or_none(failure.time))
-        result.write_events_csv(out.file("events.csv"))
-        out.file("summary.json").write_text(json.dumps(summary, indent=2, allow_nan=False) + "\n")
-        published = out.publish(["results.csv", "events.csv", "summary.json"],
-                                known=["results.csv", "events.csv", "summary.json"])
+            if failure is not None and _output_error(failure) is not None:
+                raise _output_error(failure)
+            if not out.file("results.csv").exists():  # the child died before it opened the file
+                result.write_csv(out.file("results.csv"))
+            summary = {"ssp": str(args.ssp), "system": system.name, "start_time": start, "stop_time": stop_t,
+                       "step": step, **result.summary_dict()}
+            if failure is not None:
+                summary.update(status=failure.status, message=str(failure), component=failure.component,
+                               function=failure.function, failure_time=_number_or_none(failure.time))
+            result.write_events_csv(out.file("events.csv"))
+            out.file("summary.json").write_text(json.dumps(summary, indent=2, allow_nan=False) + "\n")
+            published = out.publish(["results.csv", "events.csv", "summary.json"],
+                                    known=["results.csv", "events.csv", "summary.json"])
     print(f"{system.name}: {summary['status']}: {summary['rows']} rows up to t = {_plain(summary['last_time'])} s, "
           f"{summary['steps']} steps, {summary['rollbacks']} rollbacks, {summary['wall_time_s']:.3f} s")
     for name, path in published.items():

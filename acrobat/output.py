@@ -39,20 +39,25 @@ _STAGING_PREFIX = ".acrobat-run-"
 LOCK_NAME = ".acrobat.lock"
 
 
-def check_out_dir(path: Path, option: str = "--out") -> Path:
-    """``path`` as a folder this process can write into (created if missing), or ProblemError."""
+def check_out_dir(path: Path, option: str = "--out", create: bool = False) -> Path:
+    """``path`` as a folder this process can write into, or ProblemError naming ``option``: not a
+    file, not under a file, the folder (or the nearest existing folder above it) writable.
+    Nothing is created unless ``create``."""
     path = Path(path)
     shown = str(path)
     for parent in [path, *path.parents]:
         if parent.exists() and not parent.is_dir():
             where = "is a file" if parent == path else f"is under {parent}, which is a file"
             raise ProblemError(option, shown, f"{where}; give a folder")
-    try:
-        path.mkdir(parents=True, exist_ok=True)
-    except OSError as e:
-        raise ProblemError(option, shown, f"cannot be created: {e.strerror or e}") from None
-    if not os.access(path, os.W_OK | os.X_OK):
-        raise ProblemError(option, shown, "is not writable by this user; give another folder")
+    existing = next((p for p in [path, *path.parents] if p.exists()), Path("."))
+    if not os.access(existing, os.W_OK | os.X_OK):
+        where = "is not writable" if existing == path else f"cannot be created in {existing} (not writable)"
+        raise ProblemError(option, shown, f"{where} by this user; give another folder")
+    if create:
+        try:
+            path.mkdir(parents=True, exist_ok=True)
+        except OSError as e:
+            raise ProblemError(option, shown, f"cannot be created: {e.strerror or e}") from None
     return path
 
 
@@ -60,12 +65,13 @@ class OutputFolder:
     """``--out`` as a transaction: see the module docstring. Use as a context manager."""
 
     def __init__(self, path: Path, option: str = "--out"):
-        self.path = check_out_dir(path, option)
+        self.path = check_out_dir(path, option)  # created on entering
         self.option = option
         self._lock = None
         self.staging: Path | None = None
 
     def __enter__(self) -> "OutputFolder":
+        check_out_dir(self.path, self.option, create=True)
         try:
             self._lock = open(self.path / LOCK_NAME, "a+")
         except OSError as e:
