@@ -40,7 +40,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Mapping
 
-from controller.body import DIVER, Body, ParameterError
+from controller.body import BODY_RANGE, DIVER, Body, ParameterError
+from controller.canonical import MOTION_RANGE
 
 __all__ = [
     "Problem",
@@ -168,7 +169,14 @@ def natural(field: str, raw: object) -> int:
 natural.allowed = "must be an integer in [0, 2^31)"
 
 positive = number("must be a finite number > 0", lambda v: v > 0.0)
+#: the body's and the motion's values: the range the closed form is exact in (controller.body, controller.canonical)
+in_body_range = number(f"must be a finite number in [{BODY_RANGE[0]:g}, {BODY_RANGE[1]:g}]",
+                       lambda v: BODY_RANGE[0] <= v <= BODY_RANGE[1])
+in_motion_range = number(f"must be a finite number in [{MOTION_RANGE[0]:g}, {MOTION_RANGE[1]:g}]",
+                         lambda v: MOTION_RANGE[0] <= v <= MOTION_RANGE[1])
 nonzero = number("must be a finite number other than 0", lambda v: v != 0.0)
+momentum = number(f"must be a finite number with |P0| in [{MOTION_RANGE[0]:g}, {MOTION_RANGE[1]:g}]",
+                  lambda v: MOTION_RANGE[0] <= abs(v) <= MOTION_RANGE[1])
 finite = number("must be a finite number", lambda v: True)
 relative_angle = number("must be a finite number in [-pi, pi]", lambda v: -math.pi <= v <= math.pi)
 margin = number("must be a finite number >= 0 and < pi", lambda v: 0.0 <= v < math.pi)
@@ -225,12 +233,12 @@ class Section:
 
 def _body_keys(what: str) -> dict[str, Key]:
     return {
-        "M": Key(positive, unit="kg", doc=f"mass of the {what}'s body (trunk)"),
-        "L": Key(positive, unit="m", doc="distance from the joint to the body's CM"),
-        "J_L": Key(positive, unit="kg m^2", doc="inertia of the body about its CM"),
-        "m": Key(positive, unit="kg", doc=f"mass of the {what}'s leg"),
-        "l": Key(positive, unit="m", doc="distance from the joint to the leg's CM"),
-        "J_l": Key(positive, unit="kg m^2", doc="inertia of the leg about its CM"),
+        "M": Key(in_body_range, unit="kg", doc=f"mass of the {what}'s body (trunk)"),
+        "L": Key(in_body_range, unit="m", doc="distance from the joint to the body's CM"),
+        "J_L": Key(in_body_range, unit="kg m^2", doc="inertia of the body about its CM"),
+        "m": Key(in_body_range, unit="kg", doc=f"mass of the {what}'s leg"),
+        "l": Key(in_body_range, unit="m", doc="distance from the joint to the leg's CM"),
+        "J_l": Key(in_body_range, unit="kg m^2", doc="inertia of the leg about its CM"),
     }
 
 
@@ -239,8 +247,8 @@ SCHEMA: dict[str, Section] = {
     "body": Section(_body_keys("acrobat"), doc="the two links of Fig. 1; (2) gives M1, A1, M2, A2"),
     "motion": Section(
         {
-            "P0": Key(nonzero, unit="kg m^2/s", doc="angular momentum about the common CM (1); its sign sets the turning direction"),
-            "u_max": Key(positive, unit="rad/s", doc="bound |u| <= u_max on the joint speed u = d psi/dt (13)"),
+            "P0": Key(momentum, unit="kg m^2/s", doc="angular momentum about the common CM (1); its sign sets the turning direction"),
+            "u_max": Key(in_motion_range, unit="rad/s", doc="bound |u| <= u_max on the joint speed u = d psi/dt (13)"),
             "q0": Key(posture, unit="rad", doc="initial posture [psi0, theta0]: joint angle, body angle"),
             "q_r": Key(posture, unit="rad", doc="reference posture [psi_r, theta_r] to pass through at T"),
         },

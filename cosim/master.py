@@ -171,6 +171,25 @@ def _check_parameter(unit: Unit, var: str, value, field: str) -> None:
         raise ConfigurationError(field, shown, "Boolean needs true or false (a number is not taken for a Boolean)")
     if kind in ("Real", "Integer") and isinstance(value, bool):
         raise ConfigurationError(field, shown, f"{kind} needs a number, not true/false")
+    if kind in ("Real", "Integer"):  # FMI 2.0 (2.2.7): a value must lie in the declared [min, max]
+        low, high = _declared_bounds(v)
+        if not low <= float(value) <= high:
+            raise ConfigurationError(field, shown, f"outside [{low!r}, {high!r}], the range {unit.path.name} declares "
+                                                   "for it (min/max in its modelDescription.xml)")
+
+
+def _declared_bounds(v) -> tuple[float, float]:
+    """``(min, max)`` of a variable, from the variable or its declared type (infinite where absent)."""
+    def bound(name, default):
+        for source in (v, v.declaredType):
+            text = getattr(source, name, None) if source is not None else None
+            if text not in (None, ""):
+                try:
+                    return float(text)
+                except (TypeError, ValueError):
+                    return default
+        return default
+    return bound("min", -math.inf), bound("max", math.inf)
 
 
 def exact_step(t: float, t_end: float) -> float:
