@@ -305,15 +305,12 @@ class _Notify:
 
 
 def _output_error(err: BaseException):
-    """The :class:`cosim.OutputError` that ended a run, if one did."""
-    from cosim import OutputError
-
-    cause = err
-    while cause is not None:
-        if isinstance(cause, OutputError):
-            return cause
-        cause = cause.__cause__ or cause.__context__
-    return None
+    """A one-line error for a run that ended because a result file could not be written (the
+    earlier results in the folder stay as they were: nothing is published), or None."""
+    if getattr(err, "status", None) != "output-error":
+        return None
+    return RuntimeError(f"{str(err).split(' at t = ')[0]}; nothing was published, the folder's earlier results "
+                        "are unchanged")
 
 
 # --- acrobat cosim ---------------------------------------------------------------------------------

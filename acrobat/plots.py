@@ -31,7 +31,9 @@ of frames (1 for a PNG) and the plotted data of the reference curves by name (fo
 """
 from __future__ import annotations
 
+import contextlib
 import math
+import os
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -238,10 +240,24 @@ def _rc():
     return matplotlib.rc_context(_RC)
 
 
+@contextlib.contextmanager
+def _complete_or_nothing(path: Path):
+    """Yield a temporary name next to ``path``; renamed to ``path`` only when the block completes
+    (a half-written picture never appears under the final name; the old file stays until then)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.part{path.suffix}")
+    try:
+        yield tmp
+        os.replace(tmp, path)
+    finally:
+        with contextlib.suppress(FileNotFoundError):
+            os.remove(tmp)
+
+
 def _save_png(fig, path, dpi: int, data=None) -> Picture:
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=dpi, format="png")
+    with _complete_or_nothing(path) as tmp:
+        fig.savefig(tmp, dpi=dpi, format="png")
     w, h = _image_size(path)
     return Picture(path, w, h, 1, dict(data or {}))
 
@@ -636,7 +652,7 @@ def animate_diver(series: Mapping[str, Any], path, fps: float = 15.0, *, frames:
         ax.legend(loc="upper right", fontsize=7.5)
         ghost_every = max(1, frames // 8)  # a faint posture left behind every few frames (strobe)
         writer = PillowWriter(fps=fps)
-        with writer.saving(fig, str(path), dpi):
+        with _complete_or_nothing(path) as tmp, writer.saving(fig, str(tmp), dpi):
             for n, i in enumerate(idx):
                 if n and n % ghost_every == 0:
                     j = idx[n - 1]

@@ -178,6 +178,13 @@ nonzero = number("must be a finite number other than 0", lambda v: v != 0.0)
 momentum = number(f"must be a finite number with |P0| in [{MOTION_RANGE[0]:g}, {MOTION_RANGE[1]:g}]",
                   lambda v: MOTION_RANGE[0] <= abs(v) <= MOTION_RANGE[1])
 finite = number("must be a finite number", lambda v: True)
+#: |start_time| beyond this costs the arrival more than the law's 1e-9 rad: the controller's times
+#: are doubles near start_time (measured on the diver at h = 0.01 s: arrival error 3.6e-15 rad at
+#: 0 s, 1.2e-13 at 1e3 s, 2.0e-10 at 1e5 s, 1.1e-9 at 1e6 s, 5.3e-9 at 1e7 s)
+START_TIME_LIMIT = 1e5
+take_off_time = number(f"must be a finite number in [-{START_TIME_LIMIT:g}, {START_TIME_LIMIT:g}] (farther from 0 the "
+                    "spacing of doubles costs the arrival more than 1e-9 rad)",
+                    lambda v: abs(v) <= START_TIME_LIMIT)
 relative_angle = number("must be a finite number in [-pi, pi]", lambda v: -math.pi <= v <= math.pi)
 margin = number("must be a finite number >= 0 and < pi", lambda v: 0.0 <= v < math.pi)
 posture = pair("must be an array [psi, theta] of two finite numbers with psi in [-pi, pi]", relative_angle, finite)
@@ -267,7 +274,7 @@ SCHEMA: dict[str, Section] = {
     "simulation": Section(
         {
             "step": Key(positive, default=0.01, unit="s", doc="communication step h of the co-simulation"),
-            "start_time": Key(finite, default=0.0, unit="s", doc="start time (take-off)"),
+            "start_time": Key(take_off_time, default=0.0, unit="s", doc="start time (take-off)"),
             "stop_time": Key(
                 number("must be a finite number > 0, or 0 for automatic", lambda v: v >= 0.0),
                 default=0.0, unit="s",

@@ -106,14 +106,17 @@ def simulation_table(summary: dict, *, paper: dict | None = None, paths: dict | 
             return f"{ts[0]:.10f}, ... ({len(ts)} switches)"
         return ", ".join(f"{t:.10f}" for t in ts) if ts else "-"
 
+    def row(label, times, t_end, error):  # one space at least between columns, however long a value
+        return f"{label:28} {times:>33} {t_end:>17} {error:>21}"
+
     if paper is not None:
-        rows.append(f"{'paper (III-B)':28}{', '.join(f'{t:.4f}' for t in paper['switch_times']):>34}{paper['T']:>18.4f}{'':>22}")
-    rows.append(f"{'closed form (solve)':28}{fmt_times(cf['switch_times']):>34}{cf['T']:>18.10f}{'0 (exact)':>22}")
+        rows.append(row("paper (III-B)", ", ".join(f"{t:.4f}" for t in paper["switch_times"]), f"{paper['T']:.4f}", ""))
+    rows.append(row("closed form (solve)", fmt_times(cf["switch_times"]), f"{cf['T']:.10f}", "0 (exact)"))
     arr = summary["arrival_time"]
     err = summary["arrival_error"]
     label = f"this run ({summary['master']}, {summary['mode']})"
-    rows.append(f"{label:28}{fmt_times(summary['switch_times']):>34}"
-                f"{(f'{arr:.10f}' if arr is not None else 'not arrived'):>18}{(f'{err:.3e}' if err is not None else '-'):>22}")
+    rows.append(row(label, fmt_times(summary["switch_times"]), f"{arr:.10f}" if arr is not None else "not arrived",
+                    f"{err:.3e}" if err is not None else "-"))
     lines = [
         f"co-simulation: AcrobatController.fmu + AcrobatPlant.fmu under cosim, h = {summary['step']} s, "
         f"case {cf['case']}, k_shift = {cf['k_shift']}",

@@ -33,8 +33,9 @@ class MasterError(RuntimeError):
     """A simulation that stopped early.
 
     Attributes: ``status`` ('discard', 'error', 'fatal', 'terminated', 'timeout', 'event',
-    'non-finite': a NaN or infinite output on a connection, 'interrupted': Ctrl-C
-    (KeyboardInterrupt), 'exception': any other exception while running, e.g. from the progress
+    'non-finite': a NaN or infinite output, 'interrupted': Ctrl-C (KeyboardInterrupt) or a
+    ``stop`` request, 'output-error': the sink could not write (the message names the file and the
+    errno), 'exception': any other exception while running, e.g. from the progress
     callback (it is the ``__cause__``); with :func:`cosim.simulate_isolated` also 'crash': the
     child process died),
     ``component`` (instance name or None), ``function`` (FMI function or None), ``time``

@@ -262,7 +262,10 @@ def _child(fd_in: int, fd_out: int) -> None:  # pragma: no cover - runs in the c
             result = master.run()
         except MasterError as e:
             if csv is not None:
-                csv.close()
+                try:
+                    csv.close()
+                except OSError:
+                    pass  # the run's own error (a full disk, say) is the message
             info = dict(message=_bare_message(e), status=e.status, component=e.component, function=e.function,
                         time=e.time, log=list(e.log))
             conn.send(("failed", info, e.result))

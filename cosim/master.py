@@ -82,7 +82,7 @@ from typing import Callable, Mapping, Sequence
 from .errors import ConfigurationError, MasterError
 from .fmu import STATUS, FmuCallFailed, Unit
 from .graph import exchange_waves
-from .result import Event, Result, make_samples
+from .result import Event, OutputError, Result, make_samples
 from .system import System
 
 ProgressCallback = Callable[[float, float], object]
@@ -729,6 +729,11 @@ class Master:
             self._finish(wall0, status=err.status, message=str(err))
             err.result = self.result
             raise err from None
+        except OutputError as exc:  # the sink cannot write (disk full): say which file and why
+            err = MasterError(f"{exc} at t = {self._t!r} s", status="output-error", time=self._t)
+            self._finish(wall0, status=err.status, message=str(err))
+            err.result = self.result
+            raise err from exc
         except Exception as exc:  # e.g. the progress callback raised: the rows are kept all the same
             err = MasterError(f"stopped by {type(exc).__name__}: {exc} at t = {self._t!r} s", status="exception",
                               time=self._t)
@@ -739,6 +744,10 @@ class Master:
             self._finish(wall0, status="exception", message="interrupted by an exception")
             raise
         self._finish(wall0)
+        late = getattr(self, "_late_failure", None)
+        if late is not None:  # the last rows could not be written: not a success
+            late.result = self.result
+            raise late
         return self.result
 
     _t = 0.0
@@ -758,7 +767,9 @@ class Master:
             self._flush()
         except Exception as e:  # the sink failed: the run's status says so (it was a success otherwise)
             if status == "success":
-                status, message = "exception", f"stopped by {type(e).__name__}: {e}"
+                status = "output-error" if isinstance(e, OutputError) else "exception"
+                message = str(e) if isinstance(e, OutputError) else f"stopped by {type(e).__name__}: {e}"
+                self._late_failure = MasterError(message, status=status, time=self._t)
         res.samples = make_samples(self.record_names, self._kept if self.sink is not None else self.rows)
         res.n_rows, res.last_time = self._n_rows, self._last_time
         res.status = status
