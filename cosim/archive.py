@@ -60,5 +60,9 @@ def safe_extract(zf: zipfile.ZipFile, dest: Path) -> Path:
         target = (root / info.filename).resolve()
         if target != root and root not in target.parents:  # pragma: no cover - unsafe_entry refused it
             raise ConfigurationError("archive", info.filename, f"would be written outside {root}")
-        zf.extract(info, root)
+        try:
+            zf.extract(info, root)
+        except OSError as e:  # a full disk, a file-size limit: name the file (not a bad archive)
+            from .result import OutputError
+            raise OutputError(target, e) from None
     return dest
