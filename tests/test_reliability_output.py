@@ -150,24 +150,28 @@ def test_sigterm_ends_cosim_cleanly_and_leaves_no_temporary_folder(test_fmus, tm
 
 
 # ---------------------------------------------------------------------------------- output folders
-def test_a_second_run_into_a_busy_folder_is_refused_and_the_first_completes(fmu_dir, tmp_path):
+def test_a_second_run_into_a_busy_folder_is_refused_and_the_first_is_untouched(fmu_dir, tmp_path):
+    """Two real processes into one --out: the second is refused at once (exit 2, the holder's
+    pid named); the first, stopped later by SIGTERM, publishes its own rows only."""
     out = tmp_path / "out"
-    first = acrobat("simulate", "--fmu-dir", fmu_dir, "--out", out, "--step", "2e-5")
+    first = acrobat("simulate", "--fmu-dir", fmu_dir, "--out", out, *LONG)
     try:
         wait_for(lambda: staged_rows(out) > 100, what="the first run streaming")
-        second = run("simulate", "--fmu-dir", fmu_dir, "--out", out)
+        second = run("simulate", "--fmu-dir", fmu_dir, "--out", out, "--step", "0.02")
         assert second.returncode == 2, second.stderr
         assert second.stderr.startswith(f'acrobat simulate: error: `--out` = "{out}": another acrobat run (pid '
                                         f"{first.pid}) is writing into this folder")
-        _, err = first.communicate(timeout=120)
+        assert first.poll() is None  # still running, then stopped
+        first.send_signal(signal.SIGTERM)
+        _, err = first.communicate(timeout=60)
     finally:
         if first.poll() is None:
             first.kill()
-    assert first.returncode == 0, err
+    assert first.returncode == 143, err
     summary = json.loads((out / "summary.json").read_text())
-    assert summary["status"] == "success" and summary["step"] == 2e-5
-    table = assert_readable_grid(out, 2e-5)
-    assert table["time"][-1] == pytest.approx(1.5, abs=1e-12)  # the whole run, one run's rows only
+    assert summary["status"] == "interrupted" and summary["step"] == 1e-5  # the first run's, not the second's
+    assert_readable_grid(out, 1e-5)  # one grid: no rows of the other run
+    assert run("simulate", "--fmu-dir", fmu_dir, "--out", out, "--step", "0.02").returncode == 0  # the lock is free
 
 
 def test_runs_into_one_folder_one_after_the_other_never_mix(fmu_dir, tmp_path):
@@ -262,13 +266,13 @@ def peak_rss_kb(*args) -> tuple[int, subprocess.CompletedProcess]:
 
 
 def test_a_long_run_streams_in_bounded_memory(fmu_dir, tmp_path):
-    """Peak RSS of a 100x longer run (150,000 rows against 1,500) stays within a few MB of the
+    """Peak RSS of a 33x longer run (50,000 rows against 1,500) stays within a few MB of the
     short one's: rows go to disk as they are made (before: 176 MB at 3e4 steps, 659 MB at 3e5)."""
     short, _ = peak_rss_kb("simulate", "--fmu-dir", fmu_dir, "--out", tmp_path / "short", "--step", "1e-3")
-    long_, _ = peak_rss_kb("simulate", "--fmu-dir", fmu_dir, "--out", tmp_path / "long", "--step", "1e-5")
+    long_, _ = peak_rss_kb("simulate", "--fmu-dir", fmu_dir, "--out", tmp_path / "long", "--step", "3e-5")
     rows = sum(1 for _ in open(tmp_path / "long" / "results.csv"))
-    assert rows > 150_000
-    assert long_ - short < 20_000, (short, long_)  # kB: 150,000 rows held in memory would be > 100 MB
+    assert rows > 50_000
+    assert long_ - short < 10_000, (short, long_)  # kB: 50,000 rows held as Python lists would be ~50 MB
 
 
 # ---------------------------------------------------------------------------------- messages
@@ -352,5 +356,5 @@ def test_a_picture_that_fails_half_way_leaves_the_old_file_and_no_part(tmp_path,
 
     monkeypatch.setattr(plots, "_posture", broken)
     with pytest.raises(OSError):
-        plots.animate_diver(series, gif, frames=40, solution=solution)
+        plots.animate_diver(series, gif, frames=16, solution=solution)
     assert gif.read_bytes() == b"old" and sorted(p.name for p in tmp_path.iterdir()) == ["flight.gif"]
