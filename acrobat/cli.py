@@ -11,9 +11,11 @@
                                                 results.csv, events.csv, summary.json in DIR, also on failure
     acrobat build [--out DIR] [--debug]         build the FMUs and acrobat.ssp into DIR (default build/fmus)
 
-Bad input (a problem file field, a missing file, bad TOML) is one line on stderr naming the field,
-its value and what is allowed, and exit status 2; any other failure is one line and exit status 1.
-``--debug`` adds the traceback. A new subcommand is one ``_add_<name>`` function registered in
+Bad input (a problem file field, a missing file, bad TOML, an ``--out`` that cannot be written) is
+one line on stderr naming the field, its value and what is allowed, and exit status 2, before
+anything runs; any other failure is one line and exit status 1; SIGINT / SIGTERM stop a run at its
+next step boundary with its rows kept and exit status 130 / 143. ``--debug`` adds the traceback.
+Output folders are transactions (:mod:`acrobat.output`). A new subcommand is one ``_add_<name>`` function registered in
 :data:`COMMANDS` plus its ``_run_<name>``.
 """
 from __future__ import annotations
@@ -215,7 +217,7 @@ def _plain(x) -> str:
 def _run_simulate(args: argparse.Namespace) -> int:
     import dataclasses
 
-    from cosim import CsvSink, MasterError, StopRequest
+    from cosim import ConfigurationError, CsvSink, MasterError, StopRequest
 
     from . import problem as pf
     from .output import OutputFolder, stop_on_signals
@@ -248,6 +250,8 @@ def _run_simulate(args: argparse.Namespace) -> int:
             run = simulate_problem(problem, fmus, stop_time=stop_time, max_wall_time=max_wall, sink=sink,
                                    keep_samples=False, stop=stop)
             failure = None
+        except ConfigurationError as err:  # the master refused an option (a time grid doubles cannot write)
+            raise ProblemError(_MASTER_OPTION.get(err.field, err.field), err.value, err.allowed) from err
         except MasterError as err:
             run, failure = getattr(err, "run", None), err
             if run is None:
@@ -286,6 +290,10 @@ def _run_simulate(args: argparse.Namespace) -> int:
                            f"{args.out}{note})")
     return EXIT_OK
 
+
+#: the master's option names as the command line spells them (in its one-line refusals)
+_MASTER_OPTION = {"step_size": "--step", "stop_time": "--stop-time", "max_wall_time": "--max-wall-time",
+                  "start_time": "start time"}
 
 _PATH_LABEL = {"results.csv": "results", "events.csv": "events", "summary.json": "summary",
                "time_responses.png": "time_responses", "phase_plane.png": "phase_plane", "strobe.png": "strobe",
@@ -366,7 +374,7 @@ def _run_cosim(args: argparse.Namespace) -> int:
             steps = (stop_t - start) / step
             columns = cosim.Master(system, start_time=start, stop_time=stop_t, step_size=step).record_names
         except cosim.ConfigurationError as err:  # bad input: the same one line and exit status 2 as a problem file
-            raise ProblemError(err.field, err.value, err.allowed) from err
+            raise ProblemError(_MASTER_OPTION.get(err.field, err.field), err.value, err.allowed) from err
         with OutputFolder(args.out) as out:  # created and locked; files published when complete
             _estimate("cosim", steps, len(columns), out.path, None)
             progress = _progress_bar(sys.stderr.isatty() and steps > 20_000, start, stop_t)

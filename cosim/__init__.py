@@ -10,7 +10,9 @@ It knows FMI and nothing of the models it runs::
     result.samples["plant.y"], result.events, result.write_csv("out.csv")
 
 ``simulate_isolated`` runs the same in a child process (a hung or crashing FMU is killed or
-reported, the rows so far kept). Systems can also be read from and written to SSP files (:func:`read_ssp`, :func:`write_ssp`).
+reported, the rows so far kept). ``simulate(sink=CsvSink(path, columns), keep_samples=False)``
+streams the rows to disk as they are made (bounded memory); ``stop=StopRequest()`` ends a run at
+the next step boundary (from a signal handler). Systems can also be read from and written to SSP files (:func:`read_ssp`, :func:`write_ssp`).
 """
 from .errors import AlgebraicLoopError, ConfigurationError, MasterError
 from .isolated import simulate_isolated
