@@ -358,3 +358,34 @@ def test_a_picture_that_fails_half_way_leaves_the_old_file_and_no_part(tmp_path,
     with pytest.raises(OSError):
         plots.animate_diver(series, gif, frames=16, solution=solution)
     assert gif.read_bytes() == b"old" and sorted(p.name for p in tmp_path.iterdir()) == ["flight.gif"]
+
+
+def test_sigterm_during_a_hung_dostep_kills_the_child_after_grace_and_keeps_the_rows(test_fmus, tmp_path):
+    """A doStep that never returns cannot stop at a step boundary: the command asks, waits its
+    2 s grace, kills the simulation process and publishes the rows it had flushed."""
+    from cosim import write_ssp
+
+    hung = System([Component("f", test_fmus["faults"], {"t_fail": 0.5, "mode": 6.0}),
+                   Component("plant", test_fmus["integrator"])], [Connection("f", "y", "plant", "u")])
+    ssp = write_ssp(hung, tmp_path / "hung.ssp", stop_time=1.0)
+    out = tmp_path / "out"
+    proc = acrobat("cosim", ssp, "--out", out, "--step", "0.01")
+    try:
+        wait_for(lambda: staged_rows(out) >= 51, what="the rows before the hang")  # header + 0 ... 0.49
+        time.sleep(0.3)  # now inside the doStep that never returns
+        t0 = time.monotonic()
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=60)
+        waited = time.monotonic() - t0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 143, err
+    assert 2.0 <= waited < 2.0 + 8.0  # the grace, then the kill (plus a loaded machine)
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "interrupted" and "did not stop within 2.0 s and was killed" in summary["message"]
+    from fmpy.util import read_csv
+
+    table = read_csv(out / "results.csv")
+    np.testing.assert_allclose(table["time"], np.arange(len(table)) * 0.01, rtol=0, atol=1e-15)
+    assert len(table) >= 50  # everything up to the hang was flushed (every 1 % of simulated time)
