@@ -5,8 +5,8 @@ outputs, connections between components (a linear map as ``ssc:LinearTransformat
 ``suppressUnitConversion``), and each component's parameter values as an inline
 ``ssv:ParameterSet`` in its ``ParameterBindings``. No system-level connectors (libcosim rejects
 them, docs/fmi-findings.md). Reading validates with fmpy's SSD parser (``fmpy.ssp.ssd.read_ssd``,
-the SSP 1.0 schema), then walks the document itself: fmpy's reader drops what it does not model
-(units of values, transformations, mappings), and nothing may be dropped silently. What is
+the SSP 1.0 schema), then walks the document itself: fmpy's reader models the document but applies
+none of it (units, transformations, mappings), and nothing may be dropped silently. What is
 implemented and what is refused: docs/ssp-support.md.
 """
 from __future__ import annotations
