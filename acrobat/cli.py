@@ -271,7 +271,8 @@ def _run_simulate(args: argparse.Namespace) -> int:
             from fmpy.util import read_csv
 
             try:
-                pictures = run.pictures(out.staging, animate=args.animate, samples=read_csv(written["results"]))
+                pictures = run.pictures(out.staging, animate=args.animate, samples=read_csv(written["results"]),
+                                        should_stop=lambda: stop.requested)
                 names += [p.name for p in pictures.values()]
             except Exception as err:
                 if failure is None:
@@ -282,6 +283,10 @@ def _run_simulate(args: argparse.Namespace) -> int:
     paper = PAPER if args.file is None else None
     print(simulation_table(run.summary, paper=paper, paths=paths))
     last_t = run.result.last_time
+    if stop.requested and failure is None:  # the run was complete; the pictures were cut short
+        print(f"acrobat simulate: stopped by {stop.reason} after the run completed; the results are in {args.out}, "
+              "not every picture was written", file=sys.stderr, flush=True)
+        return EXIT_SIGNAL.get(stop.reason, EXIT_FAILED)
     if stop.requested:
         return _interrupted("simulate", stop.reason, last_t, stop_time, args.out)
     if failure is not None:

@@ -138,22 +138,29 @@ class SimulationRun:
         paths["summary"].write_text(json.dumps(self.summary, indent=2, allow_nan=False, default=_json_default) + "\n")
         return paths
 
-    def pictures(self, out_dir: str | Path, *, animate: bool = False, samples=None) -> dict[str, Path]:
+    def pictures(self, out_dir: str | Path, *, animate: bool = False, samples=None,
+                 should_stop: Callable[[], bool] | None = None) -> dict[str, Path]:
         """Fig. 6 (time responses), Figs. 3-5 (phase plane), Fig. 7 (strobe; GIF with ``animate``),
-        from ``samples`` (default ``result.samples``; the command line reads back results.csv)."""
+        from ``samples`` (default ``result.samples``; the command line reads back results.csv).
+        ``should_stop()`` is asked before each picture (a signal arrived): the ones done are returned."""
         from . import plots
 
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
         series = plots.series_from_table(self.result.samples if samples is None else samples)
-        paths = {
-            "time_responses": plots.plot_time_responses(series, self.solution, out / "time_responses.png").path,
-            "phase_plane": plots.plot_phase_plane(series, self.solution, out / "phase_plane.png").path,
-            "strobe": plots.strobe_diver(series, out / "strobe.png", solution=self.solution).path,
+        makers = {
+            "time_responses": lambda: plots.plot_time_responses(series, self.solution, out / "time_responses.png"),
+            "phase_plane": lambda: plots.plot_phase_plane(series, self.solution, out / "phase_plane.png"),
+            "strobe": lambda: plots.strobe_diver(series, out / "strobe.png", solution=self.solution),
         }
         if animate:
-            paths["animation"] = plots.animate_diver(series, out / "flight.gif", solution=self.solution).path
-        return {k: Path(v) for k, v in paths.items()}
+            makers["animation"] = lambda: plots.animate_diver(series, out / "flight.gif", solution=self.solution)
+        paths = {}
+        for key, make in makers.items():
+            if should_stop is not None and should_stop():
+                break
+            paths[key] = Path(make().path)
+        return paths
 
 
 def _json_default(value):

@@ -389,3 +389,30 @@ def test_sigterm_during_a_hung_dostep_kills_the_child_after_grace_and_keeps_the_
     table = read_csv(out / "results.csv")
     np.testing.assert_allclose(table["time"], np.arange(len(table)) * 0.01, rtol=0, atol=1e-15)
     assert len(table) >= 50  # everything up to the hang was flushed (every 1 % of simulated time)
+
+
+def test_ctrl_c_while_the_pictures_are_drawn_leaves_complete_files_only(fmu_dir, tmp_path):
+    """SIGINT after the run, while --plot --animate draws: the pictures not yet begun are skipped,
+    the one being drawn is finished, nothing half-written appears, exit 130."""
+    out = tmp_path / "out"
+    proc = acrobat("simulate", "--fmu-dir", fmu_dir, "--out", out, "--plot", "--animate")
+    try:
+        wait_for(lambda: any((s / "summary.json").exists() for s in out.glob(".acrobat-run-*")),
+                 what="the run written, the pictures begun")
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 130, err
+    assert err.strip().splitlines()[-1].startswith("acrobat simulate: stopped by SIGINT after the run completed")
+    assert "Traceback" not in err
+    assert json.loads((out / "summary.json").read_text())["status"] == "success"
+    names = {p.name for p in out.iterdir()}
+    assert {"results.csv", "events.csv", "summary.json"} <= names and not any(".part" in n for n in names)
+    assert "flight.gif" not in names  # the last picture, not begun
+    from PIL import Image
+
+    for name in names & {"time_responses.png", "phase_plane.png", "strobe.png"}:
+        with Image.open(out / name) as im:
+            im.verify()  # complete files
