@@ -416,3 +416,13 @@ def test_ctrl_c_while_the_pictures_are_drawn_leaves_complete_files_only(fmu_dir,
     for name in names & {"time_responses.png", "phase_plane.png", "strobe.png"}:
         with Image.open(out / name) as im:
             im.verify()  # complete files
+
+
+@pytest.mark.parametrize("start", ["1e14", "1e6", "-2e5"])
+def test_a_start_time_beyond_the_accuracy_promise_is_refused(tmp_path, start):
+    """Beyond |start_time| = 1e5 s the spacing of doubles costs the arrival more than 1e-9 rad
+    (acrobat.problem.START_TIME_LIMIT); 1e14 ended in ZeroDivisionError before."""
+    diver = (ROOT / "examples" / "diver.toml").read_text()
+    (tmp_path / "late.toml").write_text(diver.replace("[motion]", f"[simulation]\nstart_time = {start}\n\n[motion]", 1))
+    res = run("solve", tmp_path / "late.toml")
+    assert res.returncode == 2 and "`simulation.start_time`" in res.stderr and "[-100000, 100000]" in res.stderr

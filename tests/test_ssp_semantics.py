@@ -293,3 +293,27 @@ def test_annotations_and_geometry_change_nothing(fmus, tmp_path):
         '<ssd:Annotations><ssc:Annotation type="org.example.tool"><anything/></ssc:Annotation></ssd:Annotations>'
     f = ssp(tmp_path / "a.ssp", pair(annotations=notes), {"integrator": fmus["integrator"]})
     assert slope(f, tmp_path) == pytest.approx(Y0, rel=1e-14)
+
+
+def test_a_connector_unit_other_than_the_fmus_is_refused(built_fmus, tmp_path):  # noqa: F811
+    """SSP 1.0: a component's connector has its FMU variable's unit (conversion belongs on the connection)."""
+    doc = f"""<?xml version="1.0" encoding="UTF-8"?>
+<ssd:SystemStructureDescription {NS} version="1.0" name="c">
+  <ssd:System name="c"><ssd:Elements>
+    <ssd:Component name="plant" source="resources/p.fmu"><ssd:Connectors>{connector("psi", "output", "deg")}</ssd:Connectors></ssd:Component>
+  </ssd:Elements></ssd:System>
+  <ssd:Units><ssc:Unit name="deg"><ssc:BaseUnit rad="1" factor="0.017453292519943295"/></ssc:Unit></ssd:Units>
+</ssd:SystemStructureDescription>"""
+    err = refusal(lambda: read_ssp(ssp(tmp_path / "c.ssp", doc, {"p": built_fmus["AcrobatPlant"]}),
+                                   extract_to=tmp_path / "x"))
+    assert "connector plant.psi unit 'deg'" in str(err) and "the FMU variable's unit is 'rad'" in err.allowed
+
+
+def test_fmu_units_convert_across_a_connection_between_fmus(built_fmus, tmp_path):  # noqa: F811
+    """No connector units declared: each side has its FMU's unit, equal here (rad -> rad): factor 1."""
+    from cosim import Component, Connection, System, write_ssp
+
+    system = System([Component("plant", built_fmus["AcrobatPlant"]), Component("controller", built_fmus["AcrobatController"])],
+                    [Connection("plant", "psi", "controller", "psi")])
+    back = read_ssp(write_ssp(system, tmp_path / "s.ssp"), extract_to=tmp_path / "x")
+    assert (back.connections[0].factor, back.connections[0].offset) == (1.0, 0.0)
