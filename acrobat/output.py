@@ -134,6 +134,25 @@ class OutputFolder:
 
 
 @contextlib.contextmanager
+def folder_lock(path: Path, option: str):
+    """The folder's lock (the one :class:`OutputFolder` takes), waiting for its holder."""
+    path = check_out_dir(path, option, create=True)
+    with open(path / LOCK_NAME, "a+") as lock:
+        try:
+            fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            lock.seek(0)
+            if lock.read().strip() == str(os.getpid()):  # this process holds it (--out is --fmu-dir)
+                yield path
+                return
+            fcntl.flock(lock, fcntl.LOCK_EX)  # another process builds there: wait for it
+        try:
+            yield path
+        finally:
+            fcntl.flock(lock, fcntl.LOCK_UN)
+
+
+@contextlib.contextmanager
 def stop_on_signals(stop):
     """SIGINT and SIGTERM request ``stop`` (a :class:`cosim.StopRequest`) instead of raising
     inside whatever runs (an FMU call); a second signal of the same kind acts as the default."""

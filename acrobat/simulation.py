@@ -54,12 +54,19 @@ def default_stop_time(solution: Solution, start_time: float = 0.0) -> float:
 
 
 def ensure_fmus(fmu_dir: str | Path) -> dict[str, Path]:
-    """The two FMUs in ``fmu_dir``, built first when missing or older than their sources."""
+    """The two FMUs in ``fmu_dir``, built first when missing or older than their sources.
+
+    A build takes the folder's lock (``acrobat build`` holds the same one), waiting for a build in
+    progress, so two commands never write the same FMU at once."""
     from build_scripts.build import SCRIPTS, build_fmus, fmus_are_stale
+
+    from .output import folder_lock
 
     fmu_dir = Path(fmu_dir)
     if fmus_are_stale(fmu_dir):
-        return build_fmus(fmu_dir)
+        with folder_lock(fmu_dir, "--fmu-dir"):
+            if fmus_are_stale(fmu_dir):  # not built meanwhile by the holder of the lock
+                return build_fmus(fmu_dir)
     return {name: fmu_dir / f"{name}.fmu" for name in SCRIPTS}
 
 
