@@ -107,13 +107,23 @@ class OutputFolder:
         disk first; remove the ``known`` outputs of an earlier run that are not among them."""
         names = sorted(names, key=lambda n: n == "summary.json")
         for name in names:
-            with open(self.file(name), "rb") as f:
-                os.fsync(f.fileno())
+            staged = self.file(name)
+            for f in ([staged] if staged.is_file() else [p for p in staged.rglob("*") if p.is_file()]):
+                with open(f, "rb") as fh:
+                    os.fsync(fh.fileno())
         for name in names:
-            os.replace(self.file(name), self.path / name)
+            staged, target = self.file(name), self.path / name
+            if staged.is_dir() and target.is_dir():  # a folder replaces a folder: the old one aside first
+                aside = self.staging / f".old-{name}"
+                os.replace(target, aside)
+            os.replace(staged, target)
         for name in set(known) - set(names):
-            with contextlib.suppress(FileNotFoundError):
-                os.remove(self.path / name)
+            target = self.path / name
+            if target.is_dir():
+                shutil.rmtree(target, ignore_errors=True)
+            else:
+                with contextlib.suppress(FileNotFoundError):
+                    os.remove(target)
         fd = os.open(self.path, os.O_RDONLY)
         try:
             os.fsync(fd)

@@ -426,3 +426,20 @@ def test_a_start_time_beyond_the_accuracy_promise_is_refused(tmp_path, start):
     (tmp_path / "late.toml").write_text(diver.replace("[motion]", f"[simulation]\nstart_time = {start}\n\n[motion]", 1))
     res = run("solve", tmp_path / "late.toml")
     assert res.returncode == 2 and "`simulation.start_time`" in res.stderr and "[-100000, 100000]" in res.stderr
+
+
+def test_publish_replaces_files_and_folders_and_removes_what_the_run_did_not_write(tmp_path):
+    from acrobat.output import OutputFolder
+
+    out = tmp_path / "out"
+    for run_no, extra in ((1, "old.png"), (2, None)):
+        with OutputFolder(out) as folder:
+            (folder.file("refs")).mkdir()
+            (folder.file("refs") / "a.csv").write_text(f"run {run_no}")
+            folder.file("summary.json").write_text(f"run {run_no}")
+            names = ["refs", "summary.json"] + ([extra] if extra else [])
+            if extra:
+                folder.file(extra).write_text("picture")
+            folder.publish(names, known=["refs", "summary.json", "old.png"])
+    assert (out / "summary.json").read_text() == "run 2" and (out / "refs" / "a.csv").read_text() == "run 2"
+    assert sorted(p.name for p in out.iterdir()) == [".acrobat.lock", "refs", "summary.json"]
