@@ -155,13 +155,13 @@ def _progress_bar(enabled: bool, start: float, stop: float):
         return None
     from tqdm import tqdm
 
-    bar = tqdm(total=stop - start, unit="s", unit_scale=False, file=sys.stderr, mininterval=0.5,
-               bar_format="  {l_bar}{bar}| t = {postfix} s [{elapsed}<{remaining}]", leave=True)
-    bar.set_postfix_str(f"{start:g}", refresh=False)
+    bar = tqdm(total=stop - start, file=sys.stderr, mininterval=0.5, leave=True,
+               bar_format="  {desc} {percentage:3.0f}%|{bar}| [{elapsed}<{remaining}]")
+    bar.set_description_str(f"t = {start:.6g} s", refresh=False)
 
     def update(t: float) -> None:
         bar.n = min(max(t - start, 0.0), stop - start)
-        bar.set_postfix_str(f"{t:.6g}", refresh=False)
+        bar.set_description_str(f"t = {t:.6g} s", refresh=False)
         bar.update(0)
     update.bar = bar
     return update

@@ -443,3 +443,30 @@ def test_publish_replaces_files_and_folders_and_removes_what_the_run_did_not_wri
             folder.publish(names, known=["refs", "summary.json", "old.png"])
     assert (out / "summary.json").read_text() == "run 2" and (out / "refs" / "a.csv").read_text() == "run 2"
     assert sorted(p.name for p in out.iterdir()) == [".acrobat.lock", "refs", "summary.json"]
+
+
+def test_rows_reach_the_sink_by_wall_clock_and_a_stop_request_ends_the_run(test_fmus):
+    """Slow steps (50 ms each; 1 % of simulated time is 100 of them, 5 s): the master still hands
+    its rows over every flush_interval = 0.25 s of wall clock (so the progress bar and the file
+    move by wall time), and a StopRequest ends the run at the next step boundary, rows kept."""
+    from cosim import StopRequest
+
+    stop = StopRequest()
+    calls = []
+
+    class Sink:
+        def write(self, rows):
+            calls.append((time.perf_counter(), len(rows), rows[-1][0]))
+            if calls[-1][0] - calls[0][0] > 1.2:
+                stop.request("test")
+
+    slow = System([Component("f", test_fmus["faults"], {"t_fail": 0.0, "mode": 5.0, "delay": 0.05}),
+                   Component("plant", test_fmus["integrator"])], [Connection("f", "y", "plant", "u")])
+    with pytest.raises(MasterError) as info:
+        simulate(slow, stop_time=10.0, step_size=0.001, sink=Sink(), keep_samples=False, stop=stop)
+    err = info.value
+    assert err.status == "interrupted" and "interrupted (test)" in str(err)
+    gaps = np.diff([c[0] for c in calls[1:]])  # after the first (t0 row at set-up)
+    assert len(gaps) >= 3 and gaps.max() < 0.25 + 0.05 + 0.25  # interval + one step + a loaded machine
+    assert err.result.n_rows == sum(c[1] for c in calls) and len(err.result.samples) == 0  # nothing kept in memory
+    assert err.result.last_time == calls[-1][2] < 1.0  # far from a progress point of 0.1 s ... stopped early
