@@ -37,6 +37,20 @@ def open_archive(path: Path, field: str, what: str) -> zipfile.ZipFile:
     return zf
 
 
+#: XML documents read from an archive (SystemStructure.ssd, .ssv, .ssm, modelDescription.xml) are
+#: at most this many bytes uncompressed: a larger one (a zip bomb) is refused before it is read
+MAX_XML_BYTES = 64 << 20
+
+
+def check_xml_sizes(zf: zipfile.ZipFile, field: str, path) -> None:
+    """Refuse an archive whose XML documents would decompress beyond :data:`MAX_XML_BYTES`."""
+    for info in zf.infolist():
+        name = info.filename
+        if (name.endswith((".ssd", ".ssv", ".ssm")) or name == "modelDescription.xml") and info.file_size > MAX_XML_BYTES:
+            raise ConfigurationError(field, str(path), f"archive entry {name!r} is {info.file_size} bytes "
+                                                       f"uncompressed; at most {MAX_XML_BYTES} are read")
+
+
 def unsafe_entry(name: str) -> str | None:
     """Why ``name`` (a zip entry or an archive-relative reference) is unsafe, or None."""
     if "\\" in name:

@@ -40,7 +40,7 @@ from fmpy import calloc, free, platform, read_model_description, sharedLibraryEx
 from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
                        fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2FMUstate, fmi2Terminated)
 
-from .archive import open_archive, safe_extract
+from .archive import check_xml_sizes, open_archive, safe_extract
 from .errors import ConfigurationError
 
 STATUS = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
@@ -219,6 +219,7 @@ class Unit:
         def check(path):
             from fmpy.model_description import ValidationError
             with open_archive(path, f"{name}.fmu_path", "an FMU") as zf:
+                check_xml_sizes(zf, f"{name}.fmu_path", path)
                 entries = zf.namelist()
                 try:
                     bad = zf.testzip()  # every member's CRC: a damaged archive fails here, not mid-run

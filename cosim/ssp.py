@@ -19,7 +19,7 @@ from xml.sax.saxutils import quoteattr
 
 from fmpy import read_model_description
 
-from .archive import open_archive, safe_extract, unsafe_entry
+from .archive import check_xml_sizes, open_archive, safe_extract, unsafe_entry
 from .errors import ConfigurationError
 from .system import Component, Connection, System
 
@@ -345,6 +345,7 @@ def read_ssp(path: str | Path, extract_to: str | Path | None = None) -> System:
         raise ConfigurationError("read_ssp.path", str(path), "no such file" if not path.exists() else
                                  "not a regular file (give the .ssp archive)")
     with open_archive(path, "read_ssp.path", "an SSP file") as zf:  # not a zip, unsafe entries: say so first
+        check_xml_sizes(zf, "read_ssp.path", path)
         if "SystemStructure.ssd" not in zf.namelist():
             raise ConfigurationError("read_ssp.path", str(path),
                                      "has no SystemStructure.ssd at the top of the archive (not an SSP file)")

@@ -317,3 +317,12 @@ def test_fmu_units_convert_across_a_connection_between_fmus(built_fmus, tmp_path
                     [Connection("plant", "psi", "controller", "psi")])
     back = read_ssp(write_ssp(system, tmp_path / "s.ssp"), extract_to=tmp_path / "x")
     assert (back.connections[0].factor, back.connections[0].offset) == (1.0, 0.0)
+
+
+def test_an_xml_document_that_would_decompress_beyond_the_limit_is_refused_unread(fmus, tmp_path, monkeypatch):
+    import cosim.archive
+
+    monkeypatch.setattr(cosim.archive, "MAX_XML_BYTES", 1000)  # the real limit is 64 MiB; the document is ~2 kB
+    f = ssp(tmp_path / "big.ssp", pair(), {"integrator": fmus["integrator"]})
+    err = refusal(lambda: read_ssp(f, extract_to=tmp_path / "x"))
+    assert "'SystemStructure.ssd'" in err.allowed and "at most 1000 are read" in err.allowed
