@@ -21,6 +21,7 @@ Output folders are transactions (:mod:`acrobat.output`). A new subcommand is one
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import shutil
 import sys
@@ -264,28 +265,32 @@ def _run_simulate(args: argparse.Namespace) -> int:
         csv.close()
         if stop.requested and failure is not None and failure.status == "interrupted":
             run.summary["message"] = str(failure)
-        written = run.write(out.staging, results=False)
+        with _writing(out):
+            written = run.write(out.staging, results=False)
         names = ["results.csv", "events.csv", "summary.json"]
         picture_note = None
         if (args.plot or args.animate) and not stop.requested:
             from fmpy.util import read_csv
 
             try:
-                pictures = run.pictures(out.staging, animate=args.animate, samples=read_csv(written["results"]),
-                                        should_stop=lambda: stop.requested)
+                with _writing(out):
+                    pictures = run.pictures(out.staging, animate=args.animate,
+                                            samples=read_csv(written["results"]), should_stop=lambda: stop.requested)
                 names += [p.name for p in pictures.values()]
             except Exception as err:
                 if failure is None:
                     raise
                 picture_note = f"no pictures: {' '.join(str(err).split())}"  # the run's failure is the message
-        published = out.publish(names, known=OUTPUT_NAMES)
+        with _writing(out):
+            published = out.publish(names, known=OUTPUT_NAMES)
     paths = {_PATH_LABEL.get(name, name): published[name] for name in names}  # in the order they were made
     paper = PAPER if args.file is None else None
     print(simulation_table(run.summary, paper=paper, paths=paths))
     last_t = run.result.last_time
     if stop.requested and failure is None:  # the run was complete; the pictures were cut short
-        print(f"acrobat simulate: stopped by {stop.reason} after the run completed; the results are in {args.out}, "
-              "not every picture was written", file=sys.stderr, flush=True)
+        cut = ", not every picture was written" if args.plot or args.animate else ""
+        print(f"acrobat simulate: stopped by {stop.reason} after the run completed; the results are in "
+              f"{args.out}{cut}", file=sys.stderr, flush=True)
         return EXIT_SIGNAL.get(stop.reason, EXIT_FAILED)
     if stop.requested:
         return _interrupted("simulate", stop.reason, last_t, stop_time, args.out)
@@ -294,6 +299,18 @@ def _run_simulate(args: argparse.Namespace) -> int:
         raise RuntimeError(f"the co-simulation stopped: {failure} (results up to t = {_plain(last_t)} s are in "
                            f"{args.out}{note})")
     return EXIT_OK
+
+
+@contextlib.contextmanager
+def _writing(out):
+    """A failing write into the staging folder as one line naming the file and the errno; nothing
+    is published then, the folder's earlier results stay as they were."""
+    try:
+        yield
+    except OSError as err:
+        where = err.filename or out.staging
+        raise RuntimeError(f"cannot write {where}: [Errno {err.errno}] {err.strerror or err}; nothing was published, "
+                           "the folder's earlier results are unchanged") from err
 
 
 #: the master's option names as the command line spells them (in its one-line refusals)
@@ -404,10 +421,11 @@ def _run_cosim(args: argparse.Namespace) -> int:
             if failure is not None:
                 summary.update(status=failure.status, message=str(failure), component=failure.component,
                                function=failure.function, failure_time=_number_or_none(failure.time))
-            result.write_events_csv(out.file("events.csv"))
-            out.file("summary.json").write_text(json.dumps(summary, indent=2, allow_nan=False) + "\n")
-            published = out.publish(["results.csv", "events.csv", "summary.json"],
-                                    known=["results.csv", "events.csv", "summary.json"])
+            with _writing(out):
+                result.write_events_csv(out.file("events.csv"))
+                out.file("summary.json").write_text(json.dumps(summary, indent=2, allow_nan=False) + "\n")
+                published = out.publish(["results.csv", "events.csv", "summary.json"],
+                                        known=["results.csv", "events.csv", "summary.json"])
     print(f"{system.name}: {summary['status']}: {summary['rows']} rows up to t = {_plain(summary['last_time'])} s, "
           f"{summary['steps']} steps, {summary['rollbacks']} rollbacks, {summary['wall_time_s']:.3f} s")
     for name, path in published.items():
