@@ -311,6 +311,8 @@ def simulate_problem(problem: Problem, fmus: dict[str, Path], *, step: float | N
         failure, result = err, err.result
     run = SimulationRun(problem, solution, result, mode, master, step)
     run.summary = summarize(problem, solution, result, mode=mode, master=master, step=step, tracker=tracker)
+    run.summary["rows"] = int(result.n_rows if result.n_rows is not None else len(result.samples))
+    run.summary["last_time"] = None if result.last_time is None else float(result.last_time)
     run.summary["wall_time_total_s"] = time.perf_counter() - wall
     if failure is not None:
         run.summary["status"], run.summary["message"] = failure.status, str(failure)

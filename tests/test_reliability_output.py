@@ -111,6 +111,7 @@ def test_a_signal_ends_simulate_cleanly_and_keeps_the_rows(fmu_dir, tmp_path, si
     table = assert_readable_grid(out, 1e-5)
     assert 0.0 < table["time"][-1] < 1.5  # stopped early, at a step boundary
     assert summary["steps"] >= len(np.unique(table["time"])) - 1
+    assert summary["rows"] == len(table) and summary["last_time"] == table["time"][-1]  # every row made is on disk
     assert (out / "events.csv").exists()
     assert not list(out.glob(".acrobat-run-*"))  # the staging folder is gone
 
