@@ -11,11 +11,12 @@
   failed or interrupted; outputs of an earlier run that this run did not write are removed, so
   the folder never mixes two runs. A failing write (disk full) leaves the earlier results as
   they were and names the file and the errno. The staging folder is removed on every way out;
-  one left by a killed process (SIGKILL) is removed by the next run into the folder.
+  one left by a process killed with SIGKILL is kept by the next run into the folder as
+  ``killed-run-<time>`` (its rows are readable) and said on stderr.
 
-Signals: :func:`stop_on_signals` turns SIGINT and SIGTERM into a :class:`cosim.StopRequest` (the
-run ends at its next step boundary, its rows kept); a second signal of the same kind ends the
-process at once. Exit status 130 (SIGINT) or 143 (SIGTERM), as a shell reports them.
+Signals: :func:`stop_on_signals` turns SIGINT, SIGTERM and SIGHUP into a :class:`cosim.StopRequest`
+(the run ends at its next step boundary, its rows kept); a second signal of the same kind ends the
+process at once. Exit status 130 (SIGINT), 143 (SIGTERM) or 129 (SIGHUP), as a shell reports them.
 """
 from __future__ import annotations
 
@@ -26,7 +27,9 @@ import os
 import shutil
 import signal
 import stat
+import sys
 import tempfile
+import time
 from pathlib import Path
 from typing import Iterable
 
@@ -34,7 +37,7 @@ from .problem import ProblemError
 
 #: input files (problem files) larger than this are refused: a problem file is a few hundred bytes
 MAX_INPUT_BYTES = 1 << 20
-EXIT_SIGNAL = {"SIGINT": 130, "SIGTERM": 143}
+EXIT_SIGNAL = {"SIGHUP": 129, "SIGINT": 130, "SIGTERM": 143}
 _STAGING_PREFIX = ".acrobat-run-"
 LOCK_NAME = ".acrobat.lock"
 
@@ -89,14 +92,28 @@ class OutputFolder:
         self._lock.truncate()
         self._lock.write(f"{os.getpid()}\n")
         self._lock.flush()
-        for stale in self.path.glob(_STAGING_PREFIX + "*"):  # left by a killed run: we hold the lock
-            shutil.rmtree(stale, ignore_errors=True)
+        for stale in self.path.glob(_STAGING_PREFIX + "*"):  # left by a killed run (SIGKILL): we hold the lock
+            self._keep_or_remove(stale)
         try:
             self.staging = Path(tempfile.mkdtemp(prefix=_STAGING_PREFIX, dir=self.path))
         except OSError as e:
             self.__exit__(None, None, None)
             raise ProblemError(self.option, str(self.path), f"cannot be written: {e.strerror or e}") from None
         return self
+
+    def _keep_or_remove(self, stale: Path) -> None:
+        """A staging folder of a run killed with SIGKILL: its rows are kept under a visible name
+        (``killed-run-<time>``, said on stderr) rather than lost; an empty one is removed."""
+        rows = stale / "results.csv"
+        if rows.is_file() and rows.stat().st_size > 0:
+            stamp = time.strftime("%Y%m%dT%H%M%S", time.localtime(rows.stat().st_mtime))
+            target = self.path / f"killed-run-{stamp}"
+            with contextlib.suppress(OSError):
+                os.rename(stale, target)
+                print(f"acrobat: note: a run into {self.path} was killed before it finished; its rows are kept "
+                      f"in {target}", file=sys.stderr, flush=True)
+                return
+        shutil.rmtree(stale, ignore_errors=True)
 
     def file(self, name: str) -> Path:
         """Where to write ``name`` now (inside the staging folder)."""
@@ -176,7 +193,7 @@ def stop_on_signals(stop):
             return
         stop.request(name)
 
-    for sig in (signal.SIGINT, signal.SIGTERM):
+    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):  # SIGHUP: the terminal went away
         previous[sig] = signal.signal(sig, handler)
     try:
         yield stop

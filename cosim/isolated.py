@@ -205,6 +205,7 @@ def _child(fd_in: int, fd_out: int) -> None:  # pragma: no cover - runs in the c
     # keeps the rows); a parent that dies without doing so (SIGKILL) must not leave this process
     # running, hung FMU or not
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGHUP, signal.SIG_IGN)  # a closed terminal: the parent stops this process
     parent = os.getppid()
 
     def orphan_watch():
@@ -227,6 +228,8 @@ def _child(fd_in: int, fd_out: int) -> None:  # pragma: no cover - runs in the c
             pass
 
     threading.Thread(target=listen, name="cosim-stop-listener", daemon=True).start()
+    # SIGTERM sent to this process itself (a whole process group stopped): stop cleanly too
+    signal.signal(signal.SIGTERM, lambda signum, frame: stop.request("SIGTERM"))
     conn = Pipe(fd_out, False, True)
     comps, conns, name = plain
     system = System(tuple(Component(n, p, params) for n, p, params in comps),

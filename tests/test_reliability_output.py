@@ -90,7 +90,7 @@ def assert_readable_grid(out: Path, h: float, t0: float = 0.0) -> np.ndarray:
 
 
 # ---------------------------------------------------------------------------------- signals
-@pytest.mark.parametrize("sig, code", [(signal.SIGTERM, 143), (signal.SIGINT, 130)])
+@pytest.mark.parametrize("sig, code", [(signal.SIGTERM, 143), (signal.SIGINT, 130), (signal.SIGHUP, 129)])
 def test_a_signal_ends_simulate_cleanly_and_keeps_the_rows(fmu_dir, tmp_path, sig, code):
     out = tmp_path / "out"
     proc = acrobat("simulate", "--fmu-dir", fmu_dir, "--out", out, *LONG)
@@ -471,3 +471,26 @@ def test_rows_reach_the_sink_by_wall_clock_and_a_stop_request_ends_the_run(test_
     assert len(gaps) >= 3 and gaps.max() < 0.25 + 0.05 + 0.25  # interval + one step + a loaded machine
     assert err.result.n_rows == sum(c[1] for c in calls) and len(err.result.samples) == 0  # nothing kept in memory
     assert err.result.last_time == calls[-1][2] < 1.0  # far from a progress point of 0.1 s ... stopped early
+
+
+def test_rows_of_a_run_killed_with_sigkill_are_kept_by_the_next_run(fmu_dir, tmp_path):
+    """SIGKILL cannot be handled: the staging folder stays; the next run into the folder keeps it
+    as killed-run-<time> (readable by fmpy) and says so, instead of losing those rows."""
+    from fmpy.util import read_csv
+
+    out = tmp_path / "out"
+    proc = acrobat("simulate", "--fmu-dir", fmu_dir, "--out", out, *LONG)
+    try:
+        wait_for(lambda: staged_rows(out) > 2000, what="rows streamed")
+        proc.kill()
+        proc.wait(30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    res = run("simulate", "--fmu-dir", fmu_dir, "--out", out, "--step", "0.02")
+    assert res.returncode == 0, res.stderr
+    kept = list(out.glob("killed-run-*"))
+    assert len(kept) == 1 and f"its rows are kept in {kept[0]}" in res.stderr
+    table = read_csv(kept[0] / "results.csv")
+    assert len(table) > 1000 and np.all(np.diff(table["time"]) >= 0.0)
+    assert not list(out.glob(".acrobat-run-*"))
