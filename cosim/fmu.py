@@ -201,7 +201,7 @@ class Unit:
     """An instantiated co-simulation FMU (FMI 2.0) with everything the step loop needs prebuilt.
 
     After ``fmi2Error`` the instance is only freed; after ``fmi2Fatal`` it is never called again,
-    not even freed (pythonfmu can crash the host on a free after Fatal, FMI-FIELD-NOTES).
+    not even freed (pythonfmu can crash the host on a free after Fatal, docs/fmi-findings.md).
     """
 
     def __init__(self, name: str, fmu_path: Path, log_lines: int = 50, router: dict | None = None,

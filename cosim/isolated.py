@@ -2,7 +2,7 @@
 
 In-process, ``max_wall_time`` is checked before every step, which ends a run of slow steps but
 not a doStep that never returns (a ctypes call cannot be interrupted), and an FMU that corrupts
-the interpreter (pythonfmu after fmi2Fatal, FMI-FIELD-NOTES) takes the host down with it.
+the interpreter (pythonfmu after fmi2Fatal, docs/fmi-findings.md) takes the host down with it.
 :func:`simulate_isolated` runs the same master in a fresh interpreter (``python -c``: no FMU
 state inherited) that streams its rows to the parent (or to a CSV file, ``stream_to``) at every
 progress report (every 1 % of simulated time) and at least every ``flush_interval`` seconds. The parent kills the child when it has not finished ``grace`` seconds
