@@ -49,8 +49,19 @@ class MasterError(RuntimeError):
         self.status, self.component, self.function, self.time = status, component, function, time
         self.log = tuple(log)
         self.result = result
+        self.message = message  # without the FMU's words added below
         text = message
         if self.log:
             # one line: an FMU message may hold newlines (pythonfmu's "... PyObject_CallMethod\nunknown error")
-            text += " | last FMU log: " + " / ".join(" ".join(line.split()) for line in self.log[-3:])
+            lines = [" ".join(line.split()) for line in self.log]
+            said = next((line for line in reversed(lines) if line.startswith(_DIAGNOSTIC)), None)
+            if said is not None:  # the FMU's own diagnostic is the message
+                text += ": the FMU says: " + (said.split("] ", 1)[1] if "] " in said else said)
+            rest = [line for line in lines[-3:] if line != said]
+            if rest:
+                text += " | last FMU log: " + " / ".join(rest)
         super().__init__(text)
+
+
+#: log lines (cosim.fmu: "[Status][category] text") that explain a failure, latest first
+_DIAGNOSTIC = ("[Fatal]", "[Error]", "[Discard]", "[Warning]")

@@ -291,6 +291,5 @@ def _child(fd_in: int, fd_out: int) -> None:  # pragma: no cover - runs in the c
 
 
 def _bare_message(err: MasterError) -> str:
-    """The message without the ' | last FMU log: ...' suffix MasterError adds again from ``log``."""
-    text = str(err)
-    return text.split(" | last FMU log: ", 1)[0] if err.log else text
+    """The message without the FMU's words MasterError adds again from ``log``."""
+    return err.message

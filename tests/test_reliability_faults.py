@@ -160,7 +160,7 @@ def test_a_non_finite_output_on_a_connection_stops_the_run_naming_it(fmus, tmp_p
     assert (out["status"], out["component"], out["function"]) == ("non-finite", "f", "fmi2GetReal")
     assert out["at"] == pytest.approx(0.51, abs=1e-15)  # the end of the step that produced it
     assert f"output `f.y` = {text} at t = 0.51" in out["message"] and "an error of `f`" in out["message"]
-    assert "last FMU log: " in out["message"]  # the FMU's own last lines, or a note that it logged none
+    assert "the FMU says: " in out["message"] or "last FMU log: " in out["message"]  # its words, or that it said none
     assert_rows_up_to_the_last_good_step(out)
     assert calls_after_last(calls, "do_step") == ["get_real", "terminate"]  # read once, then only terminated
     assert_the_same_process_runs_a_good_simulation(out)

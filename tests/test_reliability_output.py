@@ -293,7 +293,7 @@ def test_an_output_that_overflows_is_an_error_of_that_fmu(test_fmus):
         simulate(system, stop_time=1.0, step_size=0.1)
     err = info.value
     assert (err.status, err.component) == ("non-finite", "g") and "output `g.y` = inf" in str(err)
-    assert "last FMU log: " in str(err)
+    assert "the FMU says: " in str(err) or "last FMU log: (the FMU logged nothing)" in str(err)
 
 
 @pytest.mark.parametrize("t0, h, ok", [(1e14, 0.01, False), (1e16, 0.01, False), (1e6, 0.01, True),
