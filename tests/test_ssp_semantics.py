@@ -326,3 +326,15 @@ def test_an_xml_document_that_would_decompress_beyond_the_limit_is_refused_unrea
     f = ssp(tmp_path / "big.ssp", pair(), {"integrator": fmus["integrator"]})
     err = refusal(lambda: read_ssp(f, extract_to=tmp_path / "x"))
     assert "'SystemStructure.ssd'" in err.allowed and "at most 1000 are read" in err.allowed
+
+
+def test_signal_dictionaries_are_refused_naming_them(fmus, tmp_path):
+    doc = pair().replace("</ssd:Connections>", '</ssd:Connections><ssd:SignalDictionaries>'
+                         '<ssd:SignalDictionary name="d" source="resources/d.ssb"/></ssd:SignalDictionaries>', 1)
+    ssb = ('<?xml version="1.0" encoding="UTF-8"?><ssb:SignalDictionary '
+           'xmlns:ssb="http://ssp-standard.org/SSP1/SystemStructureSignalDictionary" '
+           'xmlns:ssc="http://ssp-standard.org/SSP1/SystemStructureCommon" version="1.0">'
+           '<ssb:DictionaryEntry name="x"><ssc:Real/></ssb:DictionaryEntry></ssb:SignalDictionary>')
+    f = ssp(tmp_path / "d.ssp", doc, {"integrator": fmus["integrator"]}, {"resources/d.ssb": ssb})
+    err = refusal(lambda: read_ssp(f, extract_to=tmp_path / "x"))
+    assert "ssd:SignalDictionaries" in str(err) and "not implemented" in err.allowed
