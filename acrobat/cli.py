@@ -25,6 +25,7 @@ import contextlib
 import os
 import shutil
 import sys
+import time
 import traceback
 from pathlib import Path
 from typing import Callable, Sequence
@@ -204,6 +205,33 @@ def _duration(seconds: float) -> str:
     return f"{seconds:.3g} s"
 
 
+class _Watch:
+    """Called with the simulated time at every hand-over of rows (by wall clock): moves the
+    progress bar, and once, after the first second, says the time still to go at the measured
+    rate when it is more than a minute."""
+
+    def __init__(self, command: str, start: float, stop: float, step: float, bar=None):
+        self.command, self.start, self.stop, self.step, self.bar = command, start, stop, step, bar
+        self.wall0 = time.perf_counter()
+        self.said = False
+
+    def __call__(self, t: float) -> None:
+        if self.bar is not None:
+            self.bar(t)
+        if self.said:
+            return
+        elapsed = time.perf_counter() - self.wall0
+        if elapsed < 1.0 or t <= self.start:
+            return
+        self.said = True
+        rate = (t - self.start) / elapsed  # simulated seconds per second
+        left = (self.stop - t) / rate
+        if left > 60.0:
+            print(f"acrobat {self.command}: {rate / self.step:,.0f} steps/s measured over the first "
+                  f"{elapsed:.1f} s: about {_duration(left)} to go (t = {t:.6g} of {self.stop:.6g} s)",
+                  file=sys.stderr, flush=True)
+
+
 def _interrupted(command: str, reason: str, t, t_stop, out: Path) -> int:
     print(f"acrobat {command}: interrupted by {reason} at t = {_plain(t)} s of {_plain(t_stop)} s; the results so far "
           f"are in {out} (summary.json status interrupted)", file=sys.stderr, flush=True)
@@ -246,7 +274,7 @@ def _run_simulate(args: argparse.Namespace) -> int:
         _estimate("simulate", steps, len(columns), out.path, STEPS_PER_S)
         progress = _progress_bar(sys.stderr.isatty() and steps > 20_000, problem.start_time, stop_time)
         csv = CsvSink(out.file("results.csv"), columns)
-        sink = _Notify(csv, progress)
+        sink = _Notify(csv, _Watch("simulate", problem.start_time, stop_time, problem.step, progress))
         try:
             run = simulate_problem(problem, fmus, stop_time=stop_time, max_wall_time=max_wall, sink=sink,
                                    keep_samples=False, stop=stop)
@@ -403,7 +431,7 @@ def _run_cosim(args: argparse.Namespace) -> int:
             try:
                 result, failure = cosim.simulate_isolated(
                     system, start_time=start, stop_time=stop_t, step_size=step, max_wall_time=max_wall,
-                    progress=(lambda t, _stop: progress(t)) if progress else None,
+                    progress=lambda t, _stop, watch=_Watch("cosim", start, stop_t, step, progress): watch(t),
                     stream_to=out.file("results.csv"), stop=stop), None
             except cosim.MasterError as err:
                 result, failure = err.result, err
