@@ -210,8 +210,9 @@ class _Watch:
     progress bar, and once, after the first second, says the time still to go at the measured
     rate when it is more than a minute."""
 
-    def __init__(self, command: str, start: float, stop: float, step: float, bar=None):
+    def __init__(self, command: str, start: float, stop: float, step: float, bar=None, budget=None):
         self.command, self.start, self.stop, self.step, self.bar = command, start, stop, step, bar
+        self.budget = budget  # --max-wall-time: a run it will stop anyway is not announced
         self.wall0 = time.perf_counter()
         self.said = False
 
@@ -226,7 +227,7 @@ class _Watch:
         self.said = True
         rate = (t - self.start) / elapsed  # simulated seconds per second
         left = (self.stop - t) / rate
-        if left > 60.0:
+        if left > 60.0 and (self.budget is None or elapsed + left <= self.budget):
             print(f"acrobat {self.command}: {rate / self.step:,.0f} steps/s measured over the first "
                   f"{elapsed:.1f} s: about {_duration(left)} to go (t = {t:.6g} of {self.stop:.6g} s)",
                   file=sys.stderr, flush=True)
@@ -274,7 +275,7 @@ def _run_simulate(args: argparse.Namespace) -> int:
         _estimate("simulate", steps, len(columns), out.path, STEPS_PER_S)
         progress = _progress_bar(sys.stderr.isatty() and steps > 20_000, problem.start_time, stop_time)
         csv = CsvSink(out.file("results.csv"), columns)
-        sink = _Notify(csv, _Watch("simulate", problem.start_time, stop_time, problem.step, progress))
+        sink = _Notify(csv, _Watch("simulate", problem.start_time, stop_time, problem.step, progress, max_wall))
         try:
             run = simulate_problem(problem, fmus, stop_time=stop_time, max_wall_time=max_wall, sink=sink,
                                    keep_samples=False, stop=stop)
@@ -428,10 +429,11 @@ def _run_cosim(args: argparse.Namespace) -> int:
         with OutputFolder(args.out) as out:  # created and locked; files published when complete
             _estimate("cosim", steps, len(columns), out.path, None)
             progress = _progress_bar(sys.stderr.isatty() and steps > 20_000, start, stop_t)
+            watch = _Watch("cosim", start, stop_t, step, progress, max_wall)
             try:
                 result, failure = cosim.simulate_isolated(
                     system, start_time=start, stop_time=stop_t, step_size=step, max_wall_time=max_wall,
-                    progress=lambda t, _stop, watch=_Watch("cosim", start, stop_t, step, progress): watch(t),
+                    progress=lambda t, _stop: watch(t),
                     stream_to=out.file("results.csv"), stop=stop), None
             except cosim.MasterError as err:
                 result, failure = err.result, err
