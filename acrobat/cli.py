@@ -14,22 +14,28 @@
                                                 check another tool's result against a cross-check
                                                 reference; exit 0 pass, 1 fail, 2 bad input
 
-Bad input (a problem file field, a missing file, bad TOML) is one line on stderr naming the field,
-its value and what is allowed, and exit status 2; any other failure is one line and exit status 1.
-``--debug`` adds the traceback. A new subcommand is one ``_add_<name>`` function registered in
+Bad input (a problem file field, a missing file, bad TOML, an ``--out`` that cannot be written) is
+one line on stderr naming the field, its value and what is allowed, and exit status 2, before
+anything runs; any other failure is one line and exit status 1; SIGINT / SIGTERM stop a run at its
+next step boundary with its rows kept and exit status 130 / 143. ``--debug`` adds the traceback.
+Output folders are transactions (:mod:`acrobat.output`). A new subcommand is one ``_add_<name>`` function registered in
 :data:`COMMANDS` plus its ``_run_<name>``.
 """
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
+import shutil
 import sys
+import time
 import traceback
 from pathlib import Path
 from typing import Callable, Sequence
 
 from controller.body import ParameterError
 
+from .output import EXIT_SIGNAL
 from .problem import ProblemError, load_problem, solve_problem
 from .report import solution_json, solution_table
 
@@ -96,9 +102,17 @@ def _add_build(sub) -> None:
 def _run_build(args: argparse.Namespace) -> int:
     from build_scripts.build import build_all  # lazy: pythonfmu is only needed here
 
-    built = build_all(args.out)  # {name: path}: the two FMUs and the SSP system file
-    for name, path in built.items():
-        print(f"{name}: {path}")
+    from .output import OutputFolder
+
+    with OutputFolder(args.out) as out:  # checked and locked before the build; published when complete
+        built = build_all(out.staging)  # {name: path}: the two FMUs and the SSP system file
+        names = {name: Path(path).relative_to(out.staging).as_posix() for name, path in built.items()}
+        for staged in out.staging.iterdir():  # the builder's own scratch files stay behind
+            if staged.name not in names.values():
+                shutil.rmtree(staged, ignore_errors=True) if staged.is_dir() else staged.unlink()
+        published = out.publish(names.values())
+    for name, rel in names.items():
+        print(f"{name}: {published[rel]}")
     return EXIT_OK
 
 
@@ -139,31 +153,110 @@ def _option(name: str, raw: str | None, check):
     return check(f"--{name}", value)
 
 
-class _Progress:
-    """A one-line progress bar on stderr, for long runs on a terminal."""
+def _progress_bar(enabled: bool, start: float, stop: float):
+    """A tqdm bar on stderr over simulated time, redrawn by wall clock (tqdm's own ``mininterval``;
+    the master hands rows over at least every 0.25 s). None when disabled."""
+    if not enabled:
+        return None
+    from tqdm import tqdm
 
-    def __init__(self, enabled: bool):
-        self.enabled = enabled
-        self.last = -1
+    bar = tqdm(total=stop - start, file=sys.stderr, mininterval=0.5, leave=True,
+               bar_format="  {desc} {percentage:3.0f}%|{bar}| [{elapsed}<{remaining}]")
+    bar.set_description_str(f"t = {start:.6g} s", refresh=False)
 
-    def __call__(self, t: float, stop: float) -> None:
-        if not self.enabled:
+    def update(t: float) -> None:
+        bar.n = min(max(t - start, 0.0), stop - start)
+        bar.set_description_str(f"t = {t:.6g} s", refresh=False)
+        bar.update(0)
+    update.bar = bar
+    return update
+
+
+#: bytes per result row in results.csv (23 columns of repr floats, measured on the diver: 430 B)
+ROW_BYTES = 440
+#: steps per second of the acrobat pair on the event master (bench/bench_cosim.py: 48 us per step)
+STEPS_PER_S = 20_000
+
+
+def _estimate(command: str, steps: float, columns: int, out: Path, rate: float | None) -> None:
+    """Say the size of a large run before it starts: steps, results.csv size, time at the
+    measured rate, free space where it goes (stderr, one line)."""
+    if steps < 1e6:
+        return
+    size = steps * (columns + 1) * 19
+    free = shutil.disk_usage(out).free
+    parts = [f"{steps:.3g} steps", f"results.csv about {_bytes(size)} ({_bytes(free)} free in {out})"]
+    if rate:
+        parts.append(f"about {_duration(steps / rate)} at ~{rate:,.0f} steps/s")
+    warn = "; more than the free space: the run will stop when the disk is full" if size > free else ""
+    print(f"acrobat {command}: a large run: {', '.join(parts)}{warn} (memory stays bounded: rows go to disk as "
+          "they are made)", file=sys.stderr, flush=True)
+
+
+def _bytes(n: float) -> str:
+    for unit in ("B", "kB", "MB", "GB", "TB", "PB"):
+        if n < 1000 or unit == "PB":
+            return f"{n:.3g} {unit}"
+        n /= 1000.0
+    return f"{n:.3g} PB"  # pragma: no cover
+
+
+def _duration(seconds: float) -> str:
+    for unit, size in (("days", 86400.0), ("h", 3600.0), ("min", 60.0)):
+        if seconds >= size:
+            return f"{seconds / size:.3g} {unit}"
+    return f"{seconds:.3g} s"
+
+
+class _Watch:
+    """Called with the simulated time at every hand-over of rows (by wall clock): moves the
+    progress bar, and once, after the first second, says the time still to go at the measured
+    rate when it is more than a minute."""
+
+    def __init__(self, command: str, start: float, stop: float, step: float, bar=None, budget=None):
+        self.command, self.start, self.stop, self.step, self.bar = command, start, stop, step, bar
+        self.budget = budget  # --max-wall-time: a run it will stop anyway is not announced
+        self.wall0 = time.perf_counter()
+        self.said = False
+
+    def __call__(self, t: float) -> None:
+        if self.bar is not None:
+            self.bar(t)
+        if self.said:
             return
-        pct = int(100 * min(max(t / stop, 0.0), 1.0)) if stop > 0 else 100
-        if pct != self.last:
-            self.last = pct
-            bar = "#" * (pct // 4)
-            print(f"\r  [{bar:<25}] {pct:3d}%  t = {t:.3f} s", end="" if pct < 100 else "\n", file=sys.stderr, flush=True)
+        elapsed = time.perf_counter() - self.wall0
+        if elapsed < 1.0 or t <= self.start:
+            return
+        self.said = True
+        rate = (t - self.start) / elapsed  # simulated seconds per second
+        left = (self.stop - t) / rate
+        if left > 60.0 and (self.budget is None or elapsed + left <= self.budget):
+            print(f"acrobat {self.command}: {rate / self.step:,.0f} steps/s measured over the first "
+                  f"{elapsed:.1f} s: about {_duration(left)} to go (t = {t:.6g} of {self.stop:.6g} s)",
+                  file=sys.stderr, flush=True)
+
+
+def _interrupted(command: str, reason: str, t, t_stop, out: Path) -> int:
+    print(f"acrobat {command}: interrupted by {reason} at t = {_plain(t)} s of {_plain(t_stop)} s; the results so far "
+          f"are in {out} (summary.json status interrupted)", file=sys.stderr, flush=True)
+    return EXIT_SIGNAL.get(reason, EXIT_FAILED)
+
+
+def _plain(x) -> str:
+    """A number as a plain float (``0.53``, not ``np.float64(0.53)``), or '-'."""
+    return "-" if x is None else repr(float(x))
 
 
 def _run_simulate(args: argparse.Namespace) -> int:
     import dataclasses
 
-    from cosim import MasterError
+    from cosim import ConfigurationError, CsvSink, MasterError, StopRequest
 
     from . import problem as pf
+    from .output import OutputFolder, stop_on_signals
     from .report import simulation_table
-    from .simulation import PAPER, ensure_fmus, simulate_problem
+    from .simulation import OUTPUT_NAMES, PAPER, PLANT_OUTPUTS, CONTROLLER_OUTPUTS, default_stop_time, ensure_fmus
+    from .simulation import simulate_problem
 
     problem = load_problem(args.file)
     overrides = {
@@ -176,24 +269,110 @@ def _run_simulate(args: argparse.Namespace) -> int:
     if problem.stop_time and problem.stop_time <= problem.start_time:
         raise ProblemError("--stop-time", problem.stop_time, f"must be > the start time {problem.start_time!r} s")
     max_wall = _option("max-wall-time", args.max_wall_time, pf.positive)
-    fmus = ensure_fmus(args.fmu_dir)
-    expected_steps = (problem.stop_time or 2.0) / problem.step
-    progress = _Progress(sys.stderr.isatty() and expected_steps > 20_000)
-    try:
-        run = simulate_problem(problem, fmus, progress=progress, max_wall_time=max_wall)
-        failure = None
-    except MasterError as err:
-        run, failure = getattr(err, "run", None), err
-        if run is None:
-            raise
-    paths = run.write(args.out)
-    if args.plot or args.animate:
-        paths.update(run.pictures(args.out, animate=args.animate))
+    stop_time = problem.stop_time or default_stop_time(solve_problem(problem), problem.start_time)
+    columns = [f"plant.{v}" for v in PLANT_OUTPUTS] + [f"controller.{v}" for v in CONTROLLER_OUTPUTS]
+    stop = StopRequest()
+    with OutputFolder(args.out) as out, stop_on_signals(stop):  # --out checked and locked before the run
+        fmus = ensure_fmus(args.fmu_dir)
+        steps = (stop_time - problem.start_time) / problem.step
+        _estimate("simulate", steps, len(columns), out.path, STEPS_PER_S)
+        progress = _progress_bar(sys.stderr.isatty() and steps > 20_000, problem.start_time, stop_time)
+        csv = CsvSink(out.file("results.csv"), columns)
+        sink = _Notify(csv, _Watch("simulate", problem.start_time, stop_time, problem.step, progress, max_wall))
+        try:
+            run = simulate_problem(problem, fmus, stop_time=stop_time, max_wall_time=max_wall, sink=sink,
+                                   keep_samples=False, stop=stop)
+            failure = None
+        except ConfigurationError as err:  # the master refused an option (a time grid doubles cannot write)
+            raise ProblemError(_MASTER_OPTION.get(err.field, err.field), err.value, err.allowed) from err
+        except MasterError as err:
+            run, failure = getattr(err, "run", None), err
+            if run is None:
+                raise
+        finally:
+            if progress is not None:
+                progress.bar.close()
+        if failure is not None and _output_error(failure) is not None:
+            raise _output_error(failure)  # the disk is full: the earlier results stay as they were
+        csv.close()
+        if stop.requested and failure is not None and failure.status == "interrupted":
+            run.summary["message"] = str(failure)
+        with _writing(out):
+            written = run.write(out.staging, results=False)
+        names = ["results.csv", "events.csv", "summary.json"]
+        picture_note = None
+        if (args.plot or args.animate) and not stop.requested:
+            from fmpy.util import read_csv
+
+            try:
+                with _writing(out):
+                    pictures = run.pictures(out.staging, animate=args.animate,
+                                            samples=read_csv(written["results"]), should_stop=lambda: stop.requested)
+                names += [p.name for p in pictures.values()]
+            except Exception as err:
+                if failure is None:
+                    raise
+                picture_note = f"no pictures: {' '.join(str(err).split())}"  # the run's failure is the message
+        with _writing(out):
+            published = out.publish(names, known=OUTPUT_NAMES)
+    paths = {_PATH_LABEL.get(name, name): published[name] for name in names}  # in the order they were made
     paper = PAPER if args.file is None else None
     print(simulation_table(run.summary, paper=paper, paths=paths))
+    last_t = run.result.last_time
+    if stop.requested and failure is None:  # the run was complete; the pictures were cut short
+        cut = ", not every picture was written" if args.plot or args.animate else ""
+        print(f"acrobat simulate: stopped by {stop.reason} after the run completed; the results are in "
+              f"{args.out}{cut}", file=sys.stderr, flush=True)
+        return EXIT_SIGNAL.get(stop.reason, EXIT_FAILED)
+    if stop.requested:
+        return _interrupted("simulate", stop.reason, last_t, stop_time, args.out)
     if failure is not None:
-        raise RuntimeError(f"the co-simulation stopped: {failure} (results up to t = {run.result.samples['time'][-1] if len(run.result.samples) else 'start'!r} s are in {args.out})")
+        note = f"; {picture_note}" if picture_note else ""
+        raise RuntimeError(f"the co-simulation stopped: {failure} (results up to t = {_plain(last_t)} s are in "
+                           f"{args.out}{note})")
     return EXIT_OK
+
+
+@contextlib.contextmanager
+def _writing(out):
+    """A failing write into the staging folder as one line naming the file and the errno; nothing
+    is published then, the folder's earlier results stay as they were."""
+    try:
+        yield
+    except OSError as err:
+        where = err.filename or out.staging
+        raise RuntimeError(f"cannot write {where}: [Errno {err.errno}] {err.strerror or err}; nothing was published, "
+                           "the folder's earlier results are unchanged") from err
+
+
+#: the master's option names as the command line spells them (in its one-line refusals)
+_MASTER_OPTION = {"step_size": "--step", "stop_time": "--stop-time", "max_wall_time": "--max-wall-time",
+                  "start_time": "start time"}
+
+_PATH_LABEL = {"results.csv": "results", "events.csv": "events", "summary.json": "summary",
+               "time_responses.png": "time_responses", "phase_plane.png": "phase_plane", "strobe.png": "strobe",
+               "flight.gif": "animation"}
+
+
+class _Notify:
+    """A master sink: rows to ``sink``, then the time reached to ``notify`` (a progress bar)."""
+
+    def __init__(self, sink, notify):
+        self.sink, self.notify = sink, notify
+
+    def write(self, rows) -> None:
+        self.sink.write(rows)
+        if self.notify is not None and rows:
+            self.notify(rows[-1][0])
+
+
+def _output_error(err: BaseException):
+    """A one-line error for a run that ended because a result file could not be written (the
+    earlier results in the folder stay as they were: nothing is published), or None."""
+    if getattr(err, "status", None) != "output-error":
+        return None
+    return RuntimeError(f"{str(err).split(' at t = ')[0]}; nothing was published, the folder's earlier results "
+                        "are unchanged")
 
 
 # --- acrobat cosim ---------------------------------------------------------------------------------
@@ -219,49 +398,75 @@ def _add_cosim(sub) -> None:
 
 def _run_cosim(args: argparse.Namespace) -> int:
     import json
-    import tempfile
 
     import cosim
     from cosim.ssp import read_default_experiment
 
+    import tempfile
+
     from . import problem as pf
+    from .output import OutputFolder, check_out_dir, stop_on_signals
 
     step = _option("step", args.step, pf.positive) or 0.01
-    stop = _option("stop-time", args.stop_time, pf.positive)
+    stop_t = _option("stop-time", args.stop_time, pf.positive)
     max_wall = _option("max-wall-time", args.max_wall_time, pf.positive)
-    with tempfile.TemporaryDirectory(prefix="acrobat_cosim_") as unzipped:  # the FMUs, removed afterwards
-        try:
+    if not args.ssp.is_file():  # a folder, a FIFO, nothing: say which before anything else
+        what = "no such file" if not args.ssp.exists() else "is not a regular file (give the .ssp archive)"
+        raise ProblemError("read_ssp.path", str(args.ssp), what)
+    check_out_dir(args.out)  # before anything runs or is written
+    stop = cosim.StopRequest()
+    with stop_on_signals(stop), tempfile.TemporaryDirectory(prefix="acrobat_cosim_") as unzipped:
+        try:  # the FMUs go to `unzipped`, removed on every way out but SIGKILL
             system = cosim.read_ssp(args.ssp, extract_to=unzipped)
             start, file_stop = read_default_experiment(args.ssp)
             start = start or 0.0
-            if stop is None and file_stop is None:
+            if stop_t is None and file_stop is None:
                 raise ProblemError("--stop-time", None, "needed: the SSP file has no DefaultExperiment stopTime")
-            stop = stop if stop is not None else file_stop
-            if stop <= start:
-                raise ProblemError("--stop-time", stop, f"must be > the start time {start!r} s")
-            progress = _Progress(sys.stderr.isatty() and (stop - start) / step > 20_000)
+            stop_t = stop_t if stop_t is not None else file_stop
+            if stop_t <= start:
+                raise ProblemError("--stop-time", stop_t, f"must be > the start time {start!r} s")
+            steps = (stop_t - start) / step
+            columns = cosim.Master(system, start_time=start, stop_time=stop_t, step_size=step).record_names
+        except cosim.ConfigurationError as err:  # bad input: the same one line and exit status 2 as a problem file
+            raise ProblemError(_MASTER_OPTION.get(err.field, err.field), err.value, err.allowed) from err
+        with OutputFolder(args.out) as out:  # created and locked; files published when complete
+            _estimate("cosim", steps, len(columns), out.path, None)
+            progress = _progress_bar(sys.stderr.isatty() and steps > 20_000, start, stop_t)
+            watch = _Watch("cosim", start, stop_t, step, progress, max_wall)
             try:
-                result, failure = cosim.simulate_isolated(system, start_time=start, stop_time=stop, step_size=step,
-                                                          max_wall_time=max_wall, progress=progress), None
+                result, failure = cosim.simulate_isolated(
+                    system, start_time=start, stop_time=stop_t, step_size=step, max_wall_time=max_wall,
+                    progress=lambda t, _stop: watch(t),
+                    stream_to=out.file("results.csv"), stop=stop), None
             except cosim.MasterError as err:
                 result, failure = err.result, err
-        except cosim.ConfigurationError as err:  # bad input: the same one line and exit status 2 as a problem file
-            raise ProblemError(err.field, err.value, err.allowed) from err
-    args.out.mkdir(parents=True, exist_ok=True)
-    summary = {"ssp": str(args.ssp), "system": system.name, "start_time": start, "stop_time": stop, "step": step,
-               **result.summary_dict()}
-    if failure is not None:
-        summary.update(status=failure.status, message=str(failure), component=failure.component,
-                       function=failure.function, failure_time=failure.time)
-    paths = {"results": result.write_csv(args.out / "results.csv"),
-             "events": result.write_events_csv(args.out / "events.csv"), "summary": args.out / "summary.json"}
-    paths["summary"].write_text(json.dumps(summary, indent=2, allow_nan=False) + "\n")
-    print(f"{system.name}: {summary['status']}: {summary['rows']} rows up to t = {summary['last_time']!r} s, "
+            except cosim.ConfigurationError as err:
+                raise ProblemError(err.field, err.value, err.allowed) from err
+            finally:
+                if progress is not None:
+                    progress.bar.close()
+            if failure is not None and _output_error(failure) is not None:
+                raise _output_error(failure)
+            if not out.file("results.csv").exists():  # the child died before it opened the file
+                result.write_csv(out.file("results.csv"))
+            summary = {"ssp": str(args.ssp), "system": system.name, "start_time": start, "stop_time": stop_t,
+                       "step": step, **result.summary_dict()}
+            if failure is not None:
+                summary.update(status=failure.status, message=str(failure), component=failure.component,
+                               function=failure.function, failure_time=_number_or_none(failure.time))
+            with _writing(out):
+                result.write_events_csv(out.file("events.csv"))
+                out.file("summary.json").write_text(json.dumps(summary, indent=2, allow_nan=False) + "\n")
+                published = out.publish(["results.csv", "events.csv", "summary.json"],
+                                        known=["results.csv", "events.csv", "summary.json"])
+    print(f"{system.name}: {summary['status']}: {summary['rows']} rows up to t = {_plain(summary['last_time'])} s, "
           f"{summary['steps']} steps, {summary['rollbacks']} rollbacks, {summary['wall_time_s']:.3f} s")
-    for name, path in paths.items():
-        print(f"{name}: {path}")
+    for name, path in published.items():
+        print(f"{name.rsplit('.', 1)[0]}: {path}")
+    if stop.requested:
+        return _interrupted("cosim", stop.reason, summary["last_time"], stop_t, args.out)
     if failure is not None:
-        raise RuntimeError(f"the co-simulation stopped: {failure} (results up to t = {summary['last_time']!r} s "
+        raise RuntimeError(f"the co-simulation stopped: {failure} (results up to t = {_plain(summary['last_time'])} s "
                            f"are in {args.out})")
     return EXIT_OK
 
@@ -301,6 +506,10 @@ def _run_compare(args: argparse.Namespace) -> int:
         for path in plot_failures(report):
             print(f"picture: {path}")
     return EXIT_OK if report.passed else EXIT_FAILED
+
+
+def _number_or_none(x):
+    return None if x is None else float(x)
 
 
 #: subcommand name -> function adding its parser (in the order of ``acrobat --help``).

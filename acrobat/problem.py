@@ -40,7 +40,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Mapping
 
-from controller.body import DIVER, Body, ParameterError
+from controller.body import BODY_RANGE, DIVER, Body, ParameterError
+from controller.canonical import MOTION_RANGE
 
 __all__ = [
     "Problem",
@@ -168,8 +169,22 @@ def natural(field: str, raw: object) -> int:
 natural.allowed = "must be an integer in [0, 2^31)"
 
 positive = number("must be a finite number > 0", lambda v: v > 0.0)
+#: the body's and the motion's values: the range the closed form is exact in (controller.body, controller.canonical)
+in_body_range = number(f"must be a finite number in [{BODY_RANGE[0]:g}, {BODY_RANGE[1]:g}]",
+                       lambda v: BODY_RANGE[0] <= v <= BODY_RANGE[1])
+in_motion_range = number(f"must be a finite number in [{MOTION_RANGE[0]:g}, {MOTION_RANGE[1]:g}]",
+                         lambda v: MOTION_RANGE[0] <= v <= MOTION_RANGE[1])
 nonzero = number("must be a finite number other than 0", lambda v: v != 0.0)
+momentum = number(f"must be a finite number with |P0| in [{MOTION_RANGE[0]:g}, {MOTION_RANGE[1]:g}]",
+                  lambda v: MOTION_RANGE[0] <= abs(v) <= MOTION_RANGE[1])
 finite = number("must be a finite number", lambda v: True)
+#: |start_time| beyond this costs the arrival more than the law's 1e-9 rad: the controller's times
+#: are doubles near start_time (measured on the diver at h = 0.01 s: arrival error 3.6e-15 rad at
+#: 0 s, 1.2e-13 at 1e3 s, 2.0e-10 at 1e5 s, 1.1e-9 at 1e6 s, 5.3e-9 at 1e7 s)
+START_TIME_LIMIT = 1e5
+take_off_time = number(f"must be a finite number in [-{START_TIME_LIMIT:g}, {START_TIME_LIMIT:g}] (farther from 0 the "
+                    "spacing of doubles costs the arrival more than 1e-9 rad)",
+                    lambda v: abs(v) <= START_TIME_LIMIT)
 relative_angle = number("must be a finite number in [-pi, pi]", lambda v: -math.pi <= v <= math.pi)
 margin = number("must be a finite number >= 0 and < pi", lambda v: 0.0 <= v < math.pi)
 posture = pair("must be an array [psi, theta] of two finite numbers with psi in [-pi, pi]", relative_angle, finite)
@@ -225,12 +240,12 @@ class Section:
 
 def _body_keys(what: str) -> dict[str, Key]:
     return {
-        "M": Key(positive, unit="kg", doc=f"mass of the {what}'s body (trunk)"),
-        "L": Key(positive, unit="m", doc="distance from the joint to the body's CM"),
-        "J_L": Key(positive, unit="kg m^2", doc="inertia of the body about its CM"),
-        "m": Key(positive, unit="kg", doc=f"mass of the {what}'s leg"),
-        "l": Key(positive, unit="m", doc="distance from the joint to the leg's CM"),
-        "J_l": Key(positive, unit="kg m^2", doc="inertia of the leg about its CM"),
+        "M": Key(in_body_range, unit="kg", doc=f"mass of the {what}'s body (trunk)"),
+        "L": Key(in_body_range, unit="m", doc="distance from the joint to the body's CM"),
+        "J_L": Key(in_body_range, unit="kg m^2", doc="inertia of the body about its CM"),
+        "m": Key(in_body_range, unit="kg", doc=f"mass of the {what}'s leg"),
+        "l": Key(in_body_range, unit="m", doc="distance from the joint to the leg's CM"),
+        "J_l": Key(in_body_range, unit="kg m^2", doc="inertia of the leg about its CM"),
     }
 
 
@@ -239,8 +254,8 @@ SCHEMA: dict[str, Section] = {
     "body": Section(_body_keys("acrobat"), doc="the two links of Fig. 1; (2) gives M1, A1, M2, A2"),
     "motion": Section(
         {
-            "P0": Key(nonzero, unit="kg m^2/s", doc="angular momentum about the common CM (1); its sign sets the turning direction"),
-            "u_max": Key(positive, unit="rad/s", doc="bound |u| <= u_max on the joint speed u = d psi/dt (13)"),
+            "P0": Key(momentum, unit="kg m^2/s", doc="angular momentum about the common CM (1); its sign sets the turning direction"),
+            "u_max": Key(in_motion_range, unit="rad/s", doc="bound |u| <= u_max on the joint speed u = d psi/dt (13)"),
             "q0": Key(posture, unit="rad", doc="initial posture [psi0, theta0]: joint angle, body angle"),
             "q_r": Key(posture, unit="rad", doc="reference posture [psi_r, theta_r] to pass through at T"),
         },
@@ -259,7 +274,7 @@ SCHEMA: dict[str, Section] = {
     "simulation": Section(
         {
             "step": Key(positive, default=0.01, unit="s", doc="communication step h of the co-simulation"),
-            "start_time": Key(finite, default=0.0, unit="s", doc="start time (take-off)"),
+            "start_time": Key(take_off_time, default=0.0, unit="s", doc="start time (take-off)"),
             "stop_time": Key(
                 number("must be a finite number > 0, or 0 for automatic", lambda v: v >= 0.0),
                 default=0.0, unit="s",
@@ -369,15 +384,10 @@ def load_problem(path: str | Path | None = None) -> Problem:
     """Read a problem file; ``None`` gives :func:`diver_problem`. Raises :class:`ProblemError`."""
     if path is None:
         return diver_problem()
+    from .output import read_input_file  # regular files only, a size limit, a BOM accepted
+
     source = str(path)
-    try:
-        text = Path(path).read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ProblemError("FILE", source, "no such file; give a TOML problem file such as examples/diver.toml") from None
-    except IsADirectoryError:
-        raise ProblemError("FILE", source, "is a directory; give a TOML problem file") from None
-    except (OSError, UnicodeDecodeError) as err:
-        raise ProblemError("FILE", source, f"cannot be read as UTF-8 text: {err}") from None
+    text = read_input_file(Path(path), "FILE")
     try:
         return parse_problem(text, source)
     except ProblemError as err:
@@ -393,7 +403,12 @@ def parse_problem(text: str, source: str = "<string>") -> Problem:
         if duplicate is not None:
             raise duplicate from None
         raise ProblemError("FILE", source, f"is not valid TOML: {err}") from None
-    return _build(check_document(doc))
+    except RecursionError:  # tomllib recurses per nesting level (5,000 nested arrays)
+        raise ProblemError("FILE", source, "is not a problem file: values nested too deeply") from None
+    try:
+        return _build(check_document(doc))
+    except RecursionError:  # a deeply nested value under a known key, shown in the message
+        raise ProblemError("FILE", source, "is not a problem file: values nested too deeply") from None
 
 
 def check_document(doc: Mapping[str, Any], schema: Mapping[str, Section] = SCHEMA) -> dict[str, Any]:

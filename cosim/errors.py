@@ -33,8 +33,9 @@ class MasterError(RuntimeError):
     """A simulation that stopped early.
 
     Attributes: ``status`` ('discard', 'error', 'fatal', 'terminated', 'timeout', 'event',
-    'non-finite': a NaN or infinite output on a connection, 'interrupted': Ctrl-C
-    (KeyboardInterrupt), 'exception': any other exception while running, e.g. from the progress
+    'non-finite': a NaN or infinite output, 'interrupted': Ctrl-C (KeyboardInterrupt) or a
+    ``stop`` request, 'output-error': the sink could not write (the message names the file and the
+    errno), 'exception': any other exception while running, e.g. from the progress
     callback (it is the ``__cause__``); with :func:`cosim.simulate_isolated` also 'crash': the
     child process died),
     ``component`` (instance name or None), ``function`` (FMI function or None), ``time``
@@ -48,8 +49,19 @@ class MasterError(RuntimeError):
         self.status, self.component, self.function, self.time = status, component, function, time
         self.log = tuple(log)
         self.result = result
+        self.message = message  # without the FMU's words added below
         text = message
         if self.log:
             # one line: an FMU message may hold newlines (pythonfmu's "... PyObject_CallMethod\nunknown error")
-            text += " | last FMU log: " + " / ".join(" ".join(line.split()) for line in self.log[-3:])
+            lines = [" ".join(line.split()) for line in self.log]
+            said = next((line for line in reversed(lines) if line.startswith(_DIAGNOSTIC)), None)
+            if said is not None:  # the FMU's own diagnostic is the message
+                text += ": the FMU says: " + (said.split("] ", 1)[1] if "] " in said else said)
+            rest = [line for line in lines[-3:] if line != said]
+            if rest:
+                text += " | last FMU log: " + " / ".join(rest)
         super().__init__(text)
+
+
+#: log lines (cosim.fmu: "[Status][category] text") that explain a failure, latest first
+_DIAGNOSTIC = ("[Fatal]", "[Error]", "[Discard]", "[Warning]")

@@ -62,10 +62,12 @@ Failures
     fmi2Discard: roll back and retry with half the step, down to ``min_step``, then
     :class:`MasterError`. fmi2Error / fmi2Fatal: stop at once with :class:`MasterError` naming the
     FMU, function, time and log lines and carrying the partial :class:`Result`; the failed
-    instance is then only freed (Error) or left alone (Fatal). A NaN or infinite Real output about
-    to be set on a connected input stops the run with status 'non-finite', naming the output, the
-    input and the time (checked when the value changes; recorded outputs that drive nothing are
-    recorded as they are). ``max_wall_time`` is checked before every step: a slow step ends the
+    instance is then only freed (Error) or left alone (Fatal). A NaN or infinite Real output is an
+    error of the FMU that returned it, whether it drives an input or is only recorded: the run
+    stops with status 'non-finite', naming the FMU, the output, the time and the FMU's last log
+    lines (every value read is checked, at every read; a value that a connection's linear
+    transformation makes infinite is refused naming the input it would drive). A time-event
+    output may be +inf: "no event announced". ``max_wall_time`` is checked before every step: a slow step ends the
     run at the next step boundary; a doStep that never returns cannot be interrupted in-process,
     :func:`cosim.simulate_isolated` runs the master in a child process and kills it.
 """
@@ -80,10 +82,15 @@ from typing import Callable, Mapping, Sequence
 from .errors import ConfigurationError, MasterError
 from .fmu import STATUS, FmuCallFailed, Unit
 from .graph import exchange_waves
-from .result import Event, Result, make_samples
+from .result import Event, OutputError, Result, make_samples
 from .system import System
 
 ProgressCallback = Callable[[float, float], object]
+
+#: The shortest step accepted, in spacings of doubles at the run's largest |time|: every grid point
+#: t0 + n*h distinct and every step exact to 2**-20 (1e-6) of itself. Larger times with shorter
+#: steps are refused (start_time = 1e16 with h = 0.01 would give one time for every row).
+GRID_RESOLUTION = 2 ** 20
 _log = logging.getLogger("cosim")
 
 
@@ -92,11 +99,12 @@ def simulate(system: System, *, stop_time: float, step_size: float, start_time: 
              events: bool = True,
              time_event_outputs: Mapping[str, str | Sequence[str]] | None = None,
              state_event_outputs: Mapping[str, str | Sequence[str] | Mapping[str, int]] | None = None,
-             event_tolerance: float = 1e-12, min_step: float | None = None,
+             event_tolerance: float | None = None, min_step: float | None = None,
              state_saving: str = "predict", checkpoint_interval: int = 100,
              respect_terminated: bool = False, max_wall_time: float | None = None,
              progress: ProgressCallback | None = None, log_lines: int = 50,
-             skip_unchanged_inputs: bool = True, validate: bool = True) -> Result:
+             skip_unchanged_inputs: bool = True, validate: bool = True,
+             sink=None, keep_samples: bool = True, flush_interval: float = 0.25, stop=None) -> Result:
     """Run ``system`` from ``start_time`` to ``stop_time`` and return a :class:`Result`.
 
     ``step_size``: the communication grid step h, also the longest step taken. ``output_interval``:
@@ -105,7 +113,8 @@ def simulate(system: System, *, stop_time: float, step_size: float, start_time: 
     'step-end'). ``time_event_outputs``: {component: output or [outputs]} holding absolute next
     event times. ``state_event_outputs``: {component: output, [outputs] or {output: direction}}
     with direction -1 (falling only), +1 (rising only) or 0 (either). ``event_tolerance``: width
-    of the final bracket in seconds. ``min_step``: shortest retry after fmi2Discard (default
+    of the final bracket in seconds (default 1e-12 s, or 4 spacings of doubles at the largest time
+    if that is wider; a smaller value is refused). ``min_step``: shortest retry after fmi2Discard (default
     h / 2**20). ``respect_terminated``: stop on a Discard whose fmi2Terminated status is true (the
     FMI 2.0 reading; pythonfmu sets it on every Discard, so the default retries). ``max_wall_time``:
     seconds of wall clock after which the run stops with :class:`MasterError` (checked before
@@ -114,6 +123,16 @@ def simulate(system: System, *, stop_time: float, step_size: float, start_time: 
     input keeps its value, FMI 2.0 section 4.2.1); set False for FMUs whose setters do more than
     store the value. After every rollback all inputs are set again. ``validate``: check each
     modelDescription.xml with fmpy's validator first (a failure is a ConfigurationError).
+
+    Streaming: ``sink`` (e.g. :class:`cosim.result.CsvSink`) gets ``sink.write(rows)`` with the
+    rows made since the last call, at least every ``flush_interval`` seconds of wall clock, at
+    every progress point and at the end, whatever the way out (so a long run loses at most
+    ``flush_interval`` of work when killed); with ``keep_samples=False`` the rows are not also
+    kept in memory (``Result.samples`` is empty, ``Result.n_rows`` and ``Result.last_time`` count
+    them): memory stays bounded whatever the run's length. A failing ``sink.write`` ends the run
+    (status 'exception', its message). ``stop``: an object whose ``requested`` attribute, once
+    true, ends the run at the next step boundary with status 'interrupted' (set it from a signal
+    handler: nothing is raised inside an FMU call).
     """
     return Master(system, stop_time=stop_time, step_size=step_size, start_time=start_time,
                   output_interval=output_interval, record=record, events=events,
@@ -121,7 +140,8 @@ def simulate(system: System, *, stop_time: float, step_size: float, start_time: 
                   event_tolerance=event_tolerance, min_step=min_step, state_saving=state_saving,
                   checkpoint_interval=checkpoint_interval, respect_terminated=respect_terminated,
                   max_wall_time=max_wall_time, progress=progress, log_lines=log_lines,
-                  skip_unchanged_inputs=skip_unchanged_inputs, validate=validate).run()
+                  skip_unchanged_inputs=skip_unchanged_inputs, validate=validate, sink=sink,
+                  keep_samples=keep_samples, flush_interval=flush_interval, stop=stop).run()
 
 
 def _number(field: str, value, *, positive=False, allow_none=False):
@@ -146,8 +166,30 @@ def _check_parameter(unit: Unit, var: str, value, field: str) -> None:
         raise ConfigurationError(field, shown, "Real needs a finite number")
     if kind == "Integer" and (isinstance(value, str) or not math.isfinite(float(value)) or float(value) != int(value)):
         raise ConfigurationError(field, shown, "Integer needs a whole number")
-    if kind == "Boolean" and isinstance(value, str) and value.lower() not in ("true", "false", "1", "0"):
-        raise ConfigurationError(field, shown, "Boolean needs true or false")
+    if kind == "Boolean" and not (isinstance(value, bool) or (isinstance(value, str) and value.lower() in
+                                                              ("true", "false", "1", "0"))):
+        raise ConfigurationError(field, shown, "Boolean needs true or false (a number is not taken for a Boolean)")
+    if kind in ("Real", "Integer") and isinstance(value, bool):
+        raise ConfigurationError(field, shown, f"{kind} needs a number, not true/false")
+    if kind in ("Real", "Integer"):  # FMI 2.0 (2.2.7): a value must lie in the declared [min, max]
+        low, high = _declared_bounds(v)
+        if not low <= float(value) <= high:
+            raise ConfigurationError(field, shown, f"outside [{low!r}, {high!r}], the range {unit.path.name} declares "
+                                                   "for it (min/max in its modelDescription.xml)")
+
+
+def _declared_bounds(v) -> tuple[float, float]:
+    """``(min, max)`` of a variable, from the variable or its declared type (infinite where absent)."""
+    def bound(name, default):
+        for source in (v, v.declaredType):
+            text = getattr(source, name, None) if source is not None else None
+            if text not in (None, ""):
+                try:
+                    return float(text)
+                except (TypeError, ValueError):
+                    return default
+        return default
+    return bound("min", -math.inf), bound("max", math.inf)
 
 
 def exact_step(t: float, t_end: float) -> float:
@@ -167,11 +209,12 @@ class Master:
     def __init__(self, system: System, *, stop_time: float, step_size: float, start_time: float = 0.0,
                  output_interval: float | None = None, record: Sequence[str] | None = None,
                  events: bool = True, time_event_outputs=None, state_event_outputs=None,
-                 event_tolerance: float = 1e-12, min_step: float | None = None,
+                 event_tolerance: float | None = None, min_step: float | None = None,
                  state_saving: str = "predict", checkpoint_interval: int = 100,
                  respect_terminated: bool = False, max_wall_time: float | None = None,
                  progress: ProgressCallback | None = None, log_lines: int = 50,
-                 skip_unchanged_inputs: bool = True, validate: bool = True):
+                 skip_unchanged_inputs: bool = True, validate: bool = True,
+                 sink=None, keep_samples: bool = True, flush_interval: float = 0.25, stop=None):
         if not isinstance(system, System):
             raise ConfigurationError("system", type(system).__name__, "must be a cosim.System")
         self.system = system
@@ -180,6 +223,13 @@ class Master:
         if self.t_stop <= self.t0:
             raise ConfigurationError("stop_time", stop_time, f"must be > start_time = {start_time}")
         self.h = _number("step_size", step_size, positive=True)
+        t_big = max(abs(self.t0), abs(self.t_stop))
+        spacing = math.ulp(t_big)
+        if self.h < GRID_RESOLUTION * spacing:
+            raise ConfigurationError("step_size", step_size,
+                                     f"too short for times up to {t_big!r} s, where doubles are {spacing!r} s apart: "
+                                     f"the grid t0 + n*h needs h >= {GRID_RESOLUTION * spacing!r} s there ({GRID_RESOLUTION} "
+                                     "spacings, every step exact to 1e-6); use a longer step or a start time nearer 0")
         span = self.t_stop - self.t0
         n = span / self.h
         self.n_steps = max(1, round(n)) if abs(n - round(n)) <= 1e-9 * max(1.0, n) else math.ceil(n)
@@ -189,7 +239,14 @@ class Master:
             raise ConfigurationError("output_interval", output_interval, f"must be a whole multiple of step_size = {step_size}")
         self.record_every = int(round(k))
         self.events_on = bool(events)
+        tol_floor = 4.0 * spacing
+        if event_tolerance is None:
+            event_tolerance = max(1e-12, tol_floor)
         self.tol = _number("event_tolerance", event_tolerance, positive=True)
+        if self.tol < tol_floor:
+            raise ConfigurationError("event_tolerance", event_tolerance,
+                                     f"smaller than 4 spacings of doubles at t = {t_big!r} s: needs >= {tol_floor!r} s "
+                                     "(an event cannot be bracketed closer than the time can be written)")
         self.min_step = self.h / 2.0 ** 20 if min_step is None else _number("min_step", min_step, positive=True)
         if state_saving not in ("predict", "always", "checkpoint"):
             raise ConfigurationError("state_saving", state_saving, "must be 'predict', 'always' or 'checkpoint'")
@@ -203,6 +260,14 @@ class Master:
             raise ConfigurationError("progress", progress, "must be callable(t, stop_time)")
         self.progress = progress
         self.skip_unchanged_inputs = bool(skip_unchanged_inputs)
+        if sink is not None and not callable(getattr(sink, "write", None)):
+            raise ConfigurationError("sink", sink, "must have a write(rows) method")
+        self.sink = sink
+        self.keep_samples = bool(keep_samples) or sink is None
+        self.flush_interval = _number("flush_interval", flush_interval, positive=True)
+        if stop is not None and not hasattr(stop, "requested"):
+            raise ConfigurationError("stop", stop, "must have a `requested` attribute (e.g. cosim.StopRequest())")
+        self.stop = stop
         self._ran = False
         self._exchange_time = [self.t0]
 
@@ -213,6 +278,7 @@ class Master:
             for p, value in c.parameters.items():
                 _check_parameter(self.by_name[c.name], p, value, f"{c.name}.parameters")
         conns = []
+        transforms = {}
         for c in system.connections:
             su, du = self.by_name[c.src_comp], self.by_name[c.dst_comp]
             sv = su.variable(c.src_var, "Connection")
@@ -224,8 +290,14 @@ class Master:
             if su.kind(c.src_var) != du.kind(c.dst_var):
                 raise ConfigurationError("Connection", f"{c.source} -> {c.destination}",
                                          f"types differ ({sv.type} -> {dv.type})")
+            if not c.is_identity and su.kind(c.src_var) != "Real":
+                raise ConfigurationError("Connection", f"{c.source} -> {c.destination}",
+                                         f"a linear transformation (factor {c.factor!r}, offset {c.offset!r}) needs "
+                                         f"Real variables (these are {sv.type})")
             conns.append((c.src_comp, c.src_var, c.dst_comp, c.dst_var))
+            transforms[(c.dst_comp, c.dst_var)] = (c.factor, c.offset)
         self.connections = conns
+        self.transforms = transforms
 
         self.time_event_vars = self._event_names("time_event_outputs", time_event_outputs, directions=False)
         self.state_event_vars = self._event_names("state_event_outputs", state_event_outputs, directions=True)
@@ -350,7 +422,7 @@ class Master:
                 for i, name in enumerate(names):
                     sc, sv = next((a, b) for a, b, dc, dv in self.connections if dc == comp and dv == name)
                     sbuf, si = slot[(sc, sv)]
-                    copies.append((i, sbuf, si))
+                    copies.append((i, sbuf, si) + self.transforms[(comp, name)])
                 marks = tuple(f for (fc, _k), f in flags.items() if fc == comp)
                 plan.append((True, fn, c, vr, n, buf, tuple(copies), u, marks, None))
         self.plan = plan
@@ -397,6 +469,18 @@ class Master:
                 raise _NonFinite(sc, sv, dst_unit.name, dst_var, value, clock[0])
             return nonfinite
 
+        vr_names = {u.name: {v.valueReference: v.name for v in u.md.modelVariables} for u in self.units}
+        time_event_vars = set(self.time_event_vars)
+        env["NEGINF"] = -math.inf
+
+        def bad_output_fn(unit, vr, n, buf, announcing):
+            names = vr_names[unit.name]
+
+            def bad_output():
+                i = next(i for i in range(n) if not (math.isfinite(buf[i]) or (i in announcing and buf[i] == math.inf)))
+                raise _BadOutput(unit.name, names[vr[i]], buf[i], clock[0])
+            return bad_output
+
         def exchange_src(fname, ops):
             lines = [f"def {fname}():", "    global FORCE"]
             for k, (is_set, fn, c, vr, n, buf, copies, u, reset, test) in enumerate(ops):
@@ -409,19 +493,34 @@ class Master:
                     lines.append(f"    if {test}:")
                     ind = "        "
                 if is_set:
+                    values = []
+                    for i, sbuf, si, factor, offset in copies:
+                        env[f"s_{key}_{i}"] = sbuf
+                        v = f"s_{key}_{i}[{si}]"
+                        if factor != 1.0:
+                            v = f"{factor!r} * {v}"
+                        if offset != 0.0:
+                            v = f"({v} + {offset!r})"
+                        values.append((i, v))
                     if skip:  # the set buffer still holds the values set last time
-                        cond = " or ".join(f"b_{key}[{i}] != s_{key}_{i}[{si}]" for i, _sb, si in copies)
+                        cond = " or ".join(f"b_{key}[{i}] != {v}" for i, v in values)
                         lines.append(f"    if FORCE or {cond}:")
                         ind = "        "
-                    for i, sbuf, si in copies:
-                        env[f"s_{key}_{i}"] = sbuf
-                        lines.append(f"{ind}b_{key}[{i}] = s_{key}_{i}[{si}]")
+                    for i, v in values:
+                        lines.append(f"{ind}b_{key}[{i}] = {v}")
                     if fn.__name__ == "fmi2SetReal":  # x - x is 0.0 for every finite x, NaN for NaN and inf
                         env[f"n_{key}"] = nonfinite_fn(u, vr)
-                        for i, _sb, _si in copies:
+                        for i, _v in values:
                             lines.append(f"{ind}if b_{key}[{i}] - b_{key}[{i}] != 0.0: n_{key}({i}, b_{key}[{i}])")
                 lines.append(f"{ind}st = f_{key}(c_{key}, v_{key}, {n}, b_{key})")
                 lines.append(f"{ind}if st > 1: x_{key}({fn.__name__!r}, st)")
+                if not is_set and fn.__name__ == "fmi2GetReal":  # x * 0.0 is 0.0 for finite x, NaN otherwise
+                    announcing = [i for i in range(n) if (u.name, vr_names[u.name][vr[i]]) in time_event_vars]
+                    env[f"o_{key}"] = bad_output_fn(u, vr, n, buf, announcing)
+                    probe = " + ".join(f"b_{key}[{i}] * 0.0" for i in range(n) if i not in announcing)
+                    tests = [f"{probe} != 0.0"] if probe else []
+                    tests += [f"not b_{key}[{i}] > NEGINF" for i in announcing]  # +inf: no event announced
+                    lines.append(f"{ind}if {' or '.join(tests)}: o_{key}()")
                 if is_set:
                     lines.extend(f"{ind}{f} = True" for f in reset)
                 elif reset is not None and fname != "xgets":
@@ -565,7 +664,11 @@ class Master:
         self._ran = True
         wall0 = _time.perf_counter()
         self.result = Result(samples=make_samples(self.record_names, []))
-        self.rows: list = []
+        self.rows: list = []        # rows not yet given to the sink (all rows without a sink)
+        self._kept: list = []       # rows kept in memory when they also went to the sink
+        self._n_rows = 0
+        self._last_time = None
+        self._sink_failed = False
         self._snap = None
         self._snap_t = None
         self._replay = []
@@ -593,6 +696,13 @@ class Master:
                 raise MasterError(f"{e.function} of `{u.name}` returned fmi2{STATUS[e.status]} at t = {self._t!r} s",
                                   status=STATUS[e.status].lower(), component=u.name, function=e.function,
                                   time=self._t, log=list(u.log)) from None
+            except _BadOutput as e:
+                u = self.by_name[e.comp]
+                raise MasterError(f"output `{e.comp}.{e.var}` = {e.value!r} at t = {e.time!r} s: an error of `{e.comp}` "
+                                  "(FMU outputs must be finite); the run stopped, rows before are kept",
+                                  status="non-finite",
+                                  component=e.comp, function="fmi2GetReal", time=e.time,
+                                  log=list(u.log) or ["(the FMU logged nothing)"]) from None
             except _NonFinite as e:
                 src = self.by_name[e.src_comp]
                 raise MasterError(f"output `{e.src_comp}.{e.src_var}` = {e.value!r} at t = {e.time!r} s cannot drive "
@@ -607,12 +717,23 @@ class Master:
         except ConfigurationError as err:  # a refusal found while setting up (a parameter value)
             self._finish(wall0, status="refused", message=str(err))
             raise
+        except _Stopped as e:  # stop.requested: a signal handler asked for it
+            err = MasterError(f"interrupted ({e.reason}) at t = {self._t!r} s of {self.t_stop!r} s", status="interrupted",
+                              time=self._t)
+            self._finish(wall0, status=err.status, message=str(err))
+            err.result = self.result
+            raise err from None
         except KeyboardInterrupt:  # Ctrl-C: stop like any other early end, with the rows computed so far
             err = MasterError(f"interrupted (KeyboardInterrupt) at t = {self._t!r} s of {self.t_stop!r} s",
                               status="interrupted", time=self._t)
             self._finish(wall0, status=err.status, message=str(err))
             err.result = self.result
             raise err from None
+        except OutputError as exc:  # the sink cannot write (disk full): say which file and why
+            err = MasterError(f"{exc} at t = {self._t!r} s", status="output-error", time=self._t)
+            self._finish(wall0, status=err.status, message=str(err))
+            err.result = self.result
+            raise err from exc
         except Exception as exc:  # e.g. the progress callback raised: the rows are kept all the same
             err = MasterError(f"stopped by {type(exc).__name__}: {exc} at t = {self._t!r} s", status="exception",
                               time=self._t)
@@ -623,6 +744,10 @@ class Master:
             self._finish(wall0, status="exception", message="interrupted by an exception")
             raise
         self._finish(wall0)
+        late = getattr(self, "_late_failure", None)
+        if late is not None:  # the last rows could not be written: not a success
+            late.result = self.result
+            raise late
         return self.result
 
     _t = 0.0
@@ -638,10 +763,40 @@ class Master:
         for u in self.units:
             u.close()
         res = self.result
-        res.samples = make_samples(self.record_names, getattr(self, "rows", []))
+        try:
+            self._flush()
+        except Exception as e:  # the sink failed: the run's status says so (it was a success otherwise)
+            if status == "success":
+                status = "output-error" if isinstance(e, OutputError) else "exception"
+                message = str(e) if isinstance(e, OutputError) else f"stopped by {type(e).__name__}: {e}"
+                self._late_failure = MasterError(message, status=status, time=self._t)
+        res.samples = make_samples(self.record_names, self._kept if self.sink is not None else self.rows)
+        res.n_rows, res.last_time = self._n_rows, self._last_time
         res.status = status
         res.message = message or "; ".join(self.notes)
         res.wall_time_s = _time.perf_counter() - wall0
+
+    def _flush(self):
+        """The rows made since the last call to the sink (kept too if ``keep_samples``)."""
+        rows = self.rows
+        if not rows:
+            return
+        self._n_rows += len(rows)
+        self._last_time = rows[-1][0]
+        if self.sink is None:
+            return
+        if self.keep_samples:
+            self._kept.extend(rows)
+        if self._sink_failed:
+            rows.clear()
+            return
+        try:
+            self.sink.write(list(rows))
+        except BaseException:
+            self._sink_failed = True
+            raise
+        finally:
+            rows.clear()
 
     def _loop(self, wall0):
         res = self.result
@@ -664,6 +819,12 @@ class Master:
         progress = self.progress
         next_progress = t0
         dprog = (t_stop - t0) / 100.0
+        sink = self.sink
+        flush = self._flush
+        clock = _time.perf_counter
+        flush_dt = self.flush_interval
+        next_flush = clock() + flush_dt
+        stop = self.stop
         K = self.checkpoint_interval
         replay = None
         best = math.inf
@@ -680,6 +841,8 @@ class Master:
         steps = res.steps
         try:
             while n < N:
+                if stop is not None and stop.requested:
+                    raise _Stopped(getattr(stop, "reason", None) or "stop requested")
                 # every step (a step can be slow), after the first one (a slow set-up still gives one row past t0)
                 if deadline is not None and t > t0 and _time.perf_counter() > deadline:
                     raise MasterError(f"wall-clock budget max_wall_time = {self.max_wall_time} s used up at t = {t!r} s "
@@ -787,9 +950,17 @@ class Master:
                     rows.append(row_fn(t))
                 elif t == t_grid and (n % record_every == 0 or n == N):
                     rows.append(row_fn(t))
-                if progress is not None and (t >= next_progress or n == N):
-                    res.steps = steps  # live for a reporter that reads the result (simulate_isolated)
-                    progress(t, t_stop)
+                at_progress = t >= next_progress or n == N
+                if sink is not None:  # by wall clock, and at every progress point
+                    now = clock()
+                    if at_progress or now >= next_flush:
+                        res.steps = steps
+                        flush()
+                        next_flush = now + flush_dt
+                if at_progress:
+                    if progress is not None:
+                        res.steps = steps  # live for a reporter that reads the result (simulate_isolated)
+                        progress(t, t_stop)
                     next_progress = t + dprog
         finally:
             self._t = t
@@ -825,6 +996,33 @@ class Master:
                 u = e.unit
                 self._rollback_to_snapshot()
                 h_new = hh / 2.0
+
+
+class StopRequest:
+    """``simulate(stop=StopRequest())``: set ``requested = True`` (and a ``reason``, e.g. 'SIGTERM')
+    from anywhere, a signal handler included, to end the run at the next step boundary."""
+
+    def __init__(self):
+        self.requested = False
+        self.reason: str | None = None
+
+    def request(self, reason: str) -> None:
+        self.reason = self.reason or reason
+        self.requested = True
+
+
+class _Stopped(Exception):
+    def __init__(self, reason):
+        self.reason = reason
+        super().__init__(reason)
+
+
+class _BadOutput(Exception):
+    """Internal: an FMU returned a NaN or infinite Real output (an error of that FMU)."""
+
+    def __init__(self, comp, var, value, time):
+        self.comp, self.var, self.value, self.time = comp, var, float(value), float(time)
+        super().__init__(f"{comp}.{var} = {value!r}")
 
 
 class _NonFinite(Exception):
