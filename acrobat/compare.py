@@ -40,6 +40,11 @@ __all__ = ["CompareError", "Reference", "Check", "Report", "read_table", "load_r
            "compare", "plot_failures"]
 
 
+#: the largest result file read (a 1 ms result of 100 signals over an hour is about 350 MB... of which
+#: a cross-check result at its output interval is a small part)
+MAX_RESULT_BYTES = 256 << 20
+
+
 class CompareError(ValueError):
     """A result or reference file that cannot be compared: ``field`` (the file), ``value``, ``allowed``."""
 
@@ -59,14 +64,16 @@ def read_table(path: str | Path) -> tuple[tuple[str, ...], np.ndarray]:
     """
     path = Path(path)
     where = str(path)
+    from .output import read_input_file  # regular files only, a size limit, a BOM accepted
+    from .problem import ProblemError
+
     try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise CompareError(where, "no such file", "give a CSV result file") from None
-    except IsADirectoryError:
-        raise CompareError(where, "is a directory", "give a CSV result file") from None
-    except UnicodeDecodeError:
-        raise CompareError(where, "not a text file", "give a CSV file (a header line of names, time first)") from None
+        text = read_input_file(path, where, limit=MAX_RESULT_BYTES, kind="a CSV result file")
+    except ProblemError as e:
+        if "UTF-8" in e.allowed:  # an FMU, a picture: bytes, not text
+            raise CompareError(where, "not a text file", f"{e.allowed}; give a CSV file (a header line of names, "
+                               "time first)") from None
+        raise CompareError(where, "refused", e.allowed) from None
     lines = list(csv.reader(text.splitlines()))
     if not lines or not lines[0]:
         raise CompareError(where, "empty", "give a CSV file with a header line of names, time first")

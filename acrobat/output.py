@@ -202,26 +202,28 @@ def stop_on_signals(stop):
             signal.signal(sig, old)
 
 
-def read_input_file(path: Path, field: str = "FILE", limit: int = MAX_INPUT_BYTES) -> str:
+def read_input_file(path: Path, field: str = "FILE", limit: int = MAX_INPUT_BYTES,
+                    kind: str = "a TOML problem file") -> str:
     """The UTF-8 text of a small regular file (a byte-order mark accepted), or ProblemError:
-    not a regular file (a FIFO, a device, a folder), larger than ``limit``, not UTF-8."""
+    not a regular file (a FIFO, a device, a folder), larger than ``limit``, not UTF-8. ``kind`` names
+    what the file should be, in the messages."""
     shown = str(path)
     try:
         fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK)  # a FIFO must not block the open
     except FileNotFoundError:
-        raise ProblemError(field, shown, "no such file; give a TOML problem file such as examples/diver.toml") from None
+        raise ProblemError(field, shown, f"no such file; give {kind}" + (" such as examples/diver.toml" if kind == "a TOML problem file" else "")) from None
     except IsADirectoryError:
-        raise ProblemError(field, shown, "is a directory; give a TOML problem file") from None
+        raise ProblemError(field, shown, f"is a directory; give {kind}") from None
     except OSError as e:
         raise ProblemError(field, shown, f"cannot be read: {e.strerror or e}") from None
     try:
         st = os.fstat(fd)
         if stat.S_ISDIR(st.st_mode):
-            raise ProblemError(field, shown, "is a directory; give a TOML problem file")
+            raise ProblemError(field, shown, f"is a directory; give {kind}")
         if not stat.S_ISREG(st.st_mode):
             raise ProblemError(field, shown, "is not a regular file (a pipe, a device or a socket); give a file")
         if st.st_size > limit:
-            raise ProblemError(field, shown, f"is {st.st_size} bytes; a problem file is at most {limit} bytes")
+            raise ProblemError(field, shown, f"is {st.st_size} bytes; {kind} is at most {limit} bytes here")
         with os.fdopen(fd, "rb", closefd=False) as f:
             data = f.read(limit + 1)
     except OSError as e:
@@ -229,7 +231,7 @@ def read_input_file(path: Path, field: str = "FILE", limit: int = MAX_INPUT_BYTE
     finally:
         os.close(fd)
     if len(data) > limit:
-        raise ProblemError(field, shown, f"is larger than {limit} bytes; a problem file is at most {limit} bytes")
+        raise ProblemError(field, shown, f"is larger than {limit} bytes; {kind} is at most {limit} bytes here")
     try:
         return data.decode("utf-8-sig")  # a byte-order mark (Windows editors) is not part of the text
     except UnicodeDecodeError as e:
