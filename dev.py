@@ -75,6 +75,9 @@ def _ensure_venv() -> None:
         _run([str(BIN / "python"), "-m", "pip", "install", "-q", "--upgrade", "pip"])
         _run([str(BIN / "python"), "-m", "pip", "install", "-q", "-e", f"{ROOT}[test,plot]"], hint="see pip's message above")
         STAMP.write_text(spec)
+        # Zig's first compile for each target builds that target's C runtime (about a minute on a new
+        # machine): done here, once, not inside a timed test
+        _run([str(BIN / "python"), "-m", "build_scripts.toolchain"], cwd=ROOT)
     _ensure_debian_packages()
 
 

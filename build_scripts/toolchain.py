@@ -150,3 +150,23 @@ def write_universal_macho(slices: list[Path], output: Path) -> Path:
     output.parent.mkdir(parents=True, exist_ok=True)
     output.write_bytes(bytes(out))
     return output
+
+
+def warm_cache() -> list[str]:
+    """Compile a one-line library for every target the builds use, in parallel, so that Zig's cache holds
+    each target's C runtime (about a minute on a new machine, nothing after). Returns the triples."""
+    targets = {t.triple: t for group in (*PLATFORMS.values(), *PLATFORMS_FMI3.values()) for t in group}
+    with tempfile.TemporaryDirectory(prefix="acrobat_zig_warm_") as tmp:
+        source = Path(tmp) / "warm.c"
+        # one exported function: Zig 0.17.1's Mach-O linker crashes (SIGSEGV) on a dylib that exports nothing
+        source.write_text("#include <math.h>\n#include <stdio.h>\n__attribute__((visibility(\"default\"))) "
+                          "int warm(double x) { return snprintf(0, 0, \"%g\", sin(x)); }\n")
+        jobs = [compile_shared(t, [source], [], Path(tmp) / t.triple / f"warm{t.suffix}") for t in targets.values()]
+        for job in jobs:
+            finish(job)
+    return sorted(targets)
+
+
+if __name__ == "__main__":  # python -m build_scripts.toolchain: warm Zig's cache (dev.py's set-up)
+    zig_version()
+    print("Zig's cache holds the C runtimes of " + ", ".join(warm_cache()))

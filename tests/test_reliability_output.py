@@ -324,7 +324,7 @@ def test_problem_files_are_regular_small_utf8_files(tmp_path):
     (tmp_path / "deep.toml").write_text("x = " + "[" * 5000 + "]" * 5000 + "\n")
     (tmp_path / "latin1.toml").write_bytes(diver.encode() + b"# caf\xe9\n")
     cases = [("/dev/zero", "is not a regular file"), (tmp_path / "fifo.toml", "is not a regular file"),
-             (tmp_path / "big.toml", "a problem file is at most 1048576 bytes"),
+             (tmp_path / "big.toml", "a TOML problem file is at most 1048576 bytes"),
              (tmp_path / "deep.toml", "nested too deeply"), (tmp_path / "latin1.toml", "is not UTF-8 text"),
              (tmp_path, "is a directory")]
     for path, text in cases:
