@@ -39,8 +39,9 @@ def _run(cmd: list[str], hint: str = "", **kw) -> None:
         raise SetupError(f"`{' '.join(cmd)}` failed with exit status {status}" + (f"; {hint}" if hint else ""))
 
 
-#: Debian package -> how to tell it is there (a shared library ldconfig knows, or a program on PATH)
-DEBIAN_PACKAGES = {"libtbb12": ("library", "libtbb.so.12"), "wine64": ("program", "wine64")}
+#: Debian package -> how to tell it is there (a shared library ldconfig knows, or a program: on PATH or
+#: at that path; Debian's wine64 puts its loader in /usr/lib/wine, not on PATH)
+DEBIAN_PACKAGES = {"libtbb12": ("library", "libtbb.so.12"), "wine64": ("program", "/usr/lib/wine/wine64")}
 
 
 def _missing_debian_packages() -> list[str]:
@@ -48,7 +49,10 @@ def _missing_debian_packages() -> list[str]:
     libraries = subprocess.run([ldconfig, "-p"], capture_output=True, text=True).stdout if os.path.exists(ldconfig) else ""
     missing = []
     for package, (kind, name) in DEBIAN_PACKAGES.items():
-        found = name in libraries if kind == "library" else shutil.which(name) is not None
+        if kind == "library":
+            found = name in libraries
+        else:
+            found = shutil.which(Path(name).name) is not None or Path(name).is_file()
         if not found:
             missing.append(package)
     return missing
