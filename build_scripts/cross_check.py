@@ -43,6 +43,8 @@ import numpy as np
 from controller import DIVER, Body, FeedbackLaw, Phase, solve
 from plant import check_parameters, flow, outputs
 
+from .controller_doc import CONNECTIONS
+
 __all__ = ["Case", "CASES", "Motion", "CaseReference", "reference", "write_case", "write_cross_check",
            "CROSS_CHECK_DIR", "PAIR_MODEL", "MODELS", "BAND", "ARRIVAL_TOL", "SWITCH_SLACK", "main"]
 
@@ -60,15 +62,8 @@ OUTPUT_INTERVAL = 0.01
 PLANT_SIGNALS = ("psi", "theta", "psi_dot", "theta_dot", "angular_momentum", "inertia", "x1", "x2")
 PLANT_INPUTS = ("u", "t_switch", "u_after", "t_switch_2", "u_after_2", "t_switch_3", "u_after_3")
 BODY_NAMES = ("M", "L", "J_L", "m", "l", "J_l")
-#: the announced-switch wiring of the pair (acrobat.simulation.acrobat_system with announce_switch)
-PAIR_CONNECTIONS = (
-    ("plant", "psi", "controller", "psi"), ("plant", "theta", "controller", "theta"),
-    ("controller", "u", "plant", "u"),
-    ("controller", "t_next_switch", "plant", "t_switch"), ("controller", "u_next", "plant", "u_after"),
-    ("controller", "t_switch_2", "plant", "t_switch_2"), ("controller", "u_after_2", "plant", "u_after_2"),
-    ("controller", "t_switch_3", "plant", "t_switch_3"), ("controller", "u_after_3", "plant", "u_after_3"),
-    ("plant", "valid", "controller", "measurement_valid"),
-)
+#: the announced-switch wiring of the pair (acrobat.ssp's; acrobat.simulation.acrobat_system with announce_switch)
+PAIR_CONNECTIONS = CONNECTIONS
 
 
 @dataclass(frozen=True)

@@ -79,13 +79,12 @@ def _system_host_arguments(extracted, h, n):
     args = [repr(h), str(n),
             "--fmu", "plant", str(extracted["AcrobatPlant"]), plant.model_identifier, plant.guid,
             "--fmu", "controller", str(extracted["AcrobatController"]), ctrl.model_identifier, ctrl.guid]
-    wiring = [("plant", "psi", "controller", "psi"), ("plant", "theta", "controller", "theta"),
-              ("controller", "u", "plant", "u"), ("controller", "t_next_switch", "plant", "t_switch"),
-              ("controller", "u_next", "plant", "u_after"), ("controller", "t_switch_2", "plant", "t_switch_2"),
-              ("controller", "u_after_2", "plant", "u_after_2"), ("controller", "t_switch_3", "plant", "t_switch_3"),
-              ("controller", "u_after_3", "plant", "u_after_3")]
+    from build_scripts.controller_doc import CONNECTIONS  # acrobat.ssp's wiring, announced switches and valid
+
     info = {"plant": plant, "controller": ctrl}
-    for a, out, b, inp in wiring:
+    for a, out, b, inp in CONNECTIONS:
+        if info[a].variable(out).type != "Real":  # the C host carries Reals; measurement_valid starts true
+            continue
         args += ["-c", f"{a}:{info[a].variable(out).value_reference}={b}:{info[b].variable(inp).value_reference}"]
     args += ["-o", f"psi=plant:{plant.variable('psi').value_reference}",
              "-o", f"theta=plant:{plant.variable('theta').value_reference}",
