@@ -1,9 +1,10 @@
-"""What both acrobat FMUs share: the variable table -> pythonfmu variables, the modelDescription
-fix-ups, the whole-state save/restore, the error policy and the isolated import of the bundled packages.
+"""What the pythonfmu controller FMU stands on: the variable table -> pythonfmu variables, the
+modelDescription fix-ups, the whole-state save/restore, the error policy and the isolated import of
+the bundled package. (The plant FMU is compiled C: fmu_src/c/.)
 
-The slaves (``acrobat_plant_fmu.AcrobatPlant``, ``acrobat_controller_fmu.AcrobatController``)
-subclass :class:`AcrobatSlave` and only say what their variables are, how their outputs follow
-from parameters, inputs and internal state, and what one step does.
+The slave (``acrobat_controller_fmu.AcrobatController``) subclasses :class:`AcrobatSlave` and only
+says what its variables are, how its outputs follow from parameters, inputs and internal state, and
+what one step does.
 
 Measured facts this module designs around (pythonfmu 0.7.0, docs/fmi-findings.md):
 

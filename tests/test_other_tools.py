@@ -94,10 +94,10 @@ def test_controller_fmu_runs_alone_in_a_stock_cpython(tool, built):
 
 @pytest.mark.parametrize("tool", ["libcosim", "ecos"])
 def test_pair_runs_from_the_ssp_in_a_stock_cpython(tool, built):
-    """The pair from acrobat.ssp in the stock interpreter: exact against the closed form on the
-    10 ms grid, no numpy imported. Needs a plant FMU that needs no numpy either: the C plant (being
-    merged). With the pythonfmu plant, which imports numpy, this fails by design of that plant
-    (measured: libcosim "Unable to create execution from path", ecos SIGSEGV)."""
+    """The pair from acrobat.ssp in the stock interpreter (libcosimpy / ecospy as pip installs them):
+    exact against the closed form on the 10 ms grid, no numpy imported: the C plant needs nothing and
+    the controller only the standard library (an FMU importing numpy segfaults these hosts at load,
+    docs/fmi-findings.md)."""
     report = run_stock_host({"tool": tool, "ssp": built["ssp"], "fmus": {"plant": built["plant"], "controller": built["controller"]},
                              "step": H, "n_steps": round(T_END / H), "observe": {"plant": ["psi", "theta"]}},
                             timeout=300)
