@@ -162,8 +162,17 @@ def warm_cache() -> list[str]:
         source.write_text("#include <math.h>\n#include <stdio.h>\n__attribute__((visibility(\"default\"))) "
                           "int warm(double x) { return snprintf(0, 0, \"%g\", sin(x)); }\n")
         jobs = [compile_shared(t, [source], [], Path(tmp) / t.triple / f"warm{t.suffix}") for t in targets.values()]
+        # and a Windows program (its start-up objects are their own first compile: the tests build a
+        # win64 FMI host to run under wine)
+        main = Path(tmp) / "main.c"
+        main.write_text("int main(void) { return 0; }\n")
+        program = subprocess.Popen([*_zig(), "cc", "-target", "x86_64-windows-gnu", "-o", str(Path(tmp) / "main.exe"),
+                                    str(main)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         for job in jobs:
             finish(job)
+        _, err = program.communicate()
+        if program.returncode != 0:
+            raise ToolchainError(f"zig cc -target x86_64-windows-gnu (a program) failed: {err.strip()[:300]}")
     return sorted(targets)
 
 
