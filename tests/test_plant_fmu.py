@@ -432,13 +432,15 @@ def test_windows_binary_runs_under_wine(tmp_path):
                            str(Path(__file__).parent / "native_host" / "fmi2_host.c")], capture_output=True, text=True)
     assert done.returncode == 0, done.stderr
     vr = {v.name: v.valueReference for v in md.modelVariables}
+    prefix = Path.home() / ".cache" / "acrobat" / "wine-prefix"
+    prefix.parent.mkdir(parents=True, exist_ok=True)
     args = [wine, str(host), "Z:" + str(folder), "AcrobatPlant", md.guid, "0.01", "150",
             "-i", f"{vr['u']}=-5", "-o", f"psi={vr['psi']}", "-o", f"theta={vr['theta']}"]
     run = subprocess.run(args, capture_output=True, text=True, timeout=300,
                          # one wine prefix per machine (like Zig's cache): wine's first start in a new
                          # prefix takes about a minute
                          env={"WINEDEBUG": "-all", "HOME": str(tmp_path), "PATH": "/usr/bin:/bin",
-                              "WINEPREFIX": str(Path.home() / ".cache" / "acrobat" / "wine-prefix")})
+                              "WINEPREFIX": str(prefix)})
     assert run.returncode == 0, run.stderr[-2000:]
     rows = [line.split(",") for line in run.stdout.strip().splitlines()]
     assert rows[0] == ["time", "psi", "theta"] and len(rows) == 152
