@@ -41,6 +41,29 @@ def format_value(value: Any, type_: str) -> str:
     return repr(value)
 
 
+def _initial(spec) -> dict[str, str]:
+    """``initial``: exact for parameters, calculated for outputs (inputs take the default)."""
+    return {"parameter": {"initial": "exact"}, "output": {"initial": "calculated"}}.get(spec.causality, {})
+
+
+def _value_attributes(spec, start, derivative: int | None) -> dict[str, str]:
+    """unit, derivative (index or value reference of the state), min, max and start, in that order: FMI
+    2.0 puts them on the type element, FMI 3.0 on the variable."""
+    out: dict[str, str] = {}
+    if spec.type == "Real":
+        out["unit"] = spec.unit
+        if derivative is not None:
+            out["derivative"] = str(derivative)
+    if spec.type != "Boolean":
+        if spec.min is not None:
+            out["min"] = format_value(spec.min, spec.type)
+        if spec.max is not None:
+            out["max"] = format_value(spec.max, spec.type)
+    if spec.causality != "output":
+        out["start"] = format_value(start, spec.type)
+    return out
+
+
 def _append_common_parts(root: Element, variables: Sequence, units: Mapping[str, Mapping[str, int]],
                          log_categories: Mapping[str, str], default_experiment: Mapping[str, float] | None) -> None:
     """What FMI 2.0 and 3.0 write alike: the units used, the log categories, the default experiment."""
@@ -94,22 +117,9 @@ def append_model_parts(
             "causality": spec.causality,
             "variability": spec.variability,
         }
-        type_attrib: dict[str, str] = {}
-        if spec.causality == "parameter":
-            attrib["initial"] = "exact"
-        elif spec.causality == "output":
-            attrib["initial"] = "calculated"
-        if spec.type == "Real":
-            type_attrib["unit"] = spec.unit
-            if spec.name in derivative_of:
-                type_attrib["derivative"] = str(index[derivative_of[spec.name]])
-        if spec.type != "Boolean":
-            if spec.min is not None:
-                type_attrib["min"] = format_value(spec.min, spec.type)
-            if spec.max is not None:
-                type_attrib["max"] = format_value(spec.max, spec.type)
-        if spec.causality != "output":
-            type_attrib["start"] = format_value(starts.get(spec.name, spec.start), spec.type)
+        attrib.update(_initial(spec))
+        derivative = index[derivative_of[spec.name]] if spec.name in derivative_of else None
+        type_attrib = _value_attributes(spec, starts.get(spec.name, spec.start), derivative)
         SubElement(SubElement(model_variables, "ScalarVariable", attrib), spec.type, type_attrib)
 
     structure = SubElement(root, "ModelStructure")
@@ -237,21 +247,9 @@ def model_description_3(
         tag = {"Real": "Float64", "Boolean": "Boolean", "Integer": "Int32"}[spec.type]
         attrib = {"name": spec.name, "valueReference": str(i), "description": spec.description,
                   "causality": spec.causality, "variability": spec.variability}
-        if spec.causality == "parameter":
-            attrib["initial"] = "exact"
-        elif spec.causality == "output":
-            attrib["initial"] = "calculated"
-        if spec.type == "Real":
-            attrib["unit"] = spec.unit
-            if spec.name in derivative_of:
-                attrib["derivative"] = str(vr[derivative_of[spec.name]])
-        if spec.type != "Boolean":
-            if spec.min is not None:
-                attrib["min"] = format_value(spec.min, spec.type)
-            if spec.max is not None:
-                attrib["max"] = format_value(spec.max, spec.type)
-        if spec.causality != "output":
-            attrib["start"] = format_value(spec.start, spec.type)
+        attrib.update(_initial(spec))
+        derivative = vr[derivative_of[spec.name]] if spec.name in derivative_of else None
+        attrib.update(_value_attributes(spec, spec.start, derivative))  # FMI 3.0: on the variable itself
         SubElement(model_variables, tag, attrib)
 
     def dependencies(name: str) -> str:

@@ -35,6 +35,8 @@ from xml.etree import ElementTree
 
 import numpy as np
 
+from build_scripts.controller_doc import CONNECTIONS as _SSP_CONNECTIONS
+
 __all__ = [
     "ModelVariable",
     "FmuInfo",
@@ -808,14 +810,9 @@ PAIR_CONNECTIONS: list[Connection] = [
 ]
 #: the announced switch: the plant applies the controller's next changes of u (up to three: switch,
 #: switch, arrival) inside its own step
+#: (acrobat.ssp's wiring, build_scripts.controller_doc.CONNECTIONS, without plant valid: its start true holds)
 ANNOUNCED_CONNECTIONS: list[Connection] = PAIR_CONNECTIONS + [
-    ("controller", "t_next_switch", "plant", "t_switch"),
-    ("controller", "u_next", "plant", "u_after"),
-    ("controller", "t_switch_2", "plant", "t_switch_2"),
-    ("controller", "u_after_2", "plant", "u_after_2"),
-    ("controller", "t_switch_3", "plant", "t_switch_3"),
-    ("controller", "u_after_3", "plant", "u_after_3"),
-]
+    c for c in _SSP_CONNECTIONS if c not in PAIR_CONNECTIONS and c[1] != "valid"]
 PAIR_OBSERVED = {"plant": ["psi", "theta", "angular_momentum"],
                  "controller": ["u", "phase", "t_arrival", "t_next_switch", "u_next"]}
 
