@@ -24,16 +24,15 @@ Output folders are transactions (:mod:`acrobat.output`). A new subcommand is one
 from __future__ import annotations
 
 import argparse
-import contextlib
 import os
 import shutil
 import sys
-import time
 import traceback
 from pathlib import Path
 from typing import Callable, Sequence
 
 from controller.body import ParameterError
+from cosim import cli as runs
 
 from .output import EXIT_SIGNAL
 from .problem import ProblemError, load_problem, solve_problem
@@ -153,25 +152,6 @@ def _option(name: str, raw: str | None, check):
     return check(f"--{name}", value)
 
 
-def _progress_bar(enabled: bool, start: float, stop: float):
-    """A tqdm bar on stderr over simulated time, redrawn by wall clock (tqdm's own ``mininterval``;
-    the master hands rows over at least every 0.25 s). None when disabled."""
-    if not enabled:
-        return None
-    from tqdm import tqdm
-
-    bar = tqdm(total=stop - start, file=sys.stderr, mininterval=0.5, leave=True,
-               bar_format="  {desc} {percentage:3.0f}%|{bar}| [{elapsed}<{remaining}]")
-    bar.set_description_str(f"t = {start:.6g} s", refresh=False)
-
-    def update(t: float) -> None:
-        bar.n = min(max(t - start, 0.0), stop - start)
-        bar.set_description_str(f"t = {t:.6g} s", refresh=False)
-        bar.update(0)
-    update.bar = bar
-    return update
-
-
 #: bytes per result row in results.csv (23 columns of repr floats, measured on the diver: 430 B)
 ROW_BYTES = 440
 #: steps per second of the acrobat pair on the event master (bench/bench_cosim.py: 48 us per step)
@@ -179,72 +159,19 @@ STEPS_PER_S = 20_000
 
 
 def _estimate(command: str, steps: float, columns: int, out: Path, rate: float | None) -> None:
-    """Say the size of a large run before it starts: steps, results.csv size, time at the
-    measured rate, free space where it goes (stderr, one line)."""
-    if steps < 1e6:
-        return
-    size = steps * (columns + 1) * 19
-    free = shutil.disk_usage(out).free
-    parts = [f"{steps:.3g} steps", f"results.csv about {_bytes(size)} ({_bytes(free)} free in {out})"]
-    if rate:
-        parts.append(f"about {_duration(steps / rate)} at ~{rate:,.0f} steps/s")
-    warn = "; more than the free space: the run will stop when the disk is full" if size > free else ""
-    print(f"acrobat {command}: a large run: {', '.join(parts)}{warn} (memory stays bounded: rows go to disk as "
-          "they are made)", file=sys.stderr, flush=True)
+    runs.estimate(f"acrobat {command}", steps, columns, out, rate)
 
 
-def _bytes(n: float) -> str:
-    for unit in ("B", "kB", "MB", "GB", "TB", "PB"):
-        if n < 1000 or unit == "PB":
-            return f"{n:.3g} {unit}"
-        n /= 1000.0
-    return f"{n:.3g} PB"  # pragma: no cover
-
-
-def _duration(seconds: float) -> str:
-    for unit, size in (("days", 86400.0), ("h", 3600.0), ("min", 60.0)):
-        if seconds >= size:
-            return f"{seconds / size:.3g} {unit}"
-    return f"{seconds:.3g} s"
-
-
-class _Watch:
-    """Called with the simulated time at every hand-over of rows (by wall clock): moves the
-    progress bar, and once, after the first second, says the time still to go at the measured
-    rate when it is more than a minute."""
-
-    def __init__(self, command: str, start: float, stop: float, step: float, bar=None, budget=None):
-        self.command, self.start, self.stop, self.step, self.bar = command, start, stop, step, bar
-        self.budget = budget  # --max-wall-time: a run it will stop anyway is not announced
-        self.wall0 = time.perf_counter()
-        self.said = False
-
-    def __call__(self, t: float) -> None:
-        if self.bar is not None:
-            self.bar(t)
-        if self.said:
-            return
-        elapsed = time.perf_counter() - self.wall0
-        if elapsed < 1.0 or t <= self.start:
-            return
-        self.said = True
-        rate = (t - self.start) / elapsed  # simulated seconds per second
-        left = (self.stop - t) / rate
-        if left > 60.0 and (self.budget is None or elapsed + left <= self.budget):
-            print(f"acrobat {self.command}: {rate / self.step:,.0f} steps/s measured over the first "
-                  f"{elapsed:.1f} s: about {_duration(left)} to go (t = {t:.6g} of {self.stop:.6g} s)",
-                  file=sys.stderr, flush=True)
+def _Watch(command: str, start: float, stop: float, step: float, bar=None, budget=None) -> runs.Watch:
+    return runs.Watch(f"acrobat {command}", start, stop, step, bar, budget)
 
 
 def _interrupted(command: str, reason: str, t, t_stop, out: Path) -> int:
-    print(f"acrobat {command}: interrupted by {reason} at t = {_plain(t)} s of {_plain(t_stop)} s; the results so far "
-          f"are in {out} (summary.json status interrupted)", file=sys.stderr, flush=True)
-    return EXIT_SIGNAL.get(reason, EXIT_FAILED)
+    return runs.interrupted(f"acrobat {command}", reason, t, t_stop, out)
 
 
-def _plain(x) -> str:
-    """A number as a plain float (``0.53``, not ``np.float64(0.53)``), or '-'."""
-    return "-" if x is None else repr(float(x))
+# the helpers of a command that runs a simulation into a folder are cosim's (cosim.cli)
+_progress_bar, _plain, _writing, _output_error = runs.progress_bar, runs.plain, runs.writing, runs.output_error
 
 
 def _run_simulate(args: argparse.Namespace) -> int:
@@ -333,21 +260,8 @@ def _run_simulate(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-@contextlib.contextmanager
-def _writing(out):
-    """A failing write into the staging folder as one line naming the file and the errno; nothing
-    is published then, the folder's earlier results stay as they were."""
-    try:
-        yield
-    except OSError as err:
-        where = err.filename or out.staging
-        raise RuntimeError(f"cannot write {where}: [Errno {err.errno}] {err.strerror or err}; nothing was published, "
-                           "the folder's earlier results are unchanged") from err
-
-
 #: the master's option names as the command line spells them (in its one-line refusals)
-_MASTER_OPTION = {"step_size": "--step", "stop_time": "--stop-time", "max_wall_time": "--max-wall-time",
-                  "start_time": "start time"}
+_MASTER_OPTION = runs.MASTER_OPTION
 
 _PATH_LABEL = {"results.csv": "results", "events.csv": "events", "summary.json": "summary",
                "time_responses.png": "time_responses", "phase_plane.png": "phase_plane", "strobe.png": "strobe",
@@ -366,109 +280,21 @@ class _Notify:
             self.notify(rows[-1][0])
 
 
-def _output_error(err: BaseException):
-    """A one-line error for a run that ended because a result file could not be written (the
-    earlier results in the folder stay as they were: nothing is published), or None."""
-    if getattr(err, "status", None) != "output-error":
-        return None
-    return RuntimeError(f"{str(err).split(' at t = ')[0]}; nothing was published, the folder's earlier results "
-                        "are unchanged")
-
-
 # --- acrobat cosim ---------------------------------------------------------------------------------
 
 def _add_cosim(sub) -> None:
-    p = sub.add_parser(
-        "cosim",
-        help="run any SSP system file through the cosim master",
-        description="Read an SSP 1.0 system file (FMUs inside, ParameterBindings applied), run it through the "
-        "cosim master in a child process (a crashing or hung FMU cannot take this command down) and write "
-        "results.csv, events.csv and summary.json (status, message, steps, rollbacks, events, wall_time_s) to "
-        "DIR, also when the run stops early. No event outputs are declared: fixed grid, fmi2Discard retried.",
-    )
-    p.add_argument("ssp", metavar="SSPFILE", type=Path, help="the .ssp file")
-    p.add_argument("--out", metavar="DIR", type=Path, default=Path("results"), help="output folder (default: results)")
-    p.add_argument("--step", metavar="H", help="communication step in s (default 0.01)")
-    p.add_argument("--stop-time", metavar="T", help="stop time in s (default: the file's DefaultExperiment stopTime)")
-    p.add_argument("--max-wall-time", metavar="S", help="stop the run after S seconds of wall clock (a hung FMU is "
-                   "killed 2 s later)")
-    _common(p)
+    """``acrobat cosim``: ``python -m cosim`` under acrobat's name (cosim.cli owns the command)."""
+    from cosim import cli as cosim_cli
+
+    p = sub.add_parser("cosim", help=cosim_cli.HELP, description=cosim_cli.DESCRIPTION)
+    cosim_cli.add_arguments(p)
     p.set_defaults(run=_run_cosim)
 
 
 def _run_cosim(args: argparse.Namespace) -> int:
-    import json
+    from cosim.cli import run
 
-    import cosim
-    from cosim.ssp import read_default_experiment
-
-    import tempfile
-
-    from . import problem as pf
-    from .output import OutputFolder, check_out_dir, stop_on_signals
-
-    step = _option("step", args.step, pf.positive) or 0.01
-    stop_t = _option("stop-time", args.stop_time, pf.positive)
-    max_wall = _option("max-wall-time", args.max_wall_time, pf.positive)
-    if not args.ssp.is_file():  # a folder, a FIFO, nothing: say which before anything else
-        what = "no such file" if not args.ssp.exists() else "is not a regular file (give the .ssp archive)"
-        raise ProblemError("read_ssp.path", str(args.ssp), what)
-    check_out_dir(args.out)  # before anything runs or is written
-    stop = cosim.StopRequest()
-    with stop_on_signals(stop), tempfile.TemporaryDirectory(prefix="acrobat_cosim_") as unzipped:
-        try:  # the FMUs go to `unzipped`, removed on every way out but SIGKILL
-            system = cosim.read_ssp(args.ssp, extract_to=unzipped)
-            start, file_stop = read_default_experiment(args.ssp)
-            start = start or 0.0
-            if stop_t is None and file_stop is None:
-                raise ProblemError("--stop-time", None, "needed: the SSP file has no DefaultExperiment stopTime")
-            stop_t = stop_t if stop_t is not None else file_stop
-            if stop_t <= start:
-                raise ProblemError("--stop-time", stop_t, f"must be > the start time {start!r} s")
-            steps = (stop_t - start) / step
-            columns = cosim.Master(system, start_time=start, stop_time=stop_t, step_size=step).record_names
-        except cosim.ConfigurationError as err:  # bad input: the same one line and exit status 2 as a problem file
-            raise ProblemError(_MASTER_OPTION.get(err.field, err.field), err.value, err.allowed) from err
-        with OutputFolder(args.out) as out:  # created and locked; files published when complete
-            _estimate("cosim", steps, len(columns), out.path, None)
-            progress = _progress_bar(sys.stderr.isatty() and steps > 20_000, start, stop_t)
-            watch = _Watch("cosim", start, stop_t, step, progress, max_wall)
-            try:
-                result, failure = cosim.simulate_isolated(
-                    system, start_time=start, stop_time=stop_t, step_size=step, max_wall_time=max_wall,
-                    progress=lambda t, _stop: watch(t),
-                    stream_to=out.file("results.csv"), stop=stop), None
-            except cosim.MasterError as err:
-                result, failure = err.result, err
-            except cosim.ConfigurationError as err:
-                raise ProblemError(err.field, err.value, err.allowed) from err
-            finally:
-                if progress is not None:
-                    progress.bar.close()
-            if failure is not None and _output_error(failure) is not None:
-                raise _output_error(failure)
-            if not out.file("results.csv").exists():  # the child died before it opened the file
-                result.write_csv(out.file("results.csv"))
-            summary = {"ssp": str(args.ssp), "system": system.name, "start_time": start, "stop_time": stop_t,
-                       "step": step, **result.summary_dict()}
-            if failure is not None:
-                summary.update(status=failure.status, message=str(failure), component=failure.component,
-                               function=failure.function, failure_time=_number_or_none(failure.time))
-            with _writing(out):
-                result.write_events_csv(out.file("events.csv"))
-                out.file("summary.json").write_text(json.dumps(summary, indent=2, allow_nan=False) + "\n")
-                published = out.publish(["results.csv", "events.csv", "summary.json"],
-                                        known=["results.csv", "events.csv", "summary.json"])
-    print(f"{system.name}: {summary['status']}: {summary['rows']} rows up to t = {_plain(summary['last_time'])} s, "
-          f"{summary['steps']} steps, {summary['rollbacks']} rollbacks, {summary['wall_time_s']:.3f} s")
-    for name, path in published.items():
-        print(f"{name.rsplit('.', 1)[0]}: {path}")
-    if stop.requested:
-        return _interrupted("cosim", stop.reason, summary["last_time"], stop_t, args.out)
-    if failure is not None:
-        raise RuntimeError(f"the co-simulation stopped: {failure} (results up to t = {_plain(summary['last_time'])} s "
-                           f"are in {args.out})")
-    return EXIT_OK
+    return run(args, prog="acrobat cosim")
 
 
 # --- acrobat compare ---------------------------------------------------------------------------------
@@ -506,10 +332,6 @@ def _run_compare(args: argparse.Namespace) -> int:
         for path in plot_failures(report):
             print(f"picture: {path}")
     return EXIT_OK if report.passed else EXIT_FAILED
-
-
-def _number_or_none(x):
-    return None if x is None else float(x)
 
 
 #: subcommand name -> function adding its parser (in the order of ``acrobat --help``).

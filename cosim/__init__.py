@@ -14,13 +14,30 @@ reported, the rows so far kept). ``simulate(sink=CsvSink(path, columns), keep_sa
 streams the rows to disk as they are made (bounded memory); ``stop=StopRequest()`` ends a run at
 the next step boundary (from a signal handler). Systems can also be read from and written to SSP files (:func:`read_ssp`, :func:`write_ssp`).
 """
+import importlib
+
 from .errors import AlgebraicLoopError, ConfigurationError, MasterError
-from .isolated import simulate_isolated
-from .master import Master, StopRequest, simulate
-from .result import CsvSink, Event, OutputError, Result
-from .ssp import read_ssp, write_ssp
-from .system import Component, Connection, System
+
+#: public name -> the module that defines it, imported on first use (PEP 562): ``cosim.errors``
+#: and ``cosim.output`` load without fmpy (an application's command line that does not run FMUs
+#: stays quick to start)
+_LAZY = {"Master": "master", "StopRequest": "master", "simulate": "master", "simulate_isolated": "isolated",
+         "CsvSink": "result", "Event": "result", "OutputError": "result", "Result": "result",
+         "read_ssp": "ssp", "write_ssp": "ssp", "Component": "system", "Connection": "system", "System": "system"}
 
 __all__ = ["AlgebraicLoopError", "ConfigurationError", "MasterError", "Master", "StopRequest", "simulate",
            "simulate_isolated", "CsvSink", "Event", "OutputError", "Result",
            "read_ssp", "write_ssp", "Component", "Connection", "System"]
+
+
+def __getattr__(name: str):
+    module = _LAZY.get(name)
+    if module is None:
+        raise AttributeError(f"module 'cosim' has no attribute {name!r}")
+    value = getattr(importlib.import_module(f".{module}", __name__), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__():
+    return sorted(set(globals()) | set(__all__))

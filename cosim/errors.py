@@ -1,11 +1,12 @@
 """Exceptions of the co-simulation master.
 
 ``ConfigurationError`` (a ``ValueError``) is raised before any FMU runs: a bad system, option or
-file. ``MasterError`` (a ``RuntimeError``) is raised while running: it names the FMU, the FMI
+file (``UsageError``: a command-line value). ``MasterError`` (a ``RuntimeError``) is raised while running: it names the FMU, the FMI
 function, the simulation time and the FMU's recent log lines, and carries the partial result.
 """
 from __future__ import annotations
 
+import json
 from typing import Any, Sequence
 
 
@@ -17,6 +18,24 @@ class ConfigurationError(ValueError):
         allowed = " ".join(str(allowed).split())  # one line, also when it quotes a multi-line message (fmpy's)
         self.field, self.value, self.allowed = field, value, allowed
         super().__init__(f"`{field}` = {value!r}: {allowed}")
+
+
+class UsageError(ConfigurationError):
+    """A command-line value that cannot be used (``python -m cosim``: exit status 2). As
+    :class:`ConfigurationError`, with the value spelled as it is typed: a string in double quotes
+    (``"results"``), a boolean ``true``/``false``, a number as Python writes it."""
+
+    def __init__(self, field: str, value: object, allowed: str):
+        super().__init__(field, value, allowed)
+        self.args = (f"`{self.field}` = {_spelled(value)}: {self.allowed}",)
+
+
+def _spelled(value: object) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if type(value) is str:
+        return json.dumps(value)
+    return repr(value)
 
 
 class AlgebraicLoopError(ConfigurationError):

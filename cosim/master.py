@@ -1,5 +1,9 @@
 """The co-simulation master: FMI 2.0 co-simulation FMUs on fmpy, event-exact.
 
+The run's loop lives here; its parts are their own modules: the options (:mod:`cosim.options`),
+the plan compiler and generated step code (:mod:`cosim.plan`), event location
+(:mod:`cosim.events`), the state-saving policies (:mod:`cosim.saving`). docs/master.md maps them.
+
 Time grid
     Communication points t_n = t0 + n*h from an integer counter (never a running sum), the last one
     clipped to ``stop_time``. Event instants are extra points between grid points; after an event
@@ -35,20 +39,17 @@ State events
     from the saved state at the left end, so the accepted step is bit-identical to a replay.
 
 State saving policy (``state_saving``)
-    'always': fmi2GetFMUstate of every FMU before every step (simple, costs one get+free per FMU
-    per step). 'predict' (default): a snapshot is taken before a step only when the linear
-    extrapolation of a switching function over twice the step predicts a sign change, or after an
-    event, plus a checkpoint every ``checkpoint_interval`` steps. If a crossing comes without a
-    snapshot at the step start, the master restores the last checkpoint and replays the logged
-    steps (deterministic, so bit-identical) up to the step start. Both policies give the same
-    result; 'predict' saves the state-saving cost on most steps. 'checkpoint': checkpoints only
-    (every crossing is found by restore + replay; for switching functions that extrapolate badly).
-    Measured with two pythonfmu FMUs at 1 ms steps (bench/bench_master.py): 'predict' about 99k
-    steps/s, 'always' about 67k (a get+free of a pythonfmu state is about 2.5 us per FMU, a JSON
-    dump of its variables, plus the extra call overhead), fixed step about 110k.
+    'predict' (default), 'always' or 'checkpoint': when a snapshot is taken before a step, one
+    class each in :mod:`cosim.saving`. Every policy gives the same result; a crossing met without a
+    snapshot at the step start is found by restoring the last checkpoint and replaying the logged
+    steps (deterministic, so bit-identical). Measured with two pythonfmu FMUs at 1 ms steps
+    (bench/bench_master.py): 'predict' about 99k steps/s, 'always' about 67k (a get+free of a
+    pythonfmu state is about 2.5 us per FMU, a JSON dump of its variables, plus the extra call
+    overhead), fixed step about 110k.
 
 Speed
-    The per-step work (exchange, step, record row, switching-function read) is generated as
+    The per-step work (exchange, step, record row, switching-function read) is compiled
+    (:mod:`cosim.plan`) and generated as
     straight-line Python over prebuilt ctypes arrays and fmpy's loaded C functions (no per-step
     allocation in fmpy's wrappers). Inputs whose value did not change are not set again
     (``skip_unchanged_inputs``; after every rollback all are set). One fmi2Get<kind> per FMU and
@@ -56,7 +57,7 @@ Speed
     buffer that the rows and the event checks read; a feedthrough output is read a second time,
     after the inputs it follows are set, only when an input of its FMU was set in this exchange
     (otherwise the FMU saw no call since the first read: same value). The acrobat pair at 1 ms:
-    6 FMI calls per step (was 7), about 48 us per step against 52 (bench/bench_cosim.py).
+    6 FMI calls per step, about 48 us per step (bench/bench_cosim.py).
 
 Failures
     fmi2Discard: roll back and retry with half the step, down to ``min_step``, then
@@ -73,39 +74,37 @@ Failures
 """
 from __future__ import annotations
 
-import ctypes
 import logging
 import math
 import time as _time
-from typing import Callable, Mapping, Sequence
+from typing import Mapping
 
 from .errors import ConfigurationError, MasterError
+from .events import crossed as _crossed
+from .events import exact_step, locate
 from .fmu import STATUS, FmuCallFailed, Unit
 from .graph import exchange_waves
+from .options import GRID_RESOLUTION, Options, ProgressCallback  # noqa: F401  (GRID_RESOLUTION: public here too)
+from .plan import BadOutput, NonFiniteInput, compile_plan, generate
 from .result import Event, OutputError, Result, make_samples
+from .saving import policy
 from .system import System
 
-ProgressCallback = Callable[[float, float], object]
+__all__ = ["simulate", "Master", "StopRequest", "exact_step", "Options"]
 
-#: The shortest step accepted, in spacings of doubles at the run's largest |time|: every grid point
-#: t0 + n*h distinct and every step exact to 2**-20 (1e-6) of itself. Larger times with shorter
-#: steps are refused (start_time = 1e16 with h = 0.01 would give one time for every row).
-GRID_RESOLUTION = 2 ** 20
 _log = logging.getLogger("cosim")
 
 
-def simulate(system: System, *, stop_time: float, step_size: float, start_time: float = 0.0,
-             output_interval: float | None = None, record: Sequence[str] | None = None,
-             events: bool = True,
-             time_event_outputs: Mapping[str, str | Sequence[str]] | None = None,
-             state_event_outputs: Mapping[str, str | Sequence[str] | Mapping[str, int]] | None = None,
-             event_tolerance: float | None = None, min_step: float | None = None,
-             state_saving: str = "predict", checkpoint_interval: int = 100,
-             respect_terminated: bool = False, max_wall_time: float | None = None,
-             progress: ProgressCallback | None = None, log_lines: int = 50,
-             skip_unchanged_inputs: bool = True, validate: bool = True,
-             sink=None, keep_samples: bool = True, flush_interval: float = 0.25, stop=None) -> Result:
+def simulate(system: System, **options) -> Result:
     """Run ``system`` from ``start_time`` to ``stop_time`` and return a :class:`Result`.
+
+    The options (keywords, checked as one :class:`cosim.options.Options`; an unknown one is a
+    TypeError naming it): ``stop_time`` and ``step_size`` (required), ``start_time`` (0.0),
+    ``output_interval``, ``record``, ``events`` (True), ``time_event_outputs``,
+    ``state_event_outputs``, ``event_tolerance``, ``min_step``, ``state_saving`` ('predict'),
+    ``checkpoint_interval`` (100), ``respect_terminated`` (False), ``max_wall_time``,
+    ``progress``, ``log_lines`` (50), ``skip_unchanged_inputs`` (True), ``validate`` (True),
+    ``sink``, ``keep_samples`` (True), ``flush_interval`` (0.25 s), ``stop``.
 
     ``step_size``: the communication grid step h, also the longest step taken. ``output_interval``:
     a multiple of h (default h). ``record``: 'comp.var' names to record (default: every output).
@@ -115,10 +114,12 @@ def simulate(system: System, *, stop_time: float, step_size: float, start_time: 
     with direction -1 (falling only), +1 (rising only) or 0 (either). ``event_tolerance``: width
     of the final bracket in seconds (default 1e-12 s, or 4 spacings of doubles at the largest time
     if that is wider; a smaller value is refused). ``min_step``: shortest retry after fmi2Discard (default
-    h / 2**20). ``respect_terminated``: stop on a Discard whose fmi2Terminated status is true (the
+    h / 2**20). ``state_saving``: 'predict', 'always' or 'checkpoint' (:mod:`cosim.saving`), with a
+    checkpoint every ``checkpoint_interval`` steps. ``respect_terminated``: stop on a Discard whose fmi2Terminated status is true (the
     FMI 2.0 reading; pythonfmu sets it on every Discard, so the default retries). ``max_wall_time``:
     seconds of wall clock after which the run stops with :class:`MasterError` (checked before
     every step). ``progress(t, stop_time)``: called about every 1 % of simulated time.
+    ``log_lines``: the FMU log lines kept per FMU (for error messages).
     ``skip_unchanged_inputs``: no fmi2Set call for inputs whose values equal the ones set last (an
     input keeps its value, FMI 2.0 section 4.2.1); set False for FMUs whose setters do more than
     store the value. After every rollback all inputs are set again. ``validate``: check each
@@ -134,24 +135,13 @@ def simulate(system: System, *, stop_time: float, step_size: float, start_time: 
     true, ends the run at the next step boundary with status 'interrupted' (set it from a signal
     handler: nothing is raised inside an FMU call).
     """
-    return Master(system, stop_time=stop_time, step_size=step_size, start_time=start_time,
-                  output_interval=output_interval, record=record, events=events,
-                  time_event_outputs=time_event_outputs, state_event_outputs=state_event_outputs,
-                  event_tolerance=event_tolerance, min_step=min_step, state_saving=state_saving,
-                  checkpoint_interval=checkpoint_interval, respect_terminated=respect_terminated,
-                  max_wall_time=max_wall_time, progress=progress, log_lines=log_lines,
-                  skip_unchanged_inputs=skip_unchanged_inputs, validate=validate, sink=sink,
-                  keep_samples=keep_samples, flush_interval=flush_interval, stop=stop).run()
+    _check_system(system)
+    return Master(system, Options.from_keywords("simulate", options)).run()
 
 
-def _number(field: str, value, *, positive=False, allow_none=False):
-    if value is None and allow_none:
-        return None
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(float(value)):
-        raise ConfigurationError(field, value, "must be a finite number")
-    if positive and value <= 0:
-        raise ConfigurationError(field, value, "must be > 0")
-    return float(value)
+def _check_system(system) -> None:
+    if not isinstance(system, System):
+        raise ConfigurationError("system", type(system).__name__, "must be a cosim.System")
 
 
 def _check_parameter(unit: Unit, var: str, value, field: str) -> None:
@@ -192,84 +182,28 @@ def _declared_bounds(v) -> tuple[float, float]:
     return bound("min", -math.inf), bound("max", math.inf)
 
 
-def exact_step(t: float, t_end: float) -> float:
-    """A step h > 0 with ``t + h == t_end`` in floating point whenever such an h exists."""
-    h = t_end - t
-    for _ in range(4):
-        s = t + h
-        if s == t_end:
-            break
-        h = math.nextafter(h, math.inf if s < t_end else -math.inf)
-    return h
-
-
 class Master:
     """A compiled co-simulation: see :func:`simulate` for the options. ``run()`` may be called once."""
 
-    def __init__(self, system: System, *, stop_time: float, step_size: float, start_time: float = 0.0,
-                 output_interval: float | None = None, record: Sequence[str] | None = None,
-                 events: bool = True, time_event_outputs=None, state_event_outputs=None,
-                 event_tolerance: float | None = None, min_step: float | None = None,
-                 state_saving: str = "predict", checkpoint_interval: int = 100,
-                 respect_terminated: bool = False, max_wall_time: float | None = None,
-                 progress: ProgressCallback | None = None, log_lines: int = 50,
-                 skip_unchanged_inputs: bool = True, validate: bool = True,
-                 sink=None, keep_samples: bool = True, flush_interval: float = 0.25, stop=None):
-        if not isinstance(system, System):
-            raise ConfigurationError("system", type(system).__name__, "must be a cosim.System")
+    def __init__(self, system: System, options: Options | None = None, **keywords):
+        _check_system(system)
+        if options is None:
+            options = Options.from_keywords("Master", keywords)
+        elif keywords or not isinstance(options, Options):
+            raise TypeError("Master(system, options) takes a cosim.options.Options and no further keywords")
         self.system = system
-        self.t0 = _number("start_time", start_time)
-        self.t_stop = _number("stop_time", stop_time)
-        if self.t_stop <= self.t0:
-            raise ConfigurationError("stop_time", stop_time, f"must be > start_time = {start_time}")
-        self.h = _number("step_size", step_size, positive=True)
-        t_big = max(abs(self.t0), abs(self.t_stop))
-        spacing = math.ulp(t_big)
-        if self.h < GRID_RESOLUTION * spacing:
-            raise ConfigurationError("step_size", step_size,
-                                     f"too short for times up to {t_big!r} s, where doubles are {spacing!r} s apart: "
-                                     f"the grid t0 + n*h needs h >= {GRID_RESOLUTION * spacing!r} s there ({GRID_RESOLUTION} "
-                                     "spacings, every step exact to 1e-6); use a longer step or a start time nearer 0")
-        span = self.t_stop - self.t0
-        n = span / self.h
-        self.n_steps = max(1, round(n)) if abs(n - round(n)) <= 1e-9 * max(1.0, n) else math.ceil(n)
-        oi = self.h if output_interval is None else _number("output_interval", output_interval, positive=True)
-        k = oi / self.h
-        if abs(k - round(k)) > 1e-9 * max(1.0, k) or round(k) < 1:
-            raise ConfigurationError("output_interval", output_interval, f"must be a whole multiple of step_size = {step_size}")
-        self.record_every = int(round(k))
-        self.events_on = bool(events)
-        tol_floor = 4.0 * spacing
-        if event_tolerance is None:
-            event_tolerance = max(1e-12, tol_floor)
-        self.tol = _number("event_tolerance", event_tolerance, positive=True)
-        if self.tol < tol_floor:
-            raise ConfigurationError("event_tolerance", event_tolerance,
-                                     f"smaller than 4 spacings of doubles at t = {t_big!r} s: needs >= {tol_floor!r} s "
-                                     "(an event cannot be bracketed closer than the time can be written)")
-        self.min_step = self.h / 2.0 ** 20 if min_step is None else _number("min_step", min_step, positive=True)
-        if state_saving not in ("predict", "always", "checkpoint"):
-            raise ConfigurationError("state_saving", state_saving, "must be 'predict', 'always' or 'checkpoint'")
-        self.state_saving = state_saving
-        if isinstance(checkpoint_interval, bool) or not isinstance(checkpoint_interval, int) or checkpoint_interval < 1:
-            raise ConfigurationError("checkpoint_interval", checkpoint_interval, "must be an int >= 1")
-        self.checkpoint_interval = checkpoint_interval
-        self.respect_terminated = bool(respect_terminated)
-        self.max_wall_time = _number("max_wall_time", max_wall_time, positive=True, allow_none=True)
-        if progress is not None and not callable(progress):
-            raise ConfigurationError("progress", progress, "must be callable(t, stop_time)")
-        self.progress = progress
-        self.skip_unchanged_inputs = bool(skip_unchanged_inputs)
-        if sink is not None and not callable(getattr(sink, "write", None)):
-            raise ConfigurationError("sink", sink, "must have a write(rows) method")
-        self.sink = sink
-        self.keep_samples = bool(keep_samples) or sink is None
-        self.flush_interval = _number("flush_interval", flush_interval, positive=True)
-        if stop is not None and not hasattr(stop, "requested"):
-            raise ConfigurationError("stop", stop, "must have a `requested` attribute (e.g. cosim.StopRequest())")
-        self.stop = stop
+        self.options = o = options
+        self.t0, self.t_stop, self.h = o.start_time, o.stop_time, o.step_size
+        self.n_steps, self.record_every = o.n_steps, o.record_every
+        self.events_on, self.tol, self.min_step = o.events, o.tolerance, o.shortest_step
+        self.state_saving, self.checkpoint_interval = o.state_saving, o.checkpoint_interval
+        self.respect_terminated, self.max_wall_time = o.respect_terminated, o.max_wall_time
+        self.progress, self.skip_unchanged_inputs = o.progress, o.skip_unchanged_inputs
+        self.sink, self.keep_samples, self.flush_interval, self.stop = o.sink, o.keep_samples, o.flush_interval, o.stop
         self._ran = False
         self._exchange_time = [self.t0]
+        log_lines, validate = o.log_lines, o.validate
+        time_event_outputs, state_event_outputs, record = o.time_event_outputs, o.state_event_outputs, o.record
 
         router: dict = {}
         self.units = [Unit(c.name, c.fmu_path, log_lines, router, validate) for c in system.components]
@@ -368,193 +302,16 @@ class Master:
 
     # ------------------------------------------------------------------------------------------
     def _compile(self):
-        """Prebuilt ctypes calls: exchange plan, left-value capture, record columns, event slots.
-
-        One fmi2Get<kind> per FMU and kind reads, in the first wave that reads that FMU's values of
-        that kind, also every output of that kind read in a later wave (the feedthrough outputs, into
-        the tail of the same buffer). A later wave reads them again (into that tail) only when an
-        input of the FMU was set since: an FMU left untouched between two reads returns the same
-        values (nothing but gets happens to it in between), so a step on which no input of the FMU
-        changed (``skip_unchanged_inputs``) saves the second call."""
-        slot = {}            # (comp, var) -> (buffer, index) of the latest value read
-        plan = []            # (is_set, fn, component, vr, n, buffer, copies, unit, reset flag, test flag)
-        gets_only = []
-        groups_in_order = []  # (is_get, comp, kind, names) per wave and group, in exchange order
-        for wave in self.waves:
-            groups: dict = {}
-            for kind_op, comp, var in wave:
-                u = self.by_name[comp]
-                groups.setdefault((comp, u.kind(var)), []).append(var)
-            for (comp, kind), names in groups.items():
-                groups_in_order.append((wave[0][0] == "get", comp, kind, names))
-        later: dict = {}     # (comp, kind) -> names read in later waves (appended to the first read)
-        first: dict = {}
-        for g, (is_get, comp, kind, names) in enumerate(groups_in_order):
-            if is_get:
-                if (comp, kind) in first:
-                    later[(comp, kind)] += names
-                else:
-                    first[(comp, kind)] = g
-                    later[(comp, kind)] = []
-        flags = {key: f"D{k}" for k, key in enumerate(first) if later[key]}  # "an input was set since the read"
-        offset: dict = {}    # (comp, kind) -> (buffer, next free index in its tail)
-        for g, (is_get, comp, kind, names) in enumerate(groups_in_order):
-            u = self.by_name[comp]
-            vrs = [u.variables[n].valueReference for n in names]
-            if is_get and first[(comp, kind)] == g:
-                tail = later[(comp, kind)]
-                fn, c, vr, n, buf = u.getter(kind, vrs + [u.variables[n_].valueReference for n_ in tail])
-                for i, name in enumerate(names + tail):
-                    slot[(comp, name)] = (buf, i)
-                offset[(comp, kind)] = (buf, len(names))
-                op = (False, fn, c, vr, n, buf, (), u, flags.get((comp, kind)), None)
-                plan.append(op)
-                gets_only.append(op)
-            elif is_get:
-                buf0, start = offset[(comp, kind)]
-                fn, c, vr, n, _own = u.getter(kind, vrs)
-                view = (buf0._type_ * n).from_buffer(buf0, start * ctypes.sizeof(buf0._type_))
-                offset[(comp, kind)] = (buf0, start + n)
-                plan.append((False, fn, c, vr, n, view, (), u, None, flags[(comp, kind)]))
-            else:
-                fn, c, vr, n, buf = u.setter(kind, vrs)
-                copies = []
-                for i, name in enumerate(names):
-                    sc, sv = next((a, b) for a, b, dc, dv in self.connections if dc == comp and dv == name)
-                    sbuf, si = slot[(sc, sv)]
-                    copies.append((i, sbuf, si) + self.transforms[(comp, name)])
-                marks = tuple(f for (fc, _k), f in flags.items() if fc == comp)
-                plan.append((True, fn, c, vr, n, buf, tuple(copies), u, marks, None))
-        self.plan = plan
-        self.gets_only = gets_only
-        extra: dict = {}
-        for name in self.record_names:
-            comp, var = name.split(".", 1)
-            if (comp, var) not in slot:
-                u = self.by_name[comp]
-                extra.setdefault((comp, u.kind(var)), []).append(var)
-        self.extra_gets = []
-        for (comp, kind), names in extra.items():
-            u = self.by_name[comp]
-            fn, c, vr, n, buf = u.getter(kind, [u.variables[n_].valueReference for n_ in names])
-            for i, name in enumerate(names):
-                slot[(comp, name)] = (buf, i)
-            self.extra_gets.append((False, fn, c, vr, n, buf, (), u, None, None))
-        self.record_slots = [slot[tuple(n.split(".", 1))] for n in self.record_names]
-        self.te_slots = [slot[(c, v)] + (c, v) for c, v in self.time_event_vars]
-        self.se_slots = [slot[(c, v)] + (c, v, d) for c, v, d in self.state_event_vars]
+        """The exchange plan and the read slots (:func:`cosim.plan.compile_plan`)."""
+        p = self._plan = compile_plan(self.by_name, self.waves, self.connections, self.transforms, self.record_names,
+                                      self.time_event_vars, self.state_event_vars)
+        self.plan, self.gets_only, self.extra_gets = p.exchange, p.gets_only, p.extra_gets
+        self.record_slots, self.te_slots, self.se_slots = p.record_slots, p.te_slots, p.se_slots
 
     def _codegen(self):
-        """Straight-line Python for the per-step work (no loops, no tuple unpacking): the exchange
-        plan, the left-value capture, the record row, the switching-function read and the step of
-        every FMU, each a generated function over prebuilt ctypes objects."""
-        env = {"FmuCallFailed": FmuCallFailed}
-
-        def fail_fn(u):
-            def fail(name, st):
-                u.status = max(u.status, st)
-                raise FmuCallFailed(u, name, st)
-            return fail
-
-        skip = self.skip_unchanged_inputs
-        clock = self._exchange_time  # [t] of the values being exchanged (set by step_all/advance)
-        env["T"] = clock
-
-        def nonfinite_fn(dst_unit, vr):
-            names = {v.valueReference: v.name for v in dst_unit.md.modelVariables}
-
-            def nonfinite(i, value):
-                dst_var = names[vr[i]]
-                sc, sv = next((a, b) for a, b, dc, dv in self.connections if dc == dst_unit.name and dv == dst_var)
-                raise _NonFinite(sc, sv, dst_unit.name, dst_var, value, clock[0])
-            return nonfinite
-
-        vr_names = {u.name: {v.valueReference: v.name for v in u.md.modelVariables} for u in self.units}
-        time_event_vars = set(self.time_event_vars)
-        env["NEGINF"] = -math.inf
-
-        def bad_output_fn(unit, vr, n, buf, announcing):
-            names = vr_names[unit.name]
-
-            def bad_output():
-                i = next(i for i in range(n) if not (math.isfinite(buf[i]) or (i in announcing and buf[i] == math.inf)))
-                raise _BadOutput(unit.name, names[vr[i]], buf[i], clock[0])
-            return bad_output
-
-        def exchange_src(fname, ops):
-            lines = [f"def {fname}():", "    global FORCE"]
-            for k, (is_set, fn, c, vr, n, buf, copies, u, reset, test) in enumerate(ops):
-                key = f"{fname}_{k}"
-                env.update({f"f_{key}": fn, f"c_{key}": c, f"v_{key}": vr, f"b_{key}": buf, f"x_{key}": fail_fn(u)})
-                ind = "    "
-                if test is not None:  # a later read: only if an input of this FMU was set since the first
-                    if fname == "xgets":
-                        continue  # the first read of xgets got these too, with no set in between
-                    lines.append(f"    if {test}:")
-                    ind = "        "
-                if is_set:
-                    values = []
-                    for i, sbuf, si, factor, offset in copies:
-                        env[f"s_{key}_{i}"] = sbuf
-                        v = f"s_{key}_{i}[{si}]"
-                        if factor != 1.0:
-                            v = f"{factor!r} * {v}"
-                        if offset != 0.0:
-                            v = f"({v} + {offset!r})"
-                        values.append((i, v))
-                    if skip:  # the set buffer still holds the values set last time
-                        cond = " or ".join(f"b_{key}[{i}] != {v}" for i, v in values)
-                        lines.append(f"    if FORCE or {cond}:")
-                        ind = "        "
-                    for i, v in values:
-                        lines.append(f"{ind}b_{key}[{i}] = {v}")
-                    if fn.__name__ == "fmi2SetReal":  # x - x is 0.0 for every finite x, NaN for NaN and inf
-                        env[f"n_{key}"] = nonfinite_fn(u, vr)
-                        for i, _v in values:
-                            lines.append(f"{ind}if b_{key}[{i}] - b_{key}[{i}] != 0.0: n_{key}({i}, b_{key}[{i}])")
-                lines.append(f"{ind}st = f_{key}(c_{key}, v_{key}, {n}, b_{key})")
-                lines.append(f"{ind}if st > 1: x_{key}({fn.__name__!r}, st)")
-                if not is_set and fn.__name__ == "fmi2GetReal":  # x * 0.0 is 0.0 for finite x, NaN otherwise
-                    announcing = [i for i in range(n) if (u.name, vr_names[u.name][vr[i]]) in time_event_vars]
-                    env[f"o_{key}"] = bad_output_fn(u, vr, n, buf, announcing)
-                    probe = " + ".join(f"b_{key}[{i}] * 0.0" for i in range(n) if i not in announcing)
-                    tests = [f"{probe} != 0.0"] if probe else []
-                    tests += [f"not b_{key}[{i}] > NEGINF" for i in announcing]  # +inf: no event announced
-                    lines.append(f"{ind}if {' or '.join(tests)}: o_{key}()")
-                if is_set:
-                    lines.extend(f"{ind}{f} = True" for f in reset)
-                elif reset is not None and fname != "xgets":
-                    lines.append(f"{ind}{reset} = False")
-            if fname == "xplan":
-                lines.append("    FORCE = False")
-            lines.append("    return None")
-            return "\n".join(lines)
-
-        env["FORCE"] = True
-
-        src = [exchange_src("xplan", self.plan), exchange_src("xgets", self.gets_only),
-               exchange_src("xextra", self.extra_gets)]
-        cols = []
-        for j, (b, i) in enumerate(self.record_slots):
-            env[f"r_{j}"] = b
-            cols.append(f"r_{j}[{i}]")
-        src.append("def row(t):\n" + ("    xextra()\n" if self.extra_gets else "") +
-                   f"    return [t, {', '.join(cols)}]")
-        svals = []
-        for j, (b, i, *_rest) in enumerate(self.se_slots):
-            env[f"z_{j}"] = b
-            svals.append(f"z_{j}[{i}]")
-        src.append(f"def read_s():\n    return [{', '.join(svals)}]")
-        lines = ["def step_all(t, h):", "    T[0] = t + h"]
-        for k, u in enumerate(self.units):
-            env.update({f"d_{k}": u.do_step_fn, f"dc_{k}": u.component, f"dx_{k}": fail_fn(u)})
-            lines.append(f"    st = d_{k}(dc_{k}, t, h, {self._no_set_prior})")
-            lines.append(f"    if st > 1: dx_{k}('fmi2DoStep', st)")
-        src.append("\n".join(lines))
-        # advance(t, h): step_all then xplan, inlined into one function (one Python call per step)
-        xplan_body = src[0].split("\n")[2:]  # without the def line and the global statement
-        src.append("def advance(t, h):\n    global FORCE\n" + "\n".join(lines[1:]) + "\n" + "\n".join(xplan_body))
-        exec(compile("\n\n".join(src) + "\n", "<cosim-generated>", "exec"), env)
+        """The generated per-step functions (:func:`cosim.plan.generate`)."""
+        env = generate(self._plan, self.units, self.connections, self.time_event_vars, self.skip_unchanged_inputs,
+                       self._exchange_time, self._no_set_prior)
         self._env = env  # env["FORCE"] = True makes the next exchange set every input (after a rollback)
         self._xplan, self._xgets, self._row_fn = env["xplan"], env["xgets"], env["row"]
         self._read_s, self._step_all, self._advance = env["read_s"], env["step_all"], env["advance"]
@@ -599,63 +356,10 @@ class Master:
 
     # -- stepping ---------------------------------------------------------------------------------
     def _locate(self, t_a, t_b, sa, sb, first_guess=None):
-        """Bracket the first sign change in (t_a, t_b] (Illinois regula falsi, bisection safeguard).
-
-        The FMUs are at t_b after the exchange on entry; on return they are at the right end b of a
-        bracket narrower than the tolerance, exchanged, and the left row at b is returned too.
-        ``first_guess``: the first trial time (used when the step ended at a time event: a
-        switching function that changes sign exactly there is settled by one trial at
-        ``t_b - tol`` instead of a bisection towards a root that is the step end itself)."""
+        """Bracket the first sign change in (t_a, t_b] (:func:`cosim.events.locate`), from a
+        snapshot at t_a (restored and replayed to if the last one is older)."""
         self._ensure_snapshot_at(t_a)
-        dirs = [d for *_, d in self.se_slots]
-        a, b, fa, fb = t_a, t_b, list(sa), list(sb)
-        wa = wb = 1.0
-        last_side = 0
-        widths = [b - a]
-        for _ in range(200):
-            if b - a <= self.tol:
-                break
-            c = None
-            for i, d in enumerate(dirs):
-                if _crossed(fa[i], fb[i], d):
-                    ya, yb = fa[i] * wa, fb[i] * wb
-                    ci = a + (b - a) * (ya / (ya - yb)) if ya != yb else 0.5 * (a + b)
-                    c = ci if c is None else min(c, ci)
-            if len(widths) >= 3 and widths[-1] > 0.5 * widths[-2]:
-                c = 0.5 * (a + b)  # the last step did not halve the bracket (a jump in s?): bisect
-            if c is None or not (c == c):
-                c = 0.5 * (a + b)
-            if first_guess is not None and len(widths) == 1:
-                c = first_guess
-            q = 0.25 * self.tol
-            c = min(max(c, a + q), b - q)
-            self._rollback_to_snapshot()
-            h = exact_step(t_a, c)
-            self._step_all(t_a, h)
-            c = t_a + h
-            self._xplan()
-            fc = self._s_values()
-            if any(_crossed(fa[i], fc[i], d) for i, d in enumerate(dirs)):
-                b, fb = c, fc
-                wb = 1.0
-                wa = wa * 0.5 if last_side == -1 else 1.0
-                last_side = -1
-            else:
-                a, fa = c, fc
-                wa = 1.0
-                wb = wb * 0.5 if last_side == 1 else 1.0
-                last_side = 1
-            widths.append(b - a)
-        # final: step from t_a to b once more, capture the left values, exchange
-        self._rollback_to_snapshot()
-        h = exact_step(t_a, b)
-        self._step_all(t_a, h)
-        b = t_a + h
-        left = self._left_row(b)
-        self._xplan()
-        fb = self._s_values()
-        crossed = [i for i, d in enumerate(dirs) if _crossed(sa[i], fb[i], d)]
-        return b, h, left, fb, crossed
+        return locate(_Stepper(self), t_a, t_b, sa, sb, [d for *_, d in self.se_slots], self.tol, first_guess)
 
     # ------------------------------------------------------------------------------------------
     def run(self) -> Result:
@@ -696,14 +400,14 @@ class Master:
                 raise MasterError(f"{e.function} of `{u.name}` returned fmi2{STATUS[e.status]} at t = {self._t!r} s",
                                   status=STATUS[e.status].lower(), component=u.name, function=e.function,
                                   time=self._t, log=list(u.log)) from None
-            except _BadOutput as e:
+            except BadOutput as e:
                 u = self.by_name[e.comp]
                 raise MasterError(f"output `{e.comp}.{e.var}` = {e.value!r} at t = {e.time!r} s: an error of `{e.comp}` "
                                   "(FMU outputs must be finite); the run stopped, rows before are kept",
                                   status="non-finite",
                                   component=e.comp, function="fmi2GetReal", time=e.time,
                                   log=list(u.log) or ["(the FMU logged nothing)"]) from None
-            except _NonFinite as e:
+            except NonFiniteInput as e:
                 src = self.by_name[e.src_comp]
                 raise MasterError(f"output `{e.src_comp}.{e.src_var}` = {e.value!r} at t = {e.time!r} s cannot drive "
                                   f"`{e.dst_comp}.{e.dst_var}`: connections carry finite values only (the run "
@@ -811,9 +515,9 @@ class Master:
         time_events = self.time_events_on
         locate = self.locate_on
         watch_s = bool(se)
-        always = self.state_saving == "always"
-        predict = locate and self.state_saving == "predict"
         snap_needed = locate or (self.events_on and self.discard_retry)
+        saving = policy(self.state_saving, self.checkpoint_interval, locate) if snap_needed else None
+        snapshot_before = None if saving is None else saving.snapshot_before
         record_every = self.record_every
         deadline = None if self.max_wall_time is None else wall0 + self.max_wall_time
         progress = self.progress
@@ -825,7 +529,6 @@ class Master:
         flush_dt = self.flush_interval
         next_flush = clock() + flush_dt
         stop = self.stop
-        K = self.checkpoint_interval
         replay = None
         best = math.inf
 
@@ -861,26 +564,10 @@ class Master:
                             t_end = best
                         elif best > t_grid + tol:
                             ev = None
-                # state saving before the step (see the module docstring)
-                if snap_needed:
-                    if always or len(replay) >= K:
-                        self._snapshot(t)
-                        replay = self._replay
-                    elif predict:
-                        if s_prev is None:
-                            hit = True
-                        else:
-                            hit = False
-                            r2 = 2.0 * (t_end - t) / h_prev
-                            for k in ns:
-                                a = s_cur[k]
-                                p = a + r2 * (a - s_prev[k])
-                                if a == 0.0 or (a > 0.0) != (p > 0.0):
-                                    hit = True
-                                    break
-                        if hit:
-                            self._snapshot(t)
-                            replay = self._replay
+                # state saving before the step (the policy's answer, cosim.saving)
+                if snapshot_before is not None and snapshot_before(len(replay), t, t_end, s_cur, s_prev, h_prev):
+                    self._snapshot(t)
+                    replay = self._replay
                 h = t_end - t
                 if t + h != t_end:
                     h = exact_step(t, t_end)
@@ -1017,27 +704,25 @@ class _Stopped(Exception):
         super().__init__(reason)
 
 
-class _BadOutput(Exception):
-    """Internal: an FMU returned a NaN or infinite Real output (an error of that FMU)."""
+class _Stepper:
+    """The master as :func:`cosim.events.locate` steps it (its ``Stepper`` contract)."""
 
-    def __init__(self, comp, var, value, time):
-        self.comp, self.var, self.value, self.time = comp, var, float(value), float(time)
-        super().__init__(f"{comp}.{var} = {value!r}")
+    __slots__ = ("_m",)
 
+    def __init__(self, master: Master):
+        self._m = master
 
-class _NonFinite(Exception):
-    """Internal: a NaN or infinite output about to be set on a connected input."""
+    def rollback(self):
+        self._m._rollback_to_snapshot()
 
-    def __init__(self, src_comp, src_var, dst_comp, dst_var, value, time):
-        self.src_comp, self.src_var, self.dst_comp, self.dst_var = src_comp, src_var, dst_comp, dst_var
-        self.value, self.time = value, time
-        super().__init__(f"{src_comp}.{src_var} = {value!r}")
+    def step_all(self, t, h):
+        self._m._step_all(t, h)
 
+    def exchange(self):
+        self._m._xplan()
 
-def _crossed(sa: float, sb: float, direction: int) -> bool:
-    """A sign change from ``sa`` to ``sb`` in the given direction (a start at exactly 0 is none)."""
-    if sa > 0.0:
-        return sb <= 0.0 and direction <= 0
-    if sa < 0.0:
-        return sb >= 0.0 and direction >= 0
-    return False
+    def read_s(self):
+        return self._m._s_values()
+
+    def left_row(self, t):
+        return self._m._left_row(t)
