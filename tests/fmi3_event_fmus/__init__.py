@@ -90,7 +90,7 @@ EVENT_FMUS: dict[str, EventModel] = {
         (_time(),
          Variable("h0", "Float64", "parameter", "fixed", "Initial height (at rest)", "m", 1.0, 0.0),
          Variable("g", "Float64", "parameter", "fixed", "Gravity acceleration", "m/s2", 9.81, 1e-9),
-         Variable("e", "Float64", "parameter", "fixed", "Coefficient of restitution", "", 0.7, 0.0, 1.0 - 1e-9),
+         Variable("e", "Float64", "parameter", "fixed", "Coefficient of restitution", "", 0.7, 0.0, 1.0),
          Variable("v_min", "Float64", "parameter", "fixed", "Slowest rebound: slower, the ball rests", "m/s", 0.1,
                   1e-9),
          Variable("h", "Float64", "output", "continuous", "Height of the ball", "m"),

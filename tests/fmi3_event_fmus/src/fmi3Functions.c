@@ -431,17 +431,21 @@ fmi3Status fmi3SetClock(fmi3Instance instance, const fmi3ValueReference valueRef
     return noneOfType(instance, "fmi3SetClock", nValueReferences);
 }
 
-/* ---- FMU state: the Snapshot behind a header ----------------------------------------------------- */
+/* ---- FMU state: the Snapshot behind a header that says whose it is ------------------------------ */
 typedef struct {
     char magic[8];
     char token[48];
-    size_t size;
+    size_t size; /* of the whole SavedState */
+} Header;
+
+typedef struct {
+    Header header;
     Snapshot s;
 } SavedState;
 
-static bool ours(ModelInstance *comp, const char *fn, const SavedState *saved) {
-    if (saved && memcmp(saved->magic, MAGIC, sizeof MAGIC) == 0 && saved->size == sizeof *saved &&
-        strncmp(saved->token, INSTANTIATION_TOKEN, sizeof saved->token) == 0)
+static bool ours(ModelInstance *comp, const char *fn, const Header *header) {
+    if (header && memcmp(header->magic, MAGIC, sizeof MAGIC) == 0 &&
+        strncmp(header->token, INSTANTIATION_TOKEN, sizeof header->token) == 0 && header->size == sizeof(SavedState))
         return true;
     logError(comp, "%s: not an FMU state of this model (" STRINGIFY(MODEL_IDENTIFIER) ")", fn);
     return false;
@@ -454,9 +458,9 @@ fmi3Status fmi3GetFMUState(fmi3Instance instance, fmi3FMUState *FMUState) {
         logError(COMP, "fmi3GetFMUState: out of memory");
         return fmi3Error;
     }
-    memcpy(saved->magic, MAGIC, sizeof MAGIC);
-    strncpy(saved->token, INSTANTIATION_TOKEN, sizeof saved->token);
-    saved->size = sizeof *saved;
+    memcpy(saved->header.magic, MAGIC, sizeof MAGIC);
+    strncpy(saved->header.token, INSTANTIATION_TOKEN, sizeof saved->header.token);
+    saved->header.size = sizeof *saved;
     saved->s = COMP->s;
     *FMUState = saved;
     return fmi3OK;
@@ -495,13 +499,15 @@ fmi3Status fmi3SerializeFMUState(fmi3Instance instance, fmi3FMUState FMUState, f
 fmi3Status fmi3DeserializeFMUState(fmi3Instance instance, const fmi3Byte serializedState[], size_t size,
                                    fmi3FMUState *FMUState) {
     if (!COMP || !FMUState) return fmi3Error;
+    Header header;
+    if (size >= sizeof header) memcpy(&header, serializedState, sizeof header);
+    if (!ours(COMP, "fmi3DeserializeFMUState", size >= sizeof header ? &header : NULL)) return fmi3Error;
     SavedState copy;
     if (size != sizeof copy) {
         logError(COMP, "fmi3DeserializeFMUState: `size` = %zu: a state of this model has %zu bytes", size, sizeof copy);
         return fmi3Error;
     }
     memcpy(&copy, serializedState, sizeof copy);
-    if (!ours(COMP, "fmi3DeserializeFMUState", &copy)) return fmi3Error;
     SavedState *saved = *FMUState ? (SavedState *)*FMUState : malloc(sizeof *saved);
     if (!saved) {
         logError(COMP, "fmi3DeserializeFMUState: out of memory");
