@@ -18,7 +18,8 @@ from fmpy.fmi1 import FMICallException
 from fmpy.fmi3 import FMU3Slave
 from fmpy.validation import validate_fmu
 
-from fmi3_event_fmus import EVENT_FMUS, bounce_times, build_event_fmu, sawtooth_event_times, stair_event_times
+from fmi3_event_fmus import (EVENT_FMUS, bounce_times, build_event_fmu, sawtooth_event_times, stair_event_times,
+                             stair_levels)
 
 #: (use_event_mode, early_return_allowed) of fmpy.simulate_fmu
 MODES = [(False, False), (False, True), (True, False), (True, True)]
@@ -122,7 +123,8 @@ def test_sawtooth_constant_input(fmus, event_mode, early_return):
 def test_sawtooth_fed_with_the_stair(fmus, event_mode, early_return):
     """u = Stair's y (1 + k from k * 0.3 s) as fmpy's input signal: fmpy steps to the signal's jumps, so the
     input changes exactly there, and the events follow the exact integral of the staircase."""
-    steps = [(k * 0.3, 1.0 + k) for k in range(7)]
+    steps = stair_levels(0.3, 1.0, 2.0)
+    assert steps[:3] == [(0.0, 1.0), (0.3, 2.0), (0.6, 3.0)] and len(steps) == 7
     rows = [(0.0, 1.0)]
     for t, u in steps[1:]:
         rows += [(t, rows[-1][1]), (t, u)]
@@ -212,20 +214,22 @@ def test_stair_announces_next_event_time(fmus):
         stop(slave)
 
 
-@pytest.mark.parametrize("name,parameters,step", [("BouncingBall", {}, 0.1), ("Stair", {}, 0.2),
-                                                  ("Sawtooth", {"u": 2.5}, 0.25)])
-def test_fmu_state_rollback_and_serialize(fmus, name, parameters, step):
+@pytest.mark.parametrize("name,counter,inputs,step", [("BouncingBall", "bounces", {}, 0.1), ("Stair", "y", {}, 0.2),
+                                                       ("Sawtooth", "count", {"u": 2.5}, 0.25)])
+def test_fmu_state_rollback_and_serialize(fmus, name, counter, inputs, step):
     """A master's rollback: save, step over an event, restore (the saved object and its serialized copy),
-    step again: the same values bit for bit; a shorter step from the restored state stops before the event."""
-    slave = start(fmus[name], True, True)
-    inputs = {k: v for k, v in parameters.items() if k == "u"}
-    for k, v in inputs.items():
-        slave.setFloat64([slave.vr[k]], [v])
+    step again: the same values bit for bit; a shorter step from the restored state stops before the
+    event. A state saved at the early return (the event not yet handled) comes back with it pending."""
+    slave = start(fmus[name], True, True, **inputs)
     float_vrs = [slave.vr[n] for n in slave.vr if n not in ("bounces", "count")]
     int_vrs = [slave.vr[n] for n in ("bounces", "count") if n in slave.vr]
 
     def values():
         return slave.getFloat64(float_vrs), slave.getInt32(int_vrs) if int_vrs else []
+
+    def count():
+        vr = [slave.vr[counter]]
+        return slave.getInt32(vr)[0] if counter in ("bounces", "count") else slave.getFloat64(vr)[0]
 
     try:
         time = 0.0
@@ -239,6 +243,7 @@ def test_fmu_state_rollback_and_serialize(fmus, name, parameters, step):
             assert not handling
             time = last
         after_event = values()
+        before = count()
         assert handling and early and time < last < time + step
         for restore in (lambda: slave.setFMUState(state),
                         lambda: slave.setFMUState(slave.deserializeFMUState(blob))):
@@ -249,8 +254,23 @@ def test_fmu_state_rollback_and_serialize(fmus, name, parameters, step):
             restore()
             short = 0.5 * (last - time)
             assert slave.doStep(time, short) == (False, False, False, time + short)
-            assert values() != after_event
-        assert len(blob) == len(slave.serializeFMUState(slave.getFMUState()))
+            assert count() == before  # no event before it
+        # the state at the early return: the event still pending, handled in event mode after the restore
+        handling, _, early, split_last = slave.doStep(time + short, step - short)
+        assert handling and early and abs(split_last - last) <= EVENT_TOL  # rounding of the split flight only
+        at_event, after_event = slave.serializeFMUState(slave.getFMUState()), values()
+        for _ in range(2):
+            slave.enterEventMode()
+            slave.updateDiscreteStates()
+            slave.enterStepMode()
+            handled = values()
+            assert count() > before
+            slave.setFMUState(slave.deserializeFMUState(at_event))
+            assert values() == after_event
+        slave.enterEventMode()
+        slave.updateDiscreteStates()
+        assert values() == handled
+        assert len(blob) == len(at_event)
     finally:
         stop(slave)
 

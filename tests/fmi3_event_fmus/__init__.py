@@ -29,17 +29,16 @@ import hashlib
 import math
 import shutil
 import tempfile
-import zipfile
 from dataclasses import dataclass
 from fractions import Fraction
 from pathlib import Path
 from xml.etree.ElementTree import Element, SubElement, indent, tostring
 
 from build_scripts import toolchain
-from build_scripts.plant_fmu import fmi_headers
+from build_scripts.plant_fmu import _archive, fmi_headers
 
 __all__ = ["EVENT_FMUS", "build_event_fmu", "model_description", "variables_header", "stair_event_times",
-           "bounce_times", "sawtooth_event_times"]
+           "stair_levels", "bounce_times", "sawtooth_event_times"]
 
 HERE = Path(__file__).resolve().parent
 
@@ -238,13 +237,7 @@ def build_event_fmu(name: str, out_dir: str | Path, platforms=(PLATFORM,)) -> Pa
         for _, job in jobs:
             toolchain.finish(job)
         (stage / "modelDescription.xml").write_bytes(model_description(name, token))
-        target = out / f"{name}.fmu"
-        partial = out / f".{name}.fmu.partial"
-        with zipfile.ZipFile(partial, "w", zipfile.ZIP_DEFLATED) as archive:
-            for path in sorted(stage.rglob("*")):
-                if path.is_file():
-                    archive.write(path, path.relative_to(stage).as_posix())
-        partial.replace(target)
+        target = _archive(stage, out / f"{name}.fmu")  # written under a temporary name, then renamed
     return target
 
 
@@ -264,6 +257,13 @@ def bounce_times(h0: float = 1.0, g: float = 9.81, e: float = 0.7, v_min: float 
         times.append(times[-1] + 2.0 * e**n * v1 / g)
         n += 1
     return times
+
+
+def stair_levels(period: float = 0.3, height: float = 1.0, stop_time: float = 2.0) -> list[tuple[float, float]]:
+    """Stair's output as [(t_k, y_k)]: y = height * (1 + k) from t_k = k * period (t_0 = 0); fed to
+    Sawtooth's ``u``, :func:`sawtooth_event_times` ``(threshold, stair_levels(...), stop_time)`` gives the
+    coupled pair's events."""
+    return [(0.0, height)] + [(t, height * (1.0 + k)) for k, t in enumerate(stair_event_times(period, stop_time), 1)]
 
 
 def sawtooth_event_times(threshold: float, rate_steps: list[tuple[float, float]], stop_time: float) -> list[float]:

@@ -32,20 +32,16 @@ static void emit(ModelInstance *comp, fmi3Status status, const char *category, c
     if (logger) logger(comp->environment, status, category, text);
 }
 
-void logEvent(ModelInstance *comp, const char *format, ...) {
-    if (!comp->logEvents) return;
-    va_list args;
-    va_start(args, format);
-    emit(comp, fmi3OK, "logEvents", format, args);
-    va_end(args);
-}
-
-void logError(ModelInstance *comp, const char *format, ...) {
-    va_list args;
-    va_start(args, format);
-    emit(comp, fmi3Error, "logStatusError", format, args);
-    va_end(args);
-}
+#define LOG_FUNCTION(name, enabled, status, category)                                                 \
+    void name(ModelInstance *comp, const char *format, ...) {                                             \
+        va_list args;                                                                                     \
+        if (!(enabled)) return;                                                                           \
+        va_start(args, format);                                                                           \
+        emit(comp, status, category, format, args);                                                       \
+        va_end(args);                                                                                     \
+    }
+LOG_FUNCTION(logEvent, comp->logEvents, fmi3OK, "logEvents")
+LOG_FUNCTION(logError, true, fmi3Error, "logStatusError") /* errors even with logging off */
 
 static const char *stateName(ModelState state) {
     switch (state) {
@@ -524,156 +520,60 @@ static fmi3Status refuse(fmi3Instance instance, const char *what) {
     return fmi3Error;
 }
 
+/* a refused call's arguments are not looked at */
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wunused-parameter"
+#define REFUSED(name, why, ...) \
+    fmi3Status name(fmi3Instance instance, __VA_ARGS__) { return refuse(instance, #name ": " why); }
+#define NO_CLOCKS "this FMU has no clocks (its time events are announced through nextEventTime)"
+#define NOT_ME "not offered (a Co-Simulation test FMU)"
+#define VRS const fmi3ValueReference valueReferences[], size_t nValueReferences
+
 fmi3Status fmi3EnterConfigurationMode(fmi3Instance instance) {
     return refuse(instance, "fmi3EnterConfigurationMode: no structural parameters");
 }
-
 fmi3Status fmi3ExitConfigurationMode(fmi3Instance instance) {
     return refuse(instance, "fmi3ExitConfigurationMode: no structural parameters");
 }
-
 fmi3Status fmi3EvaluateDiscreteStates(fmi3Instance instance) {
     return refuse(instance, "fmi3EvaluateDiscreteStates: not provided (providesEvaluateDiscreteStates = false)");
 }
-
-fmi3Status fmi3GetNumberOfVariableDependencies(fmi3Instance instance, fmi3ValueReference valueReference,
-                                               size_t *nDependencies) {
-    UNUSED(valueReference), UNUSED(nDependencies);
-    return refuse(instance, "fmi3GetNumberOfVariableDependencies: see modelDescription.xml's ModelStructure");
-}
-
-fmi3Status fmi3GetVariableDependencies(fmi3Instance instance, fmi3ValueReference dependent,
-                                       size_t elementIndicesOfDependent[], fmi3ValueReference independents[],
-                                       size_t elementIndicesOfIndependents[], fmi3DependencyKind dependencyKinds[],
-                                       size_t nDependencies) {
-    UNUSED(dependent), UNUSED(elementIndicesOfDependent), UNUSED(independents);
-    UNUSED(elementIndicesOfIndependents), UNUSED(dependencyKinds), UNUSED(nDependencies);
-    return refuse(instance, "fmi3GetVariableDependencies: see modelDescription.xml's ModelStructure");
-}
-
-#define DERIVATIVE_ARGUMENTS                                                                                    \
-    fmi3Instance instance, const fmi3ValueReference unknowns[], size_t nUnknowns, const fmi3ValueReference knowns[], \
-        size_t nKnowns, const fmi3Float64 seed[], size_t nSeed, fmi3Float64 sensitivity[], size_t nSensitivity
-#define UNUSED_DERIVATIVE_ARGUMENTS                                                                            \
-    UNUSED(unknowns), UNUSED(nUnknowns), UNUSED(knowns), UNUSED(nKnowns), UNUSED(seed), UNUSED(nSeed),          \
-        UNUSED(sensitivity), UNUSED(nSensitivity)
-fmi3Status fmi3GetDirectionalDerivative(DERIVATIVE_ARGUMENTS) {
-    UNUSED_DERIVATIVE_ARGUMENTS;
-    return refuse(instance, "fmi3GetDirectionalDerivative: not provided");
-}
-
-fmi3Status fmi3GetAdjointDerivative(DERIVATIVE_ARGUMENTS) {
-    UNUSED_DERIVATIVE_ARGUMENTS;
-    return refuse(instance, "fmi3GetAdjointDerivative: not provided");
-}
-
-fmi3Status fmi3GetOutputDerivatives(fmi3Instance instance, const fmi3ValueReference valueReferences[],
-                                    size_t nValueReferences, const fmi3Int32 orders[], fmi3Float64 values[],
-                                    size_t nValues) {
-    UNUSED(valueReferences), UNUSED(nValueReferences), UNUSED(orders), UNUSED(values), UNUSED(nValues);
-    return refuse(instance, "fmi3GetOutputDerivatives: not provided (maxOutputDerivativeOrder = 0)");
-}
-
-/* clocks: none (the time events are announced through nextEventTime) */
-fmi3Status fmi3GetIntervalDecimal(fmi3Instance instance, const fmi3ValueReference valueReferences[],
-                                  size_t nValueReferences, fmi3Float64 intervals[], fmi3IntervalQualifier qualifiers[]) {
-    UNUSED(valueReferences), UNUSED(nValueReferences), UNUSED(intervals), UNUSED(qualifiers);
-    return refuse(instance, "fmi3GetIntervalDecimal: this FMU has no clocks");
-}
-
-fmi3Status fmi3GetIntervalFraction(fmi3Instance instance, const fmi3ValueReference valueReferences[],
-                                   size_t nValueReferences, fmi3UInt64 counters[], fmi3UInt64 resolutions[],
-                                   fmi3IntervalQualifier qualifiers[]) {
-    UNUSED(valueReferences), UNUSED(nValueReferences), UNUSED(counters), UNUSED(resolutions), UNUSED(qualifiers);
-    return refuse(instance, "fmi3GetIntervalFraction: this FMU has no clocks");
-}
-
-fmi3Status fmi3GetShiftDecimal(fmi3Instance instance, const fmi3ValueReference valueReferences[],
-                               size_t nValueReferences, fmi3Float64 shifts[]) {
-    UNUSED(valueReferences), UNUSED(nValueReferences), UNUSED(shifts);
-    return refuse(instance, "fmi3GetShiftDecimal: this FMU has no clocks");
-}
-
-fmi3Status fmi3GetShiftFraction(fmi3Instance instance, const fmi3ValueReference valueReferences[],
-                                size_t nValueReferences, fmi3UInt64 counters[], fmi3UInt64 resolutions[]) {
-    UNUSED(valueReferences), UNUSED(nValueReferences), UNUSED(counters), UNUSED(resolutions);
-    return refuse(instance, "fmi3GetShiftFraction: this FMU has no clocks");
-}
-
-fmi3Status fmi3SetIntervalDecimal(fmi3Instance instance, const fmi3ValueReference valueReferences[],
-                                  size_t nValueReferences, const fmi3Float64 intervals[]) {
-    UNUSED(valueReferences), UNUSED(nValueReferences), UNUSED(intervals);
-    return refuse(instance, "fmi3SetIntervalDecimal: this FMU has no clocks");
-}
-
-fmi3Status fmi3SetIntervalFraction(fmi3Instance instance, const fmi3ValueReference valueReferences[],
-                                   size_t nValueReferences, const fmi3UInt64 counters[],
-                                   const fmi3UInt64 resolutions[]) {
-    UNUSED(valueReferences), UNUSED(nValueReferences), UNUSED(counters), UNUSED(resolutions);
-    return refuse(instance, "fmi3SetIntervalFraction: this FMU has no clocks");
-}
-
-fmi3Status fmi3SetShiftDecimal(fmi3Instance instance, const fmi3ValueReference valueReferences[],
-                               size_t nValueReferences, const fmi3Float64 shifts[]) {
-    UNUSED(valueReferences), UNUSED(nValueReferences), UNUSED(shifts);
-    return refuse(instance, "fmi3SetShiftDecimal: this FMU has no clocks");
-}
-
-fmi3Status fmi3SetShiftFraction(fmi3Instance instance, const fmi3ValueReference valueReferences[],
-                                size_t nValueReferences, const fmi3UInt64 counters[], const fmi3UInt64 resolutions[]) {
-    UNUSED(valueReferences), UNUSED(nValueReferences), UNUSED(counters), UNUSED(resolutions);
-    return refuse(instance, "fmi3SetShiftFraction: this FMU has no clocks");
-}
-
-fmi3Status fmi3ActivateModelPartition(fmi3Instance instance, fmi3ValueReference clockReference,
-                                      fmi3Float64 activationTime) {
-    UNUSED(clockReference), UNUSED(activationTime);
-    return refuse(instance, "fmi3ActivateModelPartition: scheduled execution is not offered");
-}
-
-/* ---- Model Exchange: not offered ------------------------------------------------------------------ */
-#define NOT_ME "not offered (a Co-Simulation test FMU)"
 fmi3Status fmi3EnterContinuousTimeMode(fmi3Instance instance) {
     return refuse(instance, "fmi3EnterContinuousTimeMode: " NOT_ME);
 }
-
-fmi3Status fmi3CompletedIntegratorStep(fmi3Instance instance, fmi3Boolean noSetFMUStatePriorToCurrentPoint,
-                                       fmi3Boolean *enterEventMode, fmi3Boolean *terminateSimulation) {
-    UNUSED(noSetFMUStatePriorToCurrentPoint), UNUSED(enterEventMode), UNUSED(terminateSimulation);
-    return refuse(instance, "fmi3CompletedIntegratorStep: " NOT_ME);
-}
-
-fmi3Status fmi3SetTime(fmi3Instance instance, fmi3Float64 time) {
-    UNUSED(time);
-    return refuse(instance, "fmi3SetTime: " NOT_ME);
-}
-
-fmi3Status fmi3SetContinuousStates(fmi3Instance instance, const fmi3Float64 continuousStates[],
-                                   size_t nContinuousStates) {
-    UNUSED(continuousStates), UNUSED(nContinuousStates);
-    return refuse(instance, "fmi3SetContinuousStates: " NOT_ME);
-}
-
-fmi3Status fmi3GetContinuousStateDerivatives(fmi3Instance instance, fmi3Float64 derivatives[],
-                                             size_t nContinuousStates) {
-    UNUSED(derivatives), UNUSED(nContinuousStates);
-    return refuse(instance, "fmi3GetContinuousStateDerivatives: " NOT_ME);
-}
-
-fmi3Status fmi3GetEventIndicators(fmi3Instance instance, fmi3Float64 eventIndicators[], size_t nEventIndicators) {
-    UNUSED(eventIndicators), UNUSED(nEventIndicators);
-    return refuse(instance, "fmi3GetEventIndicators: " NOT_ME);
-}
-
-fmi3Status fmi3GetContinuousStates(fmi3Instance instance, fmi3Float64 continuousStates[], size_t nContinuousStates) {
-    UNUSED(continuousStates), UNUSED(nContinuousStates);
-    return refuse(instance, "fmi3GetContinuousStates: " NOT_ME);
-}
-
-fmi3Status fmi3GetNominalsOfContinuousStates(fmi3Instance instance, fmi3Float64 nominals[], size_t nContinuousStates) {
-    UNUSED(nominals), UNUSED(nContinuousStates);
-    return refuse(instance, "fmi3GetNominalsOfContinuousStates: " NOT_ME);
-}
+REFUSED(fmi3GetNumberOfVariableDependencies, "see modelDescription.xml's ModelStructure",
+        fmi3ValueReference valueReference, size_t *nDependencies)
+REFUSED(fmi3GetVariableDependencies, "see modelDescription.xml's ModelStructure", fmi3ValueReference dependent,
+        size_t elementIndicesOfDependent[], fmi3ValueReference independents[], size_t elementIndicesOfIndependents[],
+        fmi3DependencyKind dependencyKinds[], size_t nDependencies)
+REFUSED(fmi3GetDirectionalDerivative, "not provided", const fmi3ValueReference unknowns[], size_t nUnknowns,
+        const fmi3ValueReference knowns[], size_t nKnowns, const fmi3Float64 seed[], size_t nSeed,
+        fmi3Float64 sensitivity[], size_t nSensitivity)
+REFUSED(fmi3GetAdjointDerivative, "not provided", const fmi3ValueReference unknowns[], size_t nUnknowns,
+        const fmi3ValueReference knowns[], size_t nKnowns, const fmi3Float64 seed[], size_t nSeed,
+        fmi3Float64 sensitivity[], size_t nSensitivity)
+REFUSED(fmi3GetOutputDerivatives, "not provided (maxOutputDerivativeOrder = 0)", VRS, const fmi3Int32 orders[],
+        fmi3Float64 values[], size_t nValues)
+REFUSED(fmi3GetIntervalDecimal, NO_CLOCKS, VRS, fmi3Float64 intervals[], fmi3IntervalQualifier qualifiers[])
+REFUSED(fmi3GetIntervalFraction, NO_CLOCKS, VRS, fmi3UInt64 counters[], fmi3UInt64 resolutions[],
+        fmi3IntervalQualifier qualifiers[])
+REFUSED(fmi3GetShiftDecimal, NO_CLOCKS, VRS, fmi3Float64 shifts[])
+REFUSED(fmi3GetShiftFraction, NO_CLOCKS, VRS, fmi3UInt64 counters[], fmi3UInt64 resolutions[])
+REFUSED(fmi3SetIntervalDecimal, NO_CLOCKS, VRS, const fmi3Float64 intervals[])
+REFUSED(fmi3SetIntervalFraction, NO_CLOCKS, VRS, const fmi3UInt64 counters[], const fmi3UInt64 resolutions[])
+REFUSED(fmi3SetShiftDecimal, NO_CLOCKS, VRS, const fmi3Float64 shifts[])
+REFUSED(fmi3SetShiftFraction, NO_CLOCKS, VRS, const fmi3UInt64 counters[], const fmi3UInt64 resolutions[])
+REFUSED(fmi3ActivateModelPartition, "scheduled execution is not offered", fmi3ValueReference clockReference,
+        fmi3Float64 activationTime)
+REFUSED(fmi3CompletedIntegratorStep, NOT_ME, fmi3Boolean noSetFMUStatePriorToCurrentPoint,
+        fmi3Boolean *enterEventMode, fmi3Boolean *terminateSimulation)
+REFUSED(fmi3SetTime, NOT_ME, fmi3Float64 time)
+REFUSED(fmi3SetContinuousStates, NOT_ME, const fmi3Float64 continuousStates[], size_t nContinuousStates)
+REFUSED(fmi3GetContinuousStateDerivatives, NOT_ME, fmi3Float64 derivatives[], size_t nContinuousStates)
+REFUSED(fmi3GetEventIndicators, NOT_ME, fmi3Float64 eventIndicators[], size_t nEventIndicators)
+REFUSED(fmi3GetContinuousStates, NOT_ME, fmi3Float64 continuousStates[], size_t nContinuousStates)
+REFUSED(fmi3GetNominalsOfContinuousStates, NOT_ME, fmi3Float64 nominals[], size_t nContinuousStates)
+#pragma GCC diagnostic pop
 
 /* the sizes are 0 (Co-Simulation has no event indicators or continuous states to exchange) */
 fmi3Status fmi3GetNumberOfEventIndicators(fmi3Instance instance, size_t *nEventIndicators) {
