@@ -169,7 +169,8 @@ def stop(slave: FMU3Slave) -> None:
 
 
 def ball(slave: FMU3Slave) -> tuple:
-    return (*slave.getFloat64([slave.vr["time"], slave.vr["h"], slave.vr["v"]]), slave.getInt32([slave.vr["bounces"]])[0])
+    time_h_v = slave.getFloat64([slave.vr["time"], slave.vr["h"], slave.vr["v"]])
+    return (*time_h_v, slave.getInt32([slave.vr["bounces"]])[0])
 
 
 # what fmi3DoStep(0.4, 0.1) says over the first impact (t_1 = 0.4515 s) for each way of instantiating:

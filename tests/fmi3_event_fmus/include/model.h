@@ -30,7 +30,7 @@ typedef struct {
 
 #include "config.h" /* MODEL_IDENTIFIER, variables.h (INSTANTIATION_TOKEN, N_VARIABLES, vr_*, VARIABLES), ModelData */
 
-/* The states of a co-simulation instance (FMI 3.0 4.3), as bits so that a call can allow several. */
+/* The states of an FMI 3.0 co-simulation instance, as bits so that a call can allow several. */
 typedef enum {
     Instantiated = 1 << 0,
     InitializationMode = 1 << 1,

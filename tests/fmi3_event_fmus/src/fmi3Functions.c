@@ -1,14 +1,14 @@
 /* The FMI 3.0 Co-Simulation layer of the event test FMUs: event mode, early return, FMU state.
  *
- * fmi3DoStep(t, h) walks the model's events inside (t, t + h] (model.h: nextEvent). At an event the
- * instance either stops there (the host allowed early return: earlyReturn = true, lastSuccessfulTime =
- * the event time) or goes on to t + h. With event mode (eventModeUsed) the event's discrete change is
- * left to fmi3UpdateDiscreteStates and fmi3DoStep says eventHandlingNeeded = true; without it, or when
- * the host neither enters event mode nor allows the step to stop, the FMU makes the change itself at the
- * event time, as the standard asks of an FMU whose importer does not use these options (FMI 3.0 4.3.1,
- * the Reference-FMUs' cosimulation.c). Model Exchange, scheduled execution, clocks and the other types
- * are refused by name. C99, no global state.
- */
+ * fmi3DoStep(t, h) walks the model's events inside (t, t + h] (model.h: nextEvent). At an event inside
+ * the step the instance stops there when the host allowed early return (earlyReturn = true,
+ * lastSuccessfulTime = the event time), else it goes on to t + h. With event mode (eventModeUsed) the
+ * discrete change of an event where the step ends (early or not) is left to fmi3UpdateDiscreteStates,
+ * and fmi3DoStep says eventHandlingNeeded = true. The FMU makes the change itself, at the event time,
+ * without event mode, for an event inside a step that may not stop, and for an event the host was told
+ * of but stepped on from without event mode: an importer that uses neither option gets the same
+ * results on its grid (as the Reference-FMUs' cosimulation.c does). Model Exchange, scheduled
+ * execution, clocks and the other types are refused by name. C99, no global state. */
 #include <math.h>
 #include <stdarg.h>
 #include <stdio.h>
@@ -174,13 +174,14 @@ fmi3Status fmi3ExitInitializationMode(fmi3Instance instance) {
         double value = COMP->s.value[i];
         if (v->causality == CausalityOutput) continue;
         if (!isfinite(value) || value < v->min || value > v->max) {
-            logError(COMP, "fmi3ExitInitializationMode: `%s` = %g: allowed is [%g, %g]", v->name, value, v->min, v->max);
+            logError(COMP, "fmi3ExitInitializationMode: `%s` = %g: allowed is [%g, %g]", v->name, value, v->min,
+                     v->max);
             return fail(COMP);
         }
     }
     initialize(COMP);
     calculateValues(COMP);
-    /* FMI 3.0 4.3.2: with event mode the instance is in Event Mode after initialization */
+    /* with event mode the instance is in Event Mode after initialization (FMI 3.0 Co-Simulation) */
     COMP->s.state = COMP->eventModeUsed ? EventMode : StepMode;
     return fmi3OK;
 }
