@@ -289,6 +289,18 @@ def test_foreign_state_and_bad_parameter_refused(fmus):
         stop(ball_slave)
         stop(stair)
     messages.clear()
+    stair = start(fmus["Stair"], False, True, messages)
+    try:
+        with pytest.raises(FMICallException):
+            stair.enterEventMode()
+        assert messages[-1].startswith("fmi3EnterEventMode: event mode was not requested")
+        with pytest.raises(FMICallException):
+            stair.doStep(0.1, 0.1)
+        assert messages[-1] == "fmi3DoStep: `currentCommunicationPoint` = 0.10000000000000001: the instance is at t = 0"
+        assert stair.doStep(0.0, 0.5) == (False, False, True, 0.3)  # not harmed by the refused calls
+    finally:
+        stop(stair)
+    messages.clear()
     with pytest.raises(FMICallException):
         start(fmus["BouncingBall"], False, False, messages, e=1.5)
     assert messages[-1] == "fmi3ExitInitializationMode: `e` = 1.5: allowed is [0, 1]"
