@@ -1,4 +1,4 @@
-"""A generic, event-exact co-simulation master for FMI 2.0 co-simulation FMUs, on fmpy.
+"""A generic, event-exact co-simulation master for FMI 2.0 and FMI 3.0 co-simulation FMUs, on fmpy.
 
 It knows FMI and nothing of the models it runs::
 

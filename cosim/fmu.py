@@ -1,5 +1,18 @@
 """One FMU instance for the master: loading with fmpy, logging into Python ``logging``, prebuilt
-ctypes calls for the step loop, FMU state save/restore.
+ctypes calls for the step loop, FMU state save/restore. FMI 2.0 and FMI 3.0 co-simulation FMUs.
+
+FMI 3.0 (fmpy's ``FMU3Slave``)
+    The variables of the types Float64, Int32 and Boolean (the kinds Real, Integer and Boolean of
+    FMI 2.0, so the two connect); every other type (Float32, Int8 ... UInt64, String, Binary,
+    Clock, and Enumeration, an Int64 in FMI 3.0) and array variables are refused by name when a
+    system uses them, and an FMU declaring clocks is refused (clocks need scheduled execution or
+    clock handling in event mode, which the master does not do). ``fmi3Get/Set<type>`` take
+    ``nValues`` (= the number of scalars here), ``fmi3DoStep`` returns its four flags through
+    prebuilt pointers (:attr:`Unit.step_flags`). With ``hasEventMode`` the instance is created
+    with ``eventModeUsed`` and with ``mightReturnEarlyFromDoStep`` with ``earlyReturnAllowed``
+    when the master asks for it (:meth:`Unit.instantiate`); :meth:`Unit.update_discrete_states`
+    is one ``fmi3UpdateDiscreteStates``. The log callback is FMI 3.0's (no variadic arguments),
+    one for the process, routed by ``instanceEnvironment`` as FMI 2.0's.
 
 Loading uses fmpy's own API (``read_model_description``, ``extract``, ``FMU2Slave``); the step
 loop calls the ctypes functions fmpy loaded (``slave.dll.fmi2DoStep`` etc., the same objects
@@ -32,27 +45,39 @@ import shutil
 import tempfile
 import threading
 import weakref
-from ctypes import byref, c_double, c_int, c_uint
+from ctypes import byref, c_bool, c_double, c_int, c_int32, c_uint, c_void_p
 from pathlib import Path
 from typing import Iterable
 
-from fmpy import calloc, free, platform, read_model_description, sharedLibraryExtension
+from fmpy import calloc, free, platform, platform_tuple, read_model_description, sharedLibraryExtension
 from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
                        fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, fmi2FMUstate, fmi2Terminated)
+from fmpy.fmi3 import FMU3Slave, fmi3IntermediateUpdateCallback, fmi3LogMessageCallback, fmi3ValueReference
 
 from .archive import check_xml_sizes, open_archive, safe_extract
 from .errors import ConfigurationError
 
 STATUS = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
 _LEVEL = (logging.INFO, logging.WARNING, logging.WARNING, logging.ERROR, logging.CRITICAL, logging.INFO)
-_CTYPE = {"Real": c_double, "Integer": c_int, "Enumeration": c_int, "Boolean": c_int}
 _KIND = {"Real": "Real", "Integer": "Integer", "Enumeration": "Integer", "Boolean": "Boolean"}
+#: FMI 3.0 types the master exchanges, as the FMI 2.0 kinds they connect to
+_KIND3 = {"Float64": "Real", "Int32": "Integer", "Boolean": "Boolean"}
+#: the ctypes element of a value buffer per FMI version and kind
+_CTYPE = {("2.0", "Real"): c_double, ("2.0", "Integer"): c_int, ("2.0", "Boolean"): c_int,
+          ("3.0", "Real"): c_double, ("3.0", "Integer"): c_int32, ("3.0", "Boolean"): c_bool}
+#: the FMI function of a kind's get/set per version
+_TYPE_NAME = {("2.0", "Real"): "Real", ("2.0", "Integer"): "Integer", ("2.0", "Boolean"): "Boolean",
+              ("3.0", "Real"): "Float64", ("3.0", "Integer"): "Int32", ("3.0", "Boolean"): "Boolean"}
+#: the doStep of each version (a failure of either is retried on Discard)
+DO_STEP = ("fmi2DoStep", "fmi3DoStep")
 
 
-def _check_platform(name: str, path: Path, model_identifier: str, entries) -> None:
-    """The FMU carries ``binaries/<this platform>/<modelIdentifier><ext>``, or a ConfigurationError
-    naming the platforms it has (checked before anything is extracted or loaded)."""
-    needed = f"binaries/{platform}/{model_identifier}{sharedLibraryExtension}"
+def _check_platform(name: str, path: Path, model_identifier: str, entries, fmi_version: str = "2.0") -> None:
+    """The FMU carries ``binaries/<this platform>/<modelIdentifier><ext>`` (FMI 2.0's platform names,
+    ``linux64``; FMI 3.0's tuples, ``x86_64-linux``), or a ConfigurationError naming the platforms
+    it has (checked before anything is extracted or loaded)."""
+    here = platform_tuple if fmi_version == "3.0" else platform
+    needed = f"binaries/{here}/{model_identifier}{sharedLibraryExtension}"
     if needed in entries:
         return
     have = sorted({e.split("/")[1] for e in entries if e.startswith("binaries/") and e.count("/") >= 2 and
@@ -62,7 +87,7 @@ def _check_platform(name: str, path: Path, model_identifier: str, entries) -> No
                              f"no binary for this platform: needs {needed}; the FMU has binaries for "
                              f"{', '.join(have) if have else 'no platform'}"
                              + (" (and sources/, which the master does not compile)" if sources else "")
-                             + f"; rebuild or export it for {platform}")
+                             + f"; rebuild or export it for {here}")
 
 
 class Prepared:
@@ -189,16 +214,41 @@ def _route_log(env, instance_name, status, category, message):
 _LOGGER = fmi2CallbackLoggerTYPE(_route_log)
 
 
+def _route_log3(env, status, category, message):
+    _route_log(env, None, status, category, message)
+
+
+#: FMI 3.0's callback (no instance name, no variadic arguments), one for the process as well.
+_LOGGER3 = fmi3LogMessageCallback(_route_log3)
+
+
 class FmuCallFailed(Exception):
     """Internal: an FMI call returned Discard/Error/Fatal (the master turns it into MasterError)."""
 
     def __init__(self, unit: "Unit", function: str, status: int):
         self.unit, self.function, self.status = unit, function, status
-        super().__init__(f"{function} of `{unit.name}` returned fmi2{STATUS[status]}")
+        super().__init__(f"{function} of `{unit.name}` returned {unit.prefix}{STATUS[status]}")
+
+
+class EarlyReturn(Exception):
+    """Internal: an FMI 3.0 ``fmi3DoStep`` returned early at ``time`` (its ``lastSuccessfulTime``);
+    ``position`` is the unit's place in the step order (the units before it stepped the whole step)."""
+
+    def __init__(self, unit: "Unit", position: int, time: float):
+        self.unit, self.position, self.time = unit, position, time
+        super().__init__(f"`{unit.name}` returned early from fmi3DoStep at t = {time!r} s")
+
+
+class TerminateRequested(Exception):
+    """Internal: an FMI 3.0 FMU set ``terminateSimulation`` (in ``function``) at ``time``."""
+
+    def __init__(self, unit: "Unit", function: str, time: float):
+        self.unit, self.function, self.time = unit, function, time
+        super().__init__(f"`{unit.name}` asked to terminate the simulation ({function}) at t = {time!r} s")
 
 
 class Unit:
-    """An instantiated co-simulation FMU (FMI 2.0) with everything the step loop needs prebuilt.
+    """An instantiated co-simulation FMU (FMI 2.0 or 3.0) with everything the step loop needs prebuilt.
 
     After ``fmi2Error`` the instance is only freed; after ``fmi2Fatal`` it is never called again,
     not even freed (pythonfmu can crash the host on a free after Fatal, docs/fmi-findings.md).
@@ -239,21 +289,37 @@ class Unit:
                                          "anyway): " + "; ".join(str(p) for p in e.problems)) from None
             except Exception as e:
                 raise ConfigurationError(f"{name}.fmu_path", str(path), f"not a readable FMU: {e}") from None
-            if md.fmiVersion != "2.0" or md.coSimulation is None:
+            if md.fmiVersion not in ("2.0", "3.0") or md.coSimulation is None:
                 raise ConfigurationError(f"{name}.fmu_path", str(path),
-                                         f"needs an FMI 2.0 co-simulation FMU (found fmiVersion {md.fmiVersion}, "
+                                         f"needs an FMI 2.0 or 3.0 co-simulation FMU (found fmiVersion {md.fmiVersion}, "
                                          f"coSimulation={'yes' if md.coSimulation else 'no'})")
-            _check_platform(name, path, md.coSimulation.modelIdentifier, entries)
+            clocks = [v.name for v in md.modelVariables if v.type == "Clock"]
+            if clocks:
+                raise ConfigurationError(f"{name}.fmu_path", str(path),
+                                         f"declares FMI 3.0 clocks ({', '.join(clocks[:5])}): clocks are not supported "
+                                         "(neither scheduled execution nor clocked partitions in event mode)")
+            _check_platform(name, path, md.coSimulation.modelIdentifier, entries, md.fmiVersion)
             return entries, md
 
         self._prepared = prepare(self.path, validate, check)
         md = self.md = self._prepared.md
         cs = md.coSimulation
+        self.fmi_version = md.fmiVersion
+        self.fmi3 = md.fmiVersion == "3.0"
+        self.prefix = "fmi3" if self.fmi3 else "fmi2"  # of the FMI function and status names
         self.variable_step = bool(cs.canHandleVariableCommunicationStepSize)
-        self.can_save_state = bool(cs.canGetAndSetFMUstate)
+        self.can_save_state = bool(cs.canGetAndSetFMUstate)  # fmpy spells FMI 3.0's canGetAndSetFMUState so too
+        #: FMI 3.0 capabilities offered, and (set by the master before instantiate) used
+        self.has_event_mode = self.fmi3 and bool(cs.hasEventMode)
+        self.can_return_early = self.fmi3 and bool(cs.mightReturnEarlyFromDoStep)
+        self.event_mode = False
+        self.early_return = False
+        self._kinds = _KIND3 if self.fmi3 else _KIND
         self.variables = {v.name: v for v in md.modelVariables}
         self.inputs = [v.name for v in md.modelVariables if v.causality == "input"]
         self.outputs = [v.name for v in md.modelVariables if v.causality == "output"]
+        #: outputs the master can record: scalar and of a kind it exchanges
+        self.scalar_outputs = [o for o in self.outputs if self.kind(o) is not None and not self._is_array(o)]
         # direct feedthrough: output -> set of inputs it depends on (absent attribute: all inputs)
         self.feedthrough: dict[str, frozenset[str]] = {o: frozenset(self.inputs) for o in self.outputs}
         for unknown in md.outputs:
@@ -273,18 +339,32 @@ class Unit:
         if v is None:
             raise ConfigurationError(field, f"{self.name}.{var}",
                                      f"no such variable in {self.path.name}; it has: {', '.join(self.variables)}")
-        if v.type not in _KIND:
+        if v.type not in self._kinds:
+            allowed = "Float64, Int32, Boolean" if self.fmi3 else "Real, Integer, Enumeration, Boolean"
             raise ConfigurationError(field, f"{self.name}.{var}",
-                                     f"type {v.type} is not supported (Real, Integer, Enumeration, Boolean)")
+                                     f"type {v.type} is not supported (FMI {self.fmi_version}: {allowed})")
+        if self._is_array(var):
+            raise ConfigurationError(field, f"{self.name}.{var}",
+                                     "array variables (FMI 3.0 Dimension) are not supported: scalars only")
         return v
 
-    def kind(self, var: str) -> str:
-        return _KIND[self.variables[var].type]
+    def kind(self, var: str) -> str | None:
+        """'Real', 'Integer' or 'Boolean' (the FMI 2.0 kinds; FMI 3.0's Float64, Int32, Boolean), or
+        None for a type the master does not exchange."""
+        return self._kinds.get(self.variables[var].type)
+
+    def _is_array(self, var: str) -> bool:
+        return bool(getattr(self.variables[var], "dimensions", None))
 
     # -- life cycle --------------------------------------------------------------------------
     def instantiate(self, start_time: float, stop_time: float | None, parameters: dict) -> None:
+        """Load and instantiate (FMI 3.0: with ``self.event_mode`` and ``self.early_return`` as set
+        by the master), set the experiment and the ``parameters``."""
         self.unzipdir = _extract(self._prepared, self.name)
         self._holding = True
+        if self.fmi3:
+            self._instantiate3(start_time, stop_time, parameters)
+            return
         with _LOAD_LOCK:
             self.slave = FMU2Slave(guid=self.md.guid, unzipDirectory=self.unzipdir,
                                    modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=self.name)
@@ -312,6 +392,39 @@ class Unit:
         for var, value in parameters.items():
             self.set_value(var, value, field=f"{self.name}.parameters")
 
+    def _instantiate3(self, start_time: float, stop_time: float | None, parameters: dict) -> None:
+        with _LOAD_LOCK:
+            self.slave = FMU3Slave(guid=self.md.guid, unzipDirectory=self.unzipdir,
+                                   modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=self.name)
+        self._env = next(_ENV_IDS)
+        _UNITS[self._env] = self
+        dll = self.slave.dll
+        self._fn = {n: getattr(dll, n) for n in (
+            "fmi3GetFloat64", "fmi3SetFloat64", "fmi3GetInt32", "fmi3SetInt32", "fmi3GetBoolean",
+            "fmi3SetBoolean", "fmi3DoStep", "fmi3GetFMUState", "fmi3SetFMUState", "fmi3FreeFMUState")}
+        self._no_update = fmi3IntermediateUpdateCallback()  # providesIntermediateUpdate is not used
+        self._no_variables = (fmi3ValueReference * 0)()
+        resources = os.path.join(self.unzipdir, "resources") + os.path.sep
+        component = self.slave.fmi3InstantiateCoSimulation(
+            self.name.encode("utf-8"), self.md.guid.encode("utf-8"), resources.encode("utf-8"), False, True,
+            self.event_mode, self.early_return, self._no_variables, 0, c_void_p(self._env), _LOGGER3,
+            self._no_update)
+        if not component:
+            self.status = 3
+            self.log.append("[fmi3InstantiateCoSimulation] returned NULL")
+            raise FmuCallFailed(self, "fmi3InstantiateCoSimulation", 3)
+        self.slave.component = component
+        self.instantiated = True
+        self.component = component
+        self._experiment = (start_time, stop_time)
+        # fmi3DoStep's flags, read by the generated step code after each step
+        self.flags = (c_bool(), c_bool(), c_bool(), c_double())  # eventHandlingNeeded, terminate, earlyReturn, last
+        self.step_flags = tuple(byref(f) for f in self.flags)
+        #: the next time event the FMU announced in event mode (+inf: none), read as a time-event output
+        self.next_event = (c_double * 1)(math.inf)
+        for var, value in parameters.items():
+            self.set_value(var, value, field=f"{self.name}.parameters")
+
     def call(self, function: str, thunk):
         """Run one high-level fmpy call, turning fmpy's exception into :class:`FmuCallFailed`."""
         from fmpy.fmi1 import FMICallException
@@ -331,31 +444,59 @@ class Unit:
             raise ConfigurationError(field, f"{self.name}.{var}",
                                      f"causality {v.causality}, variability {v.variability}: only parameters "
                                      "and inputs can be set")
-        kind = _KIND[v.type]
+        kind = self.kind(var)
         vr = [v.valueReference]
+        setter = f"{self.prefix}Set{_TYPE_NAME[(self.fmi_version, kind)]}"
+        method = getattr(self.slave, "set" + _TYPE_NAME[(self.fmi_version, kind)])
         if kind == "Real":
             if isinstance(value, str) or not math.isfinite(float(value)):
                 raise ConfigurationError(field, f"{self.name}.{var} = {value!r}", "Real needs a finite number")
-            self.call("fmi2SetReal", lambda: self.slave.setReal(vr, [float(value)]))
+            self.call(setter, lambda: method(vr, [float(value)]))
         elif kind == "Integer":
             if isinstance(value, str) or float(value) != int(value):
                 raise ConfigurationError(field, f"{self.name}.{var} = {value!r}", "Integer needs a whole number")
-            self.call("fmi2SetInteger", lambda: self.slave.setInteger(vr, [int(value)]))
+            self.call(setter, lambda: method(vr, [int(value)]))
         else:
             if isinstance(value, str):
                 if value.lower() not in ("true", "false", "1", "0"):
                     raise ConfigurationError(field, f"{self.name}.{var} = {value!r}", "Boolean needs true or false")
                 value = value.lower() in ("true", "1")
-            self.call("fmi2SetBoolean", lambda: self.slave.setBoolean(vr, [bool(value)]))
+            self.call(setter, lambda: method(vr, [bool(value)]))
 
     def enter_initialization(self):
+        if self.fmi3:
+            start, stop = self._experiment
+            self.call("fmi3EnterInitializationMode",
+                      lambda: self.slave.enterInitializationMode(startTime=start, stopTime=stop))
+            return
         self.call("fmi2EnterInitializationMode", self.slave.enterInitializationMode)
 
     def exit_initialization(self):
-        self.call("fmi2ExitInitializationMode", self.slave.exitInitializationMode)
+        self.call(f"{self.prefix}ExitInitializationMode", self.slave.exitInitializationMode)
+
+    # -- FMI 3.0 event mode ----------------------------------------------------------------------
+    def enter_event_mode(self):
+        self.call("fmi3EnterEventMode", self.slave.enterEventMode)
+
+    def enter_step_mode(self):
+        self.call("fmi3EnterStepMode", self.slave.enterStepMode)
+
+    def update_discrete_states(self, t: float) -> bool:
+        """One fmi3UpdateDiscreteStates: True if the FMU needs another (``discreteStatesNeedUpdate``);
+        its ``nextEventTime`` (or +inf) into :attr:`next_event`; ``terminateSimulation`` raises
+        :class:`TerminateRequested`."""
+        need, terminate, _nominals, _values, defined, next_time = self.call(
+            "fmi3UpdateDiscreteStates", self.slave.updateDiscreteStates)
+        if terminate:
+            raise TerminateRequested(self, "fmi3UpdateDiscreteStates", t)
+        self.next_event[0] = next_time if defined else math.inf
+        return bool(need)
 
     def terminated_flag(self) -> bool | None:
-        """fmi2GetBooleanStatus(fmi2Terminated), or None when the FMU does not answer."""
+        """fmi2GetBooleanStatus(fmi2Terminated) (FMI 3.0: the last fmi3DoStep's terminateSimulation),
+        or None when the FMU does not answer."""
+        if self.fmi3:
+            return bool(self.flags[1].value)
         try:
             return bool(self.slave.getBooleanStatus(fmi2Terminated))
         except Exception:
@@ -374,11 +515,11 @@ class Unit:
             try:
                 self.slave.terminate()
             except Exception as e:
-                self.log.append(f"[fmi2Terminate] {e}")
+                self.log.append(f"[{self.prefix}Terminate] {e}")
         try:
             self.slave.freeInstance()
         except Exception as e:  # pragma: no cover
-            self.log.append(f"[fmi2FreeInstance] {e}")
+            self.log.append(f"[{self.prefix}FreeInstance] {e}")
         _UNITS.pop(self._env, None)
         self._release()  # the folder stays while cached (shared; removed by clear_cache / at exit)
 
@@ -389,41 +530,74 @@ class Unit:
 
     # -- prebuilt fast calls -------------------------------------------------------------------
     def getter(self, kind: str, vrs: Iterable[int]):
-        """(function, component, vr_array, n, buffer) for one fmi2Get<kind> of ``vrs``."""
-        vrs = list(vrs)
-        ct = c_double if kind == "Real" else c_int
-        return (self._fn[f"fmi2Get{kind}"], self.component, (c_uint * len(vrs))(*vrs), len(vrs), (ct * len(vrs))())
+        """(function, component, vr_array, n, buffer) for one fmi2Get<kind> / fmi3Get<type> of ``vrs``
+        (FMI 3.0's also takes ``nValues``: n, the variables being scalars)."""
+        return self._accessor("Get", kind, vrs)
 
     def setter(self, kind: str, vrs: Iterable[int]):
+        return self._accessor("Set", kind, vrs)
+
+    def _accessor(self, op: str, kind: str, vrs: Iterable[int]):
         vrs = list(vrs)
-        ct = c_double if kind == "Real" else c_int
-        return (self._fn[f"fmi2Set{kind}"], self.component, (c_uint * len(vrs))(*vrs), len(vrs), (ct * len(vrs))())
+        ct = _CTYPE[(self.fmi_version, kind)]
+        fn = self._fn[f"{self.prefix}{op}{_TYPE_NAME[(self.fmi_version, kind)]}"]
+        return (fn, self.component, (c_uint * len(vrs))(*vrs), len(vrs), (ct * len(vrs))())
 
     @property
     def do_step_fn(self):
-        return self._fn["fmi2DoStep"]
+        return self._fn[f"{self.prefix}DoStep"]
+
+    def do_step(self, t: float, h: float, no_set_prior: int, position: int = 0) -> bool:
+        """One doStep outside the generated code (with its checks): FmuCallFailed on Discard and
+        worse; FMI 3.0: :class:`TerminateRequested`, :class:`EarlyReturn`; True if the FMU asks for
+        event handling (``eventHandlingNeeded``)."""
+        if not self.fmi3:
+            st = self._fn["fmi2DoStep"](self.component, t, h, no_set_prior)
+        else:
+            st = self._fn["fmi3DoStep"](self.component, t, h, no_set_prior, *self.step_flags)
+        if st > 1:
+            self.status = max(self.status, st)
+            raise FmuCallFailed(self, f"{self.prefix}DoStep", st)
+        return self.fmi3 and self.check_step_flags(t, h, position)
+
+    def check_step_flags(self, t: float, h: float, position: int) -> bool:
+        """After an fmi3DoStep from t over h: :class:`TerminateRequested` or :class:`EarlyReturn`
+        (``lastSuccessfulTime`` before t + h) raised; True if it asks for event handling."""
+        handling, terminate, early, last = (f.value for f in self.flags)
+        if terminate:
+            raise TerminateRequested(self, "fmi3DoStep", t + h)
+        if early and last < t + h:
+            if not self.early_return:
+                raise FmuCallFailed(self, "fmi3DoStep (earlyReturn = true, not allowed)", 3)
+            raise EarlyReturn(self, position, last)
+        return bool(handling)
 
     def save_state(self, old):
         """fmi2GetFMUstate into a fresh state (after freeing ``old``): pythonfmu ignores a passed-in
         state and allocates a new one (measured), so reuse would leak."""
+        get, free_ = self._state_fn("Get"), self._state_fn("Free")
         if old is not None:
-            self._fn["fmi2FreeFMUstate"](self.component, byref(old))
-        state = fmi2FMUstate()
-        status = self._fn["fmi2GetFMUstate"](self.component, byref(state))
+            self._fn[free_](self.component, byref(old))
+        state = fmi2FMUstate()  # a void pointer, as fmi3FMUState
+        status = self._fn[get](self.component, byref(state))
         if status > 1:
             self.status = max(self.status, status)
-            raise FmuCallFailed(self, "fmi2GetFMUstate", status)
+            raise FmuCallFailed(self, get, status)
         return state
 
     def restore_state(self, state) -> None:
-        status = self._fn["fmi2SetFMUstate"](self.component, state)
+        name = self._state_fn("Set")
+        status = self._fn[name](self.component, state)
         if status > 1:
             self.status = max(self.status, status)
-            raise FmuCallFailed(self, "fmi2SetFMUstate", status)
+            raise FmuCallFailed(self, name, status)
 
     def free_state(self, state) -> None:
         if state is not None and self.status < 3:
-            self._fn["fmi2FreeFMUstate"](self.component, byref(state))
+            self._fn[self._state_fn("Free")](self.component, byref(state))
+
+    def _state_fn(self, op: str) -> str:
+        return f"fmi3{op}FMUState" if self.fmi3 else f"fmi2{op}FMUstate"
 
     # -- logging -----------------------------------------------------------------------------
     def _on_log(self, env, instance_name, status, category, message):

@@ -1,4 +1,4 @@
-"""The co-simulation master: FMI 2.0 co-simulation FMUs on fmpy, event-exact.
+"""The co-simulation master: FMI 2.0 and FMI 3.0 co-simulation FMUs on fmpy, event-exact.
 
 The run's loop lives here; its parts are their own modules: the options (:mod:`cosim.options`),
 the plan compiler and generated step code (:mod:`cosim.plan`), event location
@@ -26,6 +26,14 @@ Event rows
     exact, a feedthrough command still the old one), the right row the values after the exchange.
     FMI 2.0 co-simulation has no event mode, so an output that an FMU switches inside its own
     doStep shows its new value in both rows.
+
+FMI 3.0
+    An FMU offering event mode (``hasEventMode``) runs with it: at every event instant every such
+    FMU iterates fmi3UpdateDiscreteStates with the exchange to a fixed point (between the two
+    rows), and its ``nextEventTime`` is a time event. An FMU offering early return
+    (``mightReturnEarlyFromDoStep``) steps first; where it returns early the other FMUs are
+    stepped to that instant (kind 'internal' events). ``terminateSimulation`` ends the run
+    (status 'terminated'). What is used and refused: docs/master.md.
 
 State events
     Outputs named in ``state_event_outputs`` are switching functions. Contract: read after the
@@ -82,10 +90,10 @@ from typing import Mapping
 from .errors import ConfigurationError, MasterError
 from .events import crossed as _crossed
 from .events import exact_step, locate
-from .fmu import STATUS, FmuCallFailed, Unit
+from .fmu import DO_STEP, STATUS, EarlyReturn, FmuCallFailed, TerminateRequested, Unit
 from .graph import exchange_waves
 from .options import GRID_RESOLUTION, Options, ProgressCallback  # noqa: F401  (GRID_RESOLUTION: public here too)
-from .plan import BadOutput, NonFiniteInput, compile_plan, generate
+from .plan import BadOutput, NonFiniteInput, compile_plan, generate, step_order
 from .result import Event, OutputError, Result, make_samples
 from .saving import policy
 from .system import System
@@ -93,6 +101,9 @@ from .system import System
 __all__ = ["simulate", "Master", "StopRequest", "exact_step", "Options"]
 
 _log = logging.getLogger("cosim")
+
+#: rounds of fmi3UpdateDiscreteStates + exchange at one event instant before the master gives up
+MAX_EVENT_ITERATIONS = 100
 
 
 def simulate(system: System, **options) -> Result:
@@ -237,7 +248,7 @@ class Master:
         self.state_event_vars = self._event_names("state_event_outputs", state_event_outputs, directions=True)
 
         if record is None:
-            record = [f"{u.name}.{o}" for u in self.units for o in u.outputs if u.kind(o) in ("Real", "Integer", "Boolean")]
+            record = [f"{u.name}.{o}" for u in self.units for o in u.scalar_outputs]
         self.record_names = []
         for name in record:
             comp, _, var = str(name).partition(".")
@@ -261,7 +272,13 @@ class Master:
         can_vary = all(u.variable_step for u in self.units)
         can_save = all(u.can_save_state for u in self.units)
         self.notes: list[str] = []
-        self.time_events_on = self.events_on and bool(self.time_event_vars) and can_vary
+        # FMI 3.0: event mode and early return where offered, for a run with events on a grid that can vary
+        for u in self.units:
+            u.event_mode = self.events_on and can_vary and u.has_event_mode
+            u.early_return = self.events_on and can_vary and u.can_return_early
+        self.event_mode_units = [u for u in self.units if u.event_mode]
+        self.step_order = step_order(self.units)
+        self.time_events_on = self.events_on and bool(self.time_event_vars or self.event_mode_units) and can_vary
         self.locate_on = self.events_on and bool(self.state_event_vars) and can_vary and can_save
         self.discard_retry = can_save
         if self.events_on and self.time_event_vars and not can_vary:
@@ -271,6 +288,11 @@ class Master:
             self.notes.append("state events only seen at step ends: an FMU cannot vary its step or save its state ("
                               + ", ".join(u.name for u in self.units if not (u.variable_step and u.can_save_state))
                               + "; build pythonfmu FMUs with --handle-state)")
+        offered = [u.name for u in self.units if u.has_event_mode or u.can_return_early]
+        if self.events_on and offered and not can_vary:
+            self.notes.append("FMI 3.0 event mode and early return not used: an FMU cannot handle variable "
+                              "communication steps (" + ", ".join(u.name for u in self.units if not u.variable_step)
+                              + ")")
         for note in self.notes:
             _log.warning("%s", note)
 
@@ -293,7 +315,7 @@ class Master:
                 items = {n: 0 for n in names}
             for var, d in items.items():
                 v = self.by_name[comp].variable(var, field)
-                if v.causality != "output" or v.type != "Real":
+                if v.causality != "output" or self.by_name[comp].kind(var) != "Real":
                     raise ConfigurationError(field, f"{comp}.{var}", f"must be a Real output (is {v.type} {v.causality})")
                 if d not in (-1, 0, 1):
                     raise ConfigurationError(f"{field}[{comp!r}][{var!r}]", d, "direction must be -1, 0 or +1")
@@ -307,11 +329,13 @@ class Master:
                                       self.time_event_vars, self.state_event_vars)
         self.plan, self.gets_only, self.extra_gets = p.exchange, p.gets_only, p.extra_gets
         self.record_slots, self.te_slots, self.se_slots = p.record_slots, p.te_slots, p.se_slots
+        # FMI 3.0 event mode: the nextEventTime of fmi3UpdateDiscreteStates announces a time event
+        self.te_slots = self.te_slots + [(u.next_event, 0, u.name, "nextEventTime") for u in self.event_mode_units]
 
     def _codegen(self):
         """The generated per-step functions (:func:`cosim.plan.generate`)."""
         env = generate(self._plan, self.units, self.connections, self.time_event_vars, self.skip_unchanged_inputs,
-                       self._exchange_time, self._no_set_prior)
+                       self._exchange_time, self._no_set_prior, self._pending)
         self._env = env  # env["FORCE"] = True makes the next exchange set every input (after a rollback)
         self._xplan, self._xgets, self._row_fn = env["xplan"], env["xgets"], env["row"]
         self._read_s, self._step_all, self._advance = env["read_s"], env["step_all"], env["advance"]
@@ -336,6 +360,7 @@ class Master:
 
     def _rollback_to_snapshot(self):
         self._env["FORCE"] = True  # the restored FMUs hold the inputs of the snapshot, not the last ones set
+        self._pending.clear()  # an FMU's request for event handling went with the step rolled back
         for k, u in enumerate(self.units):
             u.restore_state(self._snap[k])
         self.result.rollbacks += 1
@@ -352,6 +377,7 @@ class Master:
             self._step_all(tt, hh)
             self._xplan()
             self.result.replayed_steps += 1
+        self._pending.clear()
         self._snapshot(t)
 
     # -- stepping ---------------------------------------------------------------------------------
@@ -376,6 +402,7 @@ class Master:
         self._snap = None
         self._snap_t = None
         self._replay = []
+        self._pending = []          # FMI 3.0 FMUs that asked for event handling in the last step
         saving = self.locate_on or (self.events_on and self.discard_retry)
         self._no_set_prior = 0 if saving else 1
         t = self._t = self.t0
@@ -392,14 +419,27 @@ class Master:
                 for u in self.units:
                     u.exit_initialization()
                 self._xplan()
+                if self.event_mode_units:  # FMI 3.0 with event mode: out of initialization into event mode
+                    self._event_iteration(t, enter=False)
                 self.rows.append(self._row(t))
                 self._loop(wall0)
             except FmuCallFailed as e:
                 u = e.unit
                 u.status = max(u.status, e.status)
-                raise MasterError(f"{e.function} of `{u.name}` returned fmi2{STATUS[e.status]} at t = {self._t!r} s",
+                raise MasterError(f"{e.function} of `{u.name}` returned {u.prefix}{STATUS[e.status]} at t = {self._t!r} s",
                                   status=STATUS[e.status].lower(), component=u.name, function=e.function,
                                   time=self._t, log=list(u.log)) from None
+            except TerminateRequested as e:
+                u = e.unit
+                raise MasterError(f"`{u.name}` set terminateSimulation in {e.function} at t = {e.time!r} s: the run "
+                                  "ends there (rows before are kept)", status="terminated", component=u.name,
+                                  function=e.function, time=e.time, log=list(u.log)) from None
+            except EarlyReturn as e:  # outside a step of the loop: while replaying, locating or retrying
+                u = e.unit
+                raise MasterError(f"`{u.name}` returned early from fmi3DoStep at t = {e.time!r} s in a step the master "
+                                  "was replaying, bracketing a state event or retrying after a Discard: not supported "
+                                  "(an early return is synchronised only in a step of the grid)", status="event",
+                                  component=u.name, function="fmi3DoStep", time=e.time, log=list(u.log)) from None
             except BadOutput as e:
                 u = self.by_name[e.comp]
                 raise MasterError(f"output `{e.comp}.{e.var}` = {e.value!r} at t = {e.time!r} s: an error of `{e.comp}` "
@@ -532,6 +572,10 @@ class Master:
         replay = None
         best = math.inf
 
+        pending = self._pending
+        event_mode = bool(self.event_mode_units)
+        # an FMU's own announced event (FMI 3.0 nextEventTime) is hit exactly, also within tol of a grid point
+        exact_te = {(u.name, "nextEventTime") for u in self.event_mode_units}
         t = t0
         n = 0
         s_cur = read_s()
@@ -560,7 +604,7 @@ class Master:
                         if t + tol < x < best:
                             best, ev = x, (c, v)
                     if ev is not None:
-                        if best < t_grid - tol:
+                        if best < t_grid - tol or (best < t_grid and ev in exact_te):
                             t_end = best
                         elif best > t_grid + tol:
                             ev = None
@@ -571,6 +615,7 @@ class Master:
                 h = t_end - t
                 if t + h != t_end:
                     h = exact_step(t, t_end)
+                early = None
                 try:
                     if ev is None:
                         advance(t, h)  # step every FMU, then exchange
@@ -580,15 +625,24 @@ class Master:
                         left = self._left_row(t + h)
                         xplan()
                     reached = t + h
+                except EarlyReturn as e:  # an FMI 3.0 FMU stopped at its own event: every FMU goes to it
+                    h_asked = h
+                    reached, h, early = self._synchronise(t, h, e)
+                    if reached != t_end:
+                        ev = None  # the FMU's event came first; the time event is still ahead
+                    replay = self._replay
+                    left = self._left_row(reached)
+                    xplan()
                 except FmuCallFailed as e:
-                    if e.status != 2 or e.function != "fmi2DoStep" or not snap_needed:
+                    if e.status != 2 or e.function not in DO_STEP or not snap_needed:
                         raise
                     self._ensure_snapshot_at(t)
-                    reached, h = self._advance_after_discard(t, h, e)
+                    h_asked = h
+                    reached, h, early = self._advance_after_discard(t, h, e)
                     if reached != t_end:
                         ev = None
                     replay = self._replay
-                    left = self._left_row(reached) if ev is not None else None
+                    left = self._left_row(reached) if ev is not None or early is not None else None
                     xplan()
                 steps += 1
                 event_rows = False
@@ -603,12 +657,13 @@ class Master:
                     if crossed:
                         kind = "state" if locate else "step-end"
                         if locate:
-                            t_ev = reached if ev is not None else None
+                            t_ev = reached if ev is not None or early is not None else None
                             guess = None if t_ev is None else max(t + 0.5 * (reached - t), reached - 0.5 * tol)
                             reached, h, left, s_new, crossed = self._locate(t, reached, s_cur, s_new, guess)
                             replay = self._replay
                             if reached != t_ev:
                                 ev = None  # the state event came first; the time event is still ahead
+                                early = None
                             event_rows = True
                             for k in crossed:  # exactly 0 at the right end: it has the new sign there
                                 if s_new[k] == 0.0:
@@ -626,6 +681,15 @@ class Master:
                     res.events.append(Event(reached, "time", c, v, best, b[i]))
                     event_rows = True
                     s_prev = None
+                if early is not None or pending:  # FMI 3.0: an FMU's own event (early return, event handling)
+                    if early is not None:
+                        res.events.append(Event(reached, "internal", early.name, "earlyReturn", t + h_asked, reached))
+                    for u in dict.fromkeys(pending):
+                        res.events.append(Event(reached, "internal", u.name, "eventHandlingNeeded"))
+                    if left is None:  # stepped and exchanged already: the row after the exchange
+                        left = row_fn(reached)
+                    event_rows = True
+                    s_prev = None
                 if replay is not None:
                     replay.append((t, h))
                 h_prev = h
@@ -634,6 +698,14 @@ class Master:
                     n += 1
                 if event_rows:
                     rows.append(left)
+                    if event_mode:  # every FMU in event mode iterates to a fixed point at the event
+                        self._event_iteration(t)
+                        if watch_s:
+                            s_cur = read_s()
+                        if snap_needed:  # a replay never crosses an event iteration
+                            self._snapshot(t)
+                            replay = self._replay
+                        pending.clear()
                     rows.append(row_fn(t))
                 elif t == t_grid and (n % record_every == 0 or n == N):
                     rows.append(row_fn(t))
@@ -653,30 +725,100 @@ class Master:
             self._t = t
             res.steps = steps
 
+    def _synchronise(self, t, h, err):
+        """An FMI 3.0 FMU returned early at ``err.time`` in the step from t over h: every FMU to that
+        instant; ``(reached, step, unit)``. The FMU stepped first (:func:`cosim.plan.step_order`):
+        the others are stepped from t to its time. Otherwise (another FMU had stepped the whole step,
+        or a second one returns earlier still) every FMU is rolled back to t and stepped to the
+        earliest time an FMU returned at."""
+        first = True
+        while True:
+            u, t_r = err.unit, err.time
+            if not t < t_r < t + h:
+                raise MasterError(f"fmi3DoStep of `{u.name}` returned early with lastSuccessfulTime = {t_r!r} s, "
+                                  f"outside the step ({t!r} s, {t + h!r} s)", status="error", component=u.name,
+                                  function="fmi3DoStep", time=t, log=list(u.log))
+            h_r = exact_step(t, t_r)
+            self._exchange_time[0] = t + h_r
+            if u.flags[0].value:  # it stopped at its event and asks for event handling there
+                self._pending.append(u)
+            if first and err.position == 0:
+                first = False
+                try:
+                    for position, other in enumerate(self.step_order[1:], 1):
+                        if other.do_step(t, h_r, self._no_set_prior, position):
+                            self._pending.append(other)
+                    return t + h_r, h_r, u
+                except EarlyReturn as e:  # one of them stopped earlier still: all back to t
+                    err, h = e, h_r
+                    continue
+            first = False
+            if self._snap is None:
+                raise MasterError(f"`{u.name}` returned early from fmi3DoStep at t = {t_r!r} s after other FMUs had "
+                                  "stepped further, and no FMU state is saved to step them back (every FMU needs "
+                                  "canGetAndSetFMUState)", status="event", component=u.name, function="fmi3DoStep",
+                                  time=t, log=list(u.log))
+            self._ensure_snapshot_at(t)
+            try:
+                self._step_all(t, h_r)
+                return t + h_r, h_r, u
+            except EarlyReturn as e:
+                err, h = e, h_r
+
+    def _event_iteration(self, t, enter=True):
+        """FMI 3.0 event mode at the event instant t: every FMU using it enters event mode (``enter``;
+        after initialization they are in it already), then fmi3UpdateDiscreteStates of each and the
+        exchange alternate until no FMU needs another update and the exchange changed no input (a
+        fixed point), then every one enters step mode. The nextEventTime each announces is a time
+        event for the master."""
+        units = self.event_mode_units
+        if enter:
+            for u in units:
+                u.enter_event_mode()
+        self._xplan()  # the inputs at the event instant
+        inputs = [op[5] for op in self.plan if op[0]]
+        for _ in range(MAX_EVENT_ITERATIONS):
+            need = [u.update_discrete_states(t) for u in units]
+            before = [list(b) for b in inputs]
+            self._xplan()
+            if not any(need) and before == [list(b) for b in inputs]:
+                break
+        else:
+            raise MasterError(f"the event iteration at t = {t!r} s did not reach a fixed point in "
+                              f"{MAX_EVENT_ITERATIONS} rounds of fmi3UpdateDiscreteStates (FMUs: "
+                              f"{', '.join(u.name for u in units)})", status="event", time=t)
+        for u in units:
+            u.enter_step_mode()
+
     def _advance_after_discard(self, t, h, err):
         u = err.unit
         term = u.terminated_flag()
-        if self.respect_terminated and term:
+        # FMI 2.0: fmi2Terminated only with respect_terminated (pythonfmu sets it on every Discard);
+        # FMI 3.0: terminateSimulation = true ends the run (the standard's reading)
+        if (self.respect_terminated or u.fmi3) and term:
             u.status = max(u.status, 2)
-            raise MasterError(f"fmi2DoStep of `{u.name}` returned fmi2Discard with fmi2Terminated = true at "
-                              f"t = {t!r} s", status="terminated", component=u.name, function="fmi2DoStep",
+            flag = "terminateSimulation" if u.fmi3 else "fmi2Terminated"
+            raise MasterError(f"{u.prefix}DoStep of `{u.name}` returned {u.prefix}Discard with {flag} = true at "
+                              f"t = {t!r} s", status="terminated", component=u.name, function=f"{u.prefix}DoStep",
                               time=t, log=list(u.log))
         h_new = h / 2.0
         first = True
         while True:
             if h_new < self.min_step:
-                raise MasterError(f"fmi2DoStep of `{u.name}` kept returning fmi2Discard at t = {t!r} s down to "
-                                  f"step {2 * h_new!r} s (min_step = {self.min_step!r} s)", status="discard",
-                                  component=u.name, function="fmi2DoStep", time=t, log=list(u.log))
+                raise MasterError(f"{u.prefix}DoStep of `{u.name}` kept returning {u.prefix}Discard at t = {t!r} s down "
+                                  f"to step {2 * h_new!r} s (min_step = {self.min_step!r} s)", status="discard",
+                                  component=u.name, function=f"{u.prefix}DoStep", time=t, log=list(u.log))
             self.result.events.append(Event(t, "discard", u.name, "", h_new * 2, h_new))
-            # one warning per refused step, the further halvings at debug level (20 lines for one refusal before)
+            # one warning per refused step, the further halvings at debug level
             u.logger.log(logging.WARNING if first else logging.DEBUG,
-                         "fmi2Discard for a step of %r s at t = %r s; retrying with %r s", 2 * h_new, t, h_new)
+                         "%sDiscard for a step of %r s at t = %r s; retrying with %r s", u.prefix, 2 * h_new, t, h_new)
             first = False
             hh = exact_step(t, t + h_new)
             try:
                 self._step_all(t, hh)
-                return t + hh, hh
+                return t + hh, hh, None
+            except EarlyReturn as e:  # the shorter step reaches an FMI 3.0 FMU's own event: all go there
+                return self._synchronise(t, hh, e)
             except FmuCallFailed as e:
                 if e.status != 2:
                     raise
@@ -716,6 +858,7 @@ class _Stepper:
         self._m._rollback_to_snapshot()
 
     def step_all(self, t, h):
+        self._m._pending.clear()  # only the last trial's requests for event handling count
         self._m._step_all(t, h)
 
     def exchange(self):

@@ -12,7 +12,9 @@ loops, no tuple unpacking, no per-step allocation in fmpy's wrappers) and return
     xgets()          the reads of the exchange without its sets (the left values at an event)
     row(t) -> list   the record row at t
     read_s() -> list the switching functions
-    step_all(t, h)   one doStep of every FMU
+    step_all(t, h)   one doStep of every FMU (in :func:`step_order`); an FMI 3.0 FMU's flags
+                     checked (``EarlyReturn``, ``TerminateRequested`` raised; an FMU asking for
+                     event handling appended to ``pending``)
     advance(t, h)    step_all then xplan, in one call
 
 A failed call raises :class:`cosim.fmu.FmuCallFailed`; a NaN or infinite Real output raises
@@ -27,6 +29,16 @@ import math
 from dataclasses import dataclass
 
 from .fmu import FmuCallFailed
+
+#: the Real (FMI 3.0: Float64) get and set functions, whose values are checked for NaN and infinity
+REAL_GETTERS = ("fmi2GetReal", "fmi3GetFloat64")
+REAL_SETTERS = ("fmi2SetReal", "fmi3SetFloat64")
+
+
+def step_order(units: list) -> list:
+    """The order the FMUs step in: FMI 3.0 FMUs that may return early first (so that one returning
+    early leaves the others at the step start, to be stepped to its time), the rest as given."""
+    return sorted(units, key=lambda u: not u.early_return)
 
 
 @dataclass
@@ -138,11 +150,18 @@ def compile_plan(by_name, waves, connections, transforms, record_names, time_eve
 
 
 def generate(plan: Plan, units, connections, time_event_vars, skip_unchanged_inputs: bool, clock: list,
-             no_set_prior: int) -> dict:
+             no_set_prior: int, pending: list | None = None) -> dict:
     """Straight-line Python for the per-step work of ``plan`` (no loops, no tuple unpacking): the exchange
     plan, the left-value capture, the record row, the switching-function read and the step of
     every FMU, each a generated function over prebuilt ctypes objects."""
     env = {"FmuCallFailed": FmuCallFailed}
+    pending = [] if pending is None else pending
+
+    def flags_fn(u, position):
+        def flags(t, h):
+            if u.check_step_flags(t, h, position):  # eventHandlingNeeded: the master handles it after the step
+                pending.append(u)
+        return flags
 
     def fail_fn(u):
         def fail(name, st):
@@ -201,13 +220,14 @@ def generate(plan: Plan, units, connections, time_event_vars, skip_unchanged_inp
                     ind = "        "
                 for i, v in values:
                     lines.append(f"{ind}b_{key}[{i}] = {v}")
-                if fn.__name__ == "fmi2SetReal":  # x - x is 0.0 for every finite x, NaN for NaN and inf
+                if fn.__name__ in REAL_SETTERS:  # x - x is 0.0 for every finite x, NaN for NaN and inf
                     env[f"n_{key}"] = nonfinite_fn(u, vr)
                     for i, _v in values:
                         lines.append(f"{ind}if b_{key}[{i}] - b_{key}[{i}] != 0.0: n_{key}({i}, b_{key}[{i}])")
-            lines.append(f"{ind}st = f_{key}(c_{key}, v_{key}, {n}, b_{key})")
+            n_values = f", {n}" if u.fmi3 else ""  # FMI 3.0: nValues (scalars: the same n)
+            lines.append(f"{ind}st = f_{key}(c_{key}, v_{key}, {n}, b_{key}{n_values})")
             lines.append(f"{ind}if st > 1: x_{key}({fn.__name__!r}, st)")
-            if not is_set and fn.__name__ == "fmi2GetReal":  # x * 0.0 is 0.0 for finite x, NaN otherwise
+            if not is_set and fn.__name__ in REAL_GETTERS:  # x * 0.0 is 0.0 for finite x, NaN otherwise
                 announcing = [i for i in range(n) if (u.name, vr_names[u.name][vr[i]]) in time_event_vars]
                 env[f"o_{key}"] = bad_output_fn(u, vr, n, buf, announcing)
                 probe = " + ".join(f"b_{key}[{i}] * 0.0" for i in range(n) if i not in announcing)
@@ -239,10 +259,19 @@ def generate(plan: Plan, units, connections, time_event_vars, skip_unchanged_inp
         svals.append(f"z_{j}[{i}]")
     src.append(f"def read_s():\n    return [{', '.join(svals)}]")
     lines = ["def step_all(t, h):", "    T[0] = t + h"]
-    for k, u in enumerate(units):
+    for position, u in enumerate(step_order(units)):
+        k = units.index(u)
         env.update({f"d_{k}": u.do_step_fn, f"dc_{k}": u.component, f"dx_{k}": fail_fn(u)})
-        lines.append(f"    st = d_{k}(dc_{k}, t, h, {no_set_prior})")
-        lines.append(f"    if st > 1: dx_{k}('fmi2DoStep', st)")
+        if not u.fmi3:
+            lines.append(f"    st = d_{k}(dc_{k}, t, h, {no_set_prior})")
+            lines.append(f"    if st > 1: dx_{k}('fmi2DoStep', st)")
+            continue
+        # fmi3DoStep: its flags through prebuilt pointers; any flag set: the unit's checks (rare)
+        env.update({f"dp_{k}": u.step_flags, f"de_{k}": u.flags[0], f"dt_{k}": u.flags[1], f"dr_{k}": u.flags[2],
+                    f"dg_{k}": flags_fn(u, position)})
+        lines.append(f"    st = d_{k}(dc_{k}, t, h, {no_set_prior}, *dp_{k})")
+        lines.append(f"    if st > 1: dx_{k}('fmi3DoStep', st)")
+        lines.append(f"    if de_{k}.value or dt_{k}.value or dr_{k}.value: dg_{k}(t, h)")
     src.append("\n".join(lines))
     # advance(t, h): step_all then xplan, inlined into one function (one Python call per step)
     xplan_body = src[0].split("\n")[2:]  # without the def line and the global statement

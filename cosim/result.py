@@ -9,7 +9,7 @@ from typing import Sequence
 
 import numpy as np
 
-EVENT_KINDS = ("time", "state", "step-end", "discard")
+EVENT_KINDS = ("time", "state", "step-end", "discard", "internal")
 
 
 @dataclass(frozen=True)
@@ -17,7 +17,9 @@ class Event:
     """One event: ``kind`` is 'time' (an announced instant hit exactly), 'state' (a sign change of a
     switching function located by bracketing), 'step-end' (a sign change seen only at the end of a
     step: fixed-step mode or no rollback possible) or 'discard' (a step rejected and retried
-    shorter). ``left``/``right`` are the variable's values before/after the exchange at ``time``."""
+    shorter) or 'internal' (an FMI 3.0 FMU's own event: ``variable`` 'earlyReturn', it returned
+    early there, left the step's planned end and right the time reached; or 'eventHandlingNeeded').
+    ``left``/``right`` are the variable's values before/after the exchange at ``time``."""
 
     time: float
     kind: str
@@ -51,7 +53,7 @@ class Result:
 
     @property
     def n_events(self) -> int:
-        return sum(1 for e in self.events if e.kind in ("time", "state", "step-end"))
+        return sum(1 for e in self.events if e.kind in ("time", "state", "step-end", "internal"))
 
     @property
     def columns(self) -> tuple[str, ...]:

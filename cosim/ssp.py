@@ -26,7 +26,9 @@ from .system import Component, Connection, System
 _NS = ('xmlns:ssd="http://ssp-standard.org/SSP1/SystemStructureDescription" '
        'xmlns:ssc="http://ssp-standard.org/SSP1/SystemStructureCommon" '
        'xmlns:ssv="http://ssp-standard.org/SSP1/SystemStructureParameterValues"')
-_SSC_TYPE = {"Real": "Real", "Integer": "Integer", "Enumeration": "Integer", "Boolean": "Boolean", "String": "String"}
+#: FMU variable type -> SSP connector type (FMI 3.0's Float64 and Int32 are SSP's Real and Integer)
+_SSC_TYPE = {"Real": "Real", "Integer": "Integer", "Enumeration": "Integer", "Boolean": "Boolean", "String": "String",
+             "Float64": "Real", "Int32": "Integer"}
 
 
 def _literal(kind: str, value) -> str:
@@ -263,7 +265,8 @@ def _conversion(src_unit, src_def, dst_unit, dst_def, what: str, where: str) -> 
 
 
 _SSV_KIND = {"Real": "Real", "Integer": "Integer", "Boolean": "Boolean", "String": "String"}
-_FMU_KIND = {"Real": "Real", "Integer": "Integer", "Enumeration": "Integer", "Boolean": "Boolean", "String": "String"}
+_FMU_KIND = {"Real": "Real", "Integer": "Integer", "Enumeration": "Integer", "Boolean": "Boolean", "String": "String",
+             "Float64": "Real", "Int32": "Integer"}
 
 
 def _parameter_sets(binding, zf, entries, where: str):

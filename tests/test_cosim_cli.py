@@ -15,20 +15,10 @@ from pathlib import Path
 
 import pytest
 
-from test_reliability_doors import CLI_DOORS, SCRIPTS, bad_files
+from test_reliability_doors import CLI_DOORS, bad_files
+from test_reliability_doors import fmus  # noqa: F401  (fixture: the doors' test FMUs, built per module)
 
 ROOT = Path(__file__).resolve().parents[1]
-FMU_SRC = Path(__file__).resolve().parent / "fmus"
-
-
-@pytest.fixture(scope="module")
-def fmus(tmp_path_factory) -> dict[str, Path]:
-    from pythonfmu.builder import FmuBuilder
-
-    dest = tmp_path_factory.mktemp("cli_fmus")
-    return {key: FmuBuilder.build_FMU(FMU_SRC / script, dest=dest, project_files=[FMU_SRC / "cosim_testkit.py"],
-                                      canGetAndSetFMUstate="true", canHandleVariableCommunicationStepSize="true")
-            for key, script in SCRIPTS.items()}
 
 
 def command(which: str, *args):
