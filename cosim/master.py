@@ -330,7 +330,7 @@ class Master:
         self.plan, self.gets_only, self.extra_gets = p.exchange, p.gets_only, p.extra_gets
         self.record_slots, self.te_slots, self.se_slots = p.record_slots, p.te_slots, p.se_slots
         # FMI 3.0 event mode: the nextEventTime of fmi3UpdateDiscreteStates announces a time event
-        self.te_slots = self.te_slots + [(u.next_event, 0, u.name, "nextEventTime") for u in self.event_mode_units]
+        self.own_te_slots = [(u.next_event, 0, u.name, "nextEventTime") for u in self.event_mode_units]
 
     def _codegen(self):
         """The generated per-step functions (:func:`cosim.plan.generate`)."""
@@ -574,8 +574,12 @@ class Master:
 
         pending = self._pending
         event_mode = bool(self.event_mode_units)
+        # FMI 3.0 FMUs with events of their own: the states are saved after each event instant (a replay
+        # never re-runs a step cut at an FMU's event, nor crosses an event iteration)
+        own_events = event_mode or any(u.early_return for u in self.units)
         # an FMU's own announced event (FMI 3.0 nextEventTime) is hit exactly, also within tol of a grid point
-        exact_te = {(u.name, "nextEventTime") for u in self.event_mode_units}
+        own_te = self.own_te_slots
+        te_all = te + own_te
         t = t0
         n = 0
         s_cur = read_s()
@@ -603,10 +607,15 @@ class Master:
                         x = b[i]
                         if t + tol < x < best:
                             best, ev = x, (c, v)
+                    exact = False
+                    for b, i, c, v in own_te:  # an FMU's own announced event is hit exactly, however near
+                        x = b[i]
+                        if t < x < best:
+                            best, ev, exact = x, (c, v), True
                     if ev is not None:
-                        if best < t_grid - tol or (best < t_grid and ev in exact_te):
+                        if best < t_grid - tol or (exact and best < t_grid):
                             t_end = best
-                        elif best > t_grid + tol:
+                        elif best > t_grid + tol or (exact and best > t_grid):
                             ev = None
                 # state saving before the step (the policy's answer, cosim.saving)
                 if snapshot_before is not None and snapshot_before(len(replay), t, t_end, s_cur, s_prev, h_prev):
@@ -677,7 +686,7 @@ class Master:
                     s_cur = s_new
                 if ev is not None:
                     c, v = ev
-                    b, i = next((b, i) for b, i, cc, vv in te if cc == c and vv == v)
+                    b, i = next((b, i) for b, i, cc, vv in te_all if cc == c and vv == v)
                     res.events.append(Event(reached, "time", c, v, best, b[i]))
                     event_rows = True
                     s_prev = None
@@ -698,14 +707,15 @@ class Master:
                     n += 1
                 if event_rows:
                     rows.append(left)
-                    if event_mode:  # every FMU in event mode iterates to a fixed point at the event
-                        self._event_iteration(t)
-                        if watch_s:
-                            s_cur = read_s()
-                        if snap_needed:  # a replay never crosses an event iteration
+                    if own_events:
+                        if event_mode:  # every FMU in event mode iterates to a fixed point at the event
+                            self._event_iteration(t)
+                            if watch_s:
+                                s_cur = read_s()
+                            pending.clear()
+                        if snap_needed:
                             self._snapshot(t)
                             replay = self._replay
-                        pending.clear()
                     rows.append(row_fn(t))
                 elif t == t_grid and (n % record_every == 0 or n == N):
                     rows.append(row_fn(t))

@@ -254,6 +254,51 @@ def test_terminate_simulation_ends_the_run_with_its_rows(fmus):
     err = info.value
     assert (err.status, err.component, err.function) == ("terminated", "stair", "fmi3DoStep")
     assert "terminateSimulation" in str(err) and err.result.samples["time"][-1] == pytest.approx(1.0)
+    # the FMU's own log lines (FMI 3.0's callback, routed to the instance) come with the error
+    assert any("[logEvents] event handled at t = " in line for line in err.log), err.log
+
+
+def _with_capabilities(src: Path, dst: Path, event_mode: bool, early_return: bool) -> Path:
+    """``src`` declaring ``hasEventMode`` and ``mightReturnEarlyFromDoStep`` as given (the binary does
+    what the instantiation asks: it honours either only when the importer requests it)."""
+    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dst, "w", zipfile.ZIP_DEFLATED) as zout:
+        for name in zin.namelist():
+            data = zin.read(name)
+            if name == "modelDescription.xml":
+                data = data.replace(b'hasEventMode="true"', f'hasEventMode="{str(event_mode).lower()}"'.encode())
+                data = data.replace(b'mightReturnEarlyFromDoStep="true"',
+                                    f'mightReturnEarlyFromDoStep="{str(early_return).lower()}"'.encode())
+            zout.writestr(name, data)
+    return dst
+
+
+@pytest.mark.parametrize("event_mode,early_return", [(True, False), (False, True), (False, False)])
+def test_each_capability_alone(fmus, tmp_path, event_mode, early_return):
+    """Stair and Sawtooth declaring one capability or none. Event mode alone: Stair's jumps come as
+    nextEventTime and are hit exactly, so Sawtooth's input changes exactly there and its events
+    (inside its steps, made by the FMU itself) follow the exact integral: the same count. Early return
+    alone: both FMUs stop at their events, which the master records at the closed-form times. Neither:
+    the FMUs make their changes inside their steps; the master sees them on the grid only."""
+    made = {n: _with_capabilities(fmus[n], tmp_path / f"{n}.fmu", event_mode, early_return)
+            for n in ("Stair", "Sawtooth")}
+    result = simulate(stair_system(dict(fmus, **made)), stop_time=2.0, step_size=0.2)
+    assert result.status == "success", result.message
+    exact_saw = sawtooth_event_times(1.0, stair_levels(), 2.0)
+    stair = sorted(times(result, "time", "nextEventTime", "stair") + times(result, "internal", "earlyReturn", "stair"))
+    if event_mode or early_return:
+        assert stair == stair_event_times(0.3, 2.0)  # the FMU's own doubles
+        assert result.samples["saw.count"][-1] == len(exact_saw)
+        assert result.samples["integ.y"][-1] == pytest.approx(7.7, abs=1e-12)
+    if early_return:  # (without event mode Sawtooth's event at 1.2 s, where Stair's step ends too, is the
+        # end of its step: it makes the change itself and says nothing; with event mode it asks for handling)
+        saw = sorted(set(times(result, "internal", component="saw")))
+        expected = exact_saw if event_mode else [t for t in exact_saw if t not in stair_event_times(0.3, 2.0)]
+        assert len(saw) == len(expected) and max(abs(a - b) for a, b in zip(saw, expected)) <= FMU_EVENT_TOL
+    if not event_mode:
+        assert not times(result, "internal", "eventHandlingNeeded")
+    if not (event_mode or early_return):
+        assert not [e for e in result.events if e.kind in ("time", "internal")]
+        assert len(result.samples) == 11  # the grid only
 
 
 # ------------------------------------------------------------------------------ refusals by name
