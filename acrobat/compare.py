@@ -36,6 +36,8 @@ from pathlib import Path
 
 import numpy as np
 
+from controller.errors import FieldError
+
 __all__ = ["CompareError", "Reference", "Check", "Report", "read_table", "load_reference", "case_reference",
            "compare", "plot_failures"]
 
@@ -45,12 +47,11 @@ __all__ = ["CompareError", "Reference", "Check", "Report", "read_table", "load_r
 MAX_RESULT_BYTES = 256 << 20
 
 
-class CompareError(ValueError):
+class CompareError(FieldError):
     """A result or reference file that cannot be compared: ``field`` (the file), ``value``, ``allowed``."""
 
-    def __init__(self, field: str, value: object, allowed: str):
-        self.field, self.value, self.allowed = field, value, allowed
-        super().__init__(f"{field}: {value}: {allowed}")
+    def message(self) -> str:
+        return f"{self.field}: {self.value}: {self.allowed}"  # the file first, as a compiler names it
 
 
 # --------------------------------------------------------------------------- reading

@@ -40,6 +40,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Mapping
 
+from controller.errors import FieldError
 from controller.body import BODY_RANGE, DIVER, Body, ParameterError
 from controller.canonical import MOTION_RANGE
 
@@ -62,7 +63,7 @@ __all__ = [
 ]
 
 
-class ProblemError(ValueError):
+class ProblemError(FieldError):
     """A problem file (or problem value) that cannot be used.
 
     ``field`` is the dotted name in the file (``motion.u_max``) or ``FILE`` for the file itself,
@@ -71,8 +72,11 @@ class ProblemError(ValueError):
     """
 
     def __init__(self, field: str, value: object, allowed: str, source: str | None = None):
-        self.field, self.value, self.allowed, self.source = field, value, allowed, source
-        super().__init__(f"`{field}` = {_show(value)}: {allowed}")
+        self.source = source
+        super().__init__(field, value, allowed)
+
+    def message(self) -> str:
+        return f"`{self.field}` = {_show(self.value)}: {self.allowed}"  # the value as TOML spells it
 
     def with_source(self, source: str | None) -> "ProblemError":
         return ProblemError(self.field, self.value, self.allowed, source)

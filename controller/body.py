@@ -21,6 +21,7 @@ import numbers
 from dataclasses import dataclass, field
 
 from ._arrays import numpy
+from .errors import FieldError
 
 __all__ = ["Body", "Inertia", "ParameterError", "DIVER"]
 
@@ -29,12 +30,8 @@ TWO_PI = 2.0 * math.pi
 BODY_RANGE = (1e-9, 1e9)
 
 
-class ParameterError(ValueError):
+class ParameterError(FieldError):
     """A parameter outside what the model allows: ``field`` names it, ``value`` and ``allowed`` say why."""
-
-    def __init__(self, field: str, value: object, allowed: str):
-        self.field, self.value, self.allowed = field, value, allowed
-        super().__init__(f"`{field}` = {value!r}: {allowed}")
 
 
 def _check_positive(name: str, value: object) -> float:
