@@ -355,7 +355,7 @@ def test_a_picture_that_fails_half_way_leaves_the_old_file_and_no_part(tmp_path,
         if len(calls) > 3:
             raise OSError(28, "No space left on device")
 
-    monkeypatch.setattr(plots, "_posture", broken)
+    monkeypatch.setattr(plots.flight, "_posture", broken)  # the flight module draws each posture
     with pytest.raises(OSError):
         plots.animate_diver(series, gif, frames=16, solution=solution)
     assert gif.read_bytes() == b"old" and sorted(p.name for p in tmp_path.iterdir()) == ["flight.gif"]
