@@ -321,7 +321,7 @@ SCHEMA: dict[str, Section] = {
 
 
 def schema_markdown(schema: Mapping[str, Section] = SCHEMA) -> str:
-    """The file format as a Markdown table (pasted into README.md; a test keeps the two equal)."""
+    """The file format as a Markdown table (pasted into docs/problem-files.md; a test keeps the two equal)."""
     rows = ["| key | unit | default | allowed | meaning |", "| --- | --- | --- | --- | --- |"]
     for name, section in schema.items():
         need = "required" if section.required else "optional"

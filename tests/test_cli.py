@@ -1,4 +1,5 @@
-"""The command line as a user types it: ``acrobat solve``, problem files, bad input, README.
+"""The command line as a user types it: ``acrobat solve``, problem files, bad input, the README
+and the docs pages that show its output and schema.
 
 Most tests run the installed ``acrobat`` script (``.venv/bin/acrobat``, put there by
 ``python3 dev.py test``) in a subprocess and read its stdout, stderr and exit status.
@@ -367,9 +368,11 @@ def test_any_value_gives_a_problem_or_a_problem_error_naming_it(where, value):
         assert got == expected
 
 
-# --- the README shows real output and every key -------------------------------------------------
+# --- the README and docs/ show real output and every key ----------------------------------------
 
 README = (ROOT / "README.md").read_text()
+PROBLEM_FILES = (ROOT / "docs" / "problem-files.md").read_text()  # the schema's reference page
+PYTHON_API = (ROOT / "docs" / "python-api.md").read_text()
 
 
 def test_readme_shows_the_real_solve_output():
@@ -380,10 +383,10 @@ def test_readme_shows_the_real_solve_output():
     assert block.group(1) == res.stdout
 
 
-def test_readme_format_table_is_the_schema():
+def test_problem_files_page_table_is_the_schema():
     from acrobat.problem import schema_markdown
 
-    assert schema_markdown() in README, "regenerate the table: python -c 'from acrobat.problem import schema_markdown; print(schema_markdown())'"
+    assert schema_markdown() in PROBLEM_FILES, "regenerate the table: python -c 'from acrobat.problem import schema_markdown; print(schema_markdown())'"
 
 
 def test_readme_bad_input_example_is_real(tmp_path):
@@ -394,23 +397,35 @@ def test_readme_bad_input_example_is_real(tmp_path):
     assert (res.stderr.strip(), res.returncode) == (block.group(1), int(block.group(2)))
 
 
-def test_readme_shows_the_real_diver_file():
-    assert f"```toml\n{DIVER_TOML}```" in README
+def test_problem_files_page_shows_the_real_diver_file():
+    assert f"```toml\n{DIVER_TOML}```" in PROBLEM_FILES
 
 
-def test_readme_documents_every_key():
+def test_problem_files_page_documents_every_key():
     for section, sec in SCHEMA.items():
-        assert f"[{section}]" in README, section
+        assert f"[{section}]" in PROBLEM_FILES, section
         for key in sec.keys:
-            assert f"`{key}`" in README, f"{section}.{key}"
+            assert f"`{key}`" in PROBLEM_FILES, f"{section}.{key}"
 
 
-def test_readme_python_api_runs():
-    code = re.search(r"<!-- python api -->\n```python\n(.*?)```", README, re.S)
-    assert code, "README lost its Python API example"
+def test_python_api_page_example_runs():
+    code = re.search(r"<!-- python api -->\n```python\n(.*?)```", PYTHON_API, re.S)
+    assert code, "docs/python-api.md lost its example"
     res = subprocess.run([sys.executable, "-c", code.group(1)], cwd=ROOT, capture_output=True, text=True, timeout=120)
     assert res.returncode == 0, res.stderr
     assert "B 1.1878" in res.stdout
+
+
+def test_readme_links_every_docs_page():
+    """The README is the front door: every page of docs/ is reachable from it."""
+    pages = sorted(p.relative_to(ROOT).as_posix() for p in (ROOT / "docs").glob("*.md"))
+    assert pages, "docs/ has no pages"
+    assert [p for p in pages if f"]({p})" not in README] == []
+
+
+def test_readme_stays_a_front_door():
+    """What a newcomer reads in the first minutes; the reference lives in docs/ (about 8 kB)."""
+    assert len(README.encode()) <= 9000, f"README is {len(README.encode())} bytes: move reference to docs/"
 
 
 def test_readme_opens_with_the_two_commands():

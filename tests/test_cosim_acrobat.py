@@ -594,7 +594,7 @@ def test_results_csv_has_left_and_right_rows_at_each_event(built_fmus, tmp_path,
     with equal time at each switch and at the arrival.
 
     Feedback mode: the left row has the command applied up to the instant, the right row the command from
-    it on (u changes between them). Schedule mode (README, results.csv): the controller's command is
+    it on (u changes between them). Schedule mode (docs/command-line.md, results.csv): the controller's command is
     driven by time, which has no observable left limit in FMI 2.0 co-simulation, so both rows show the
     new command; the old one is the last grid row's (u changes between it and the event rows)."""
     from fmpy.util import read_csv

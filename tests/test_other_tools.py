@@ -170,7 +170,7 @@ def test_feedback_under_a_jacobi_master_arrives_within_the_lag(step, built, tmp_
     """Feedback mode (the SSP's parameter set says feedback = true) in libcosim, a Jacobi master:
     each decision of the law reaches the plant one step late, so the arrival error is O(h): psi at
     the reported arrival lies within 2 u_max h of psi_r (two steps of joint motion: the grid and
-    the lag). Measured numbers are printed (README table)."""
+    the lag). Measured numbers are printed (the table of docs/other-tools.md)."""
     from acrobat.problem import diver_problem
     from build_scripts.build import write_system_ssp
 

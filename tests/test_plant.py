@@ -496,11 +496,11 @@ def test_variables_markdown_has_one_row_per_variable():
         assert line.startswith(f"| `{v.name}` | {v.causality} | {v.variability} | Real | {v.unit} |")
 
 
-def test_readme_shows_the_generated_variable_table():
-    """The README's plant table is plant.variables_markdown(), the table the plant FMU is built from."""
+def test_fmus_page_shows_the_generated_variable_table():
+    """docs/fmus.md's plant table is plant.variables_markdown(), the table the plant FMU is built from."""
     from pathlib import Path
 
     from plant import variables_markdown
 
-    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
-    assert variables_markdown() in readme, "regenerate: python -c 'from plant import variables_markdown; print(variables_markdown())'"
+    page = (Path(__file__).resolve().parents[1] / "docs" / "fmus.md").read_text()
+    assert variables_markdown() in page, "regenerate: python -c 'from plant import variables_markdown; print(variables_markdown())'"

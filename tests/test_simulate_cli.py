@@ -47,7 +47,7 @@ def test_simulate_the_diver_writes_results_summary_and_pictures(tmp_path, fmu_di
     u, psi = table["controller.u"], table["plant.psi"]
     # the state is continuous across an event; u changes there (in schedule mode the controller's
     # outputs at a time event are its right values in both rows: FMI 2.0 co-simulation has no left
-    # limit of a time-driven output, see README)
+    # limit of a time-driven output, see docs/command-line.md)
     assert all(psi[i] == psi[i + 1] for i in same_time)
     assert [u[i - 1] != u[i + 1] for i in same_time] == [True, True]
     assert list(u[same_time + 1]) == [5.0, 0.0]
