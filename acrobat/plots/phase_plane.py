@@ -125,7 +125,7 @@ def plot_phase_plane(series: Mapping[str, Any] | None, solution: Solution, path,
     """
     d = phase_plane_data(series, solution, grid=grid)
     c, lineI, lineII, edge, rx1, rx2, sx1, sx2 = d.canonical, d.line_I, d.line_II, d.basic_edge, *d.trajectory, *d.series
-    xlo, xhi, ylo, yhi = d.window
+    xlo, xhi = d.window[:2]
     X1, X2, reach, basic, data = d.net_x1, d.net_x2, d.reachable, d.basic, dict(d.data)
     with style():
         ncols = 2 if t_map else 1
@@ -142,12 +142,7 @@ def plot_phase_plane(series: Mapping[str, Any] | None, solution: Solution, path,
         ax.plot(*edge, color="#333333", lw=1.6, label="edge of the basic region")
         _draw_plane(ax, c, lineI, lineII, xlo, xhi)
         handles += _draw_trajectories(ax, solution, rx1, rx2, sx1, sx2)
-        ax.set_xlim(xlo, xhi)
-        ax.set_ylim(ylo, yhi)
-        pi_ticks(ax.xaxis, xlo, xhi)
-        pi_ticks(ax.yaxis, ylo, yhi)
-        ax.set_xlabel(r"$x_1 = \psi - \psi_r$ (rad)")
-        ax.set_ylabel(r"$x_2$ (rad)")
+        _plane_axes(ax, d.window)
         ax.set_title("Switching lines, singular lines and the basic region (Figs. 3-5)", loc="left")
         ax.legend(handles=ax.get_legend_handles_labels()[0] + handles, loc="upper center",
                   bbox_to_anchor=(0.5, -0.11), ncols=3, fontsize=7.5)
@@ -163,17 +158,23 @@ def plot_phase_plane(series: Mapping[str, Any] | None, solution: Solution, path,
             ax2.contour(X1, X2, basic.astype(float), levels=[0.5], colors="white", linewidths=1.2, linestyles="--")
             _draw_plane(ax2, c, lineI, lineII, xlo, xhi, light=True)
             _draw_trajectories(ax2, solution, rx1, rx2, sx1, sx2, light=True)
-            ax2.set_xlim(xlo, xhi)
-            ax2.set_ylim(ylo, yhi)
-            pi_ticks(ax2.xaxis, xlo, xhi)
-            pi_ticks(ax2.yaxis, ylo, yhi)
-            ax2.set_xlabel(r"$x_1 = \psi - \psi_r$ (rad)")
-            ax2.set_ylabel(r"$x_2$ (rad)")
+            _plane_axes(ax2, d.window)
             ax2.set_title("Optimal time from each state (white dashes: basic region)", loc="left")
         extra = f"; $\\psi_r$ = {c.psi_r:.4g} rad" + (f", Remark 1: a = {c.fold_margin:.4g} rad" if c.fold_margin else "")
         fig.suptitle(title(solution, "Phase plane") + extra if t_map
                      else title(solution, "Phase plane", wrap=True) + "\n" + extra[2:])
         return save_png(fig, path, dpi, data)
+
+
+def _plane_axes(ax, window) -> None:
+    """The x1-x2 window, its pi ticks and the axis labels."""
+    xlo, xhi, ylo, yhi = window
+    ax.set_xlim(xlo, xhi)
+    ax.set_ylim(ylo, yhi)
+    pi_ticks(ax.xaxis, xlo, xhi)
+    pi_ticks(ax.yaxis, ylo, yhi)
+    ax.set_xlabel(r"$x_1 = \psi - \psi_r$ (rad)")
+    ax.set_ylabel(r"$x_2$ (rad)")
 
 
 def _draw_plane(ax, c, lineI, lineII, xlo, xhi, light: bool = False) -> None:
