@@ -243,6 +243,22 @@ def test_usage_errors_are_status_2():
     assert res.returncode == 2 and "--frobnicate" in res.stderr
 
 
+def test_every_door_refuses_with_one_field_error_each_spelling_its_line():
+    """One base (controller.errors.FieldError: field, value, allowed) under the model's, the problem
+    file's and compare's refusals; each line is the one its door has always printed."""
+    from acrobat.compare import CompareError
+    from controller import ParameterError
+    from controller.errors import FieldError
+
+    cases = [(ParameterError("P0", float("nan"), "must be a finite number"), "P0", "`P0` = nan: must be a finite number"),
+             (ProblemError("motion.q0", [0.0, True], "two numbers"), "motion.q0", "`motion.q0` = [0.0, true]: two numbers"),
+             (ProblemError("FILE", "x.toml", "no such file"), "FILE", '`FILE` = "x.toml": no such file'),
+             (CompareError("r.csv", "line 3", "not a number"), "r.csv", "r.csv: line 3: not a number")]
+    for err, field, line in cases:
+        assert isinstance(err, FieldError) and isinstance(err, ValueError)
+        assert (err.field, str(err)) == (field, line)
+
+
 def test_build_writes_the_two_fmus_and_the_system_file(tmp_path):
     import zipfile
     import xml.etree.ElementTree as ET

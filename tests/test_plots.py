@@ -186,3 +186,33 @@ def test_package_imports_without_matplotlib():
     code = "import sys, acrobat, acrobat.plots; sys.exit(1 if 'matplotlib' in sys.modules else 0)"
     done = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr or "acrobat.plots imported matplotlib at module level"
+
+
+def test_the_data_of_every_figure_is_computed_without_matplotlib():
+    """Data apart from drawing: the series, Fig. 6's curves, Figs. 3-5's net and Fig. 7's postures
+    come from numpy alone (matplotlib is not loaded), and the net's shape is the requested grid."""
+    code = """
+import math, sys
+from controller import DIVER, solve
+from acrobat import plots
+sol = solve(DIVER, 170.0, 5.0, (0.0, math.pi / 2), (0.0, 3.5 * math.pi))
+s = plots.series_from_solution(sol)
+d6 = plots.time_responses_data(s, sol)
+d3 = plots.phase_plane_data(s, sol, grid=31)
+flight, idx = plots.animation_data(s, 10)
+strobe = plots.strobe_data(s, 12, sol)
+assert d3.net_x1.shape == (31, 31) and len(idx) == 10 and set(d6.reference) == {"x1", "x2", "psi", "theta", "u"}
+assert len(strobe.chosen) == 13 and len(strobe.special) == 1  # 12 instants + the one switch (case B)
+sys.exit(1 if 'matplotlib' in sys.modules else 0)
+"""
+    done = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr or "computing a figure's data loaded matplotlib"
+
+
+def test_the_picture_returns_the_data_it_was_drawn_from(tmp_path, diver, diver_series):
+    """plot_phase_plane draws phase_plane_data: the curves it returns are those arrays, bit for bit."""
+    d = plots.phase_plane_data(diver_series, diver, grid=41)
+    pic = plots.plot_phase_plane(diver_series, diver, tmp_path / "p.png", grid=41, dpi=40, t_map=False)
+    assert set(pic.data) == set(d.data)
+    for name, (x, y) in d.data.items():
+        assert np.array_equal(pic.data[name][0], x) and np.array_equal(pic.data[name][1], y), name
