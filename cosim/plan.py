@@ -250,7 +250,8 @@ def generate(plan: Plan, units, connections, time_event_vars, skip_unchanged_inp
     cols = []
     for j, (b, i) in enumerate(plan.record_slots):
         env[f"r_{j}"] = b
-        cols.append(f"r_{j}[{i}]")
+        # an FMI 3.0 Boolean (c_bool) as FMI 2.0's, a number (+True is 1): rows and CSV alike
+        cols.append(f"+r_{j}[{i}]" if b._type_ is ctypes.c_bool else f"r_{j}[{i}]")
     src.append("def row(t):\n" + ("    xextra()\n" if plan.extra_gets else "") +
                f"    return [t, {', '.join(cols)}]")
     svals = []

@@ -112,6 +112,15 @@ def test_an_ssp_file_with_an_fmi3_component(built_fmus, tmp_path):
                    state_event_outputs={"controller": {"switching_function": +1}})
     direct, via_file = simulate(system, **options), simulate(read, **options)
     assert same_bits(direct.samples, via_file.samples) and len(direct.events) == len(via_file.events) > 0
+    # through the command, against the same pair with the FMI 2.0 plant: results.csv and events.csv byte
+    # for byte (the plant's Boolean `valid` written as the FMI 2.0 one, 1, not True)
+    ssp2 = write_ssp(acrobat_system(problem, built_fmus), tmp_path / "pair2.ssp", stop_time=1.5)
+    for path in (ssp, ssp2):
+        res = subprocess.run([sys.executable, "-m", "cosim", str(path), "--out", str(tmp_path / path.stem)], cwd=ROOT,
+                             capture_output=True, text=True, timeout=120)
+        assert res.returncode == 0, res.stderr
+    for name in ("results.csv", "events.csv"):
+        assert (tmp_path / "pair3" / name).read_bytes() == (tmp_path / "pair2" / name).read_bytes(), name
 
 
 # --------------------------------------------------------------- time and state events inside a step
