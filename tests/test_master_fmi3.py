@@ -310,6 +310,29 @@ def test_each_capability_alone(fmus, tmp_path, event_mode, early_return):
         assert len(result.samples) == 11  # the grid only
 
 
+def test_an_early_return_after_another_fmu_stepped_on_needs_saved_states(fmus, tmp_path):
+    """Stair and Sawtooth both may return early; Stair steps first. Where Sawtooth returns early,
+    Stair has already stepped the whole step: without FMU states (declared canGetAndSetFMUState =
+    false) the master cannot step it back and says so, naming the FMU and the time; the rows so far
+    are kept."""
+    stateless = {}
+    for name in ("Stair", "Sawtooth"):
+        stateless[name] = tmp_path / f"{name}.fmu"
+        with zipfile.ZipFile(fmus[name]) as zin, zipfile.ZipFile(stateless[name], "w", zipfile.ZIP_DEFLATED) as zout:
+            for entry in zin.namelist():
+                data = zin.read(entry)
+                if entry == "modelDescription.xml":
+                    data = data.replace(b'canGetAndSetFMUState="true"', b'canGetAndSetFMUState="false"')
+                zout.writestr(entry, data)
+    with pytest.raises(MasterError) as info:
+        simulate(stair_system(dict(fmus, **stateless)), stop_time=2.0, step_size=0.2)
+    err = info.value
+    first_saw_event = sawtooth_event_times(1.0, stair_levels(), 2.0)[0]
+    assert (err.status, err.component, err.function) == ("event", "saw", "fmi3DoStep")
+    assert f"at t = {first_saw_event!r} s after other FMUs had stepped further" in str(err)
+    assert "canGetAndSetFMUState" in str(err) and err.result.samples["time"][-1] < first_saw_event
+
+
 # ------------------------------------------------------------------------------ refusals by name
 def _with_variable(src: Path, dst: Path, xml: str) -> Path:
     """``src`` with one more variable in its modelDescription.xml's ModelVariables."""
