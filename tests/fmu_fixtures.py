@@ -1,16 +1,22 @@
 """Shared by the FMU tests: build the FMUs once, load the controller's slave class, drive the C plant.
 
-``built_fmus`` builds AcrobatController.fmu and AcrobatPlant.fmu once per test process into a
-temporary folder (``build_scripts.build.build_fmus``). ``slave_classes()`` imports the controller's
+The FMUs are built once per test run, whatever the number of xdist workers: :func:`build_folder`
+is the folder ``acrobat build`` writes (``build_scripts.build.build_all``: AcrobatController.fmu,
+AcrobatPlant.fmu, AcrobatPlant3.fmu, acrobat.ssp, the cross-check references); the first worker that
+asks builds it (tests/run_shared.py), the others wait for it, and each worker then reads its own copy
+(so a test that touches a file there, e.g. its mtime, touches it for its own process only). A build is
+~4 s of CPU (Zig compiling the plant for every platform), once instead of once per module and worker.
+``built_fmus`` is the three FMUs of that folder. ``slave_classes()`` imports the controller's
 slave script from ``fmu_src/`` the way the builder does (``fmu_src`` on ``sys.path``, top-level
 module names), so the unit tests create the pythonfmu class directly with no binary. The plant is
-compiled C: :class:`PlantFMU` runs its real binary (built once per process) through fmpy's
+compiled C: :class:`PlantFMU` runs its real binary (from the same build) through fmpy's
 ``FMU2Slave`` with the same small interface as :class:`Slave` (set/get by name, init, step, messages).
 """
 from __future__ import annotations
 
 import importlib
 import math
+import shutil
 import sys
 import tempfile
 from pathlib import Path
@@ -18,20 +24,32 @@ from types import SimpleNamespace
 
 import pytest
 
+import run_shared
+
 ROOT = Path(__file__).resolve().parents[1]
 FMU_SRC = ROOT / "fmu_src"
 
-_BUILT: dict[str, Path] = {}
+_BUILD: dict[str, Path] = {}
+
+
+def build_folder() -> Path:
+    """This process's copy of the run's ``acrobat build`` folder (mtimes kept: not stale)."""
+    if "folder" not in _BUILD:
+        from build_scripts.build import build_all
+
+        own = run_shared.own_folder() / "acrobat-build"
+        shutil.copytree(run_shared.folder_once_per_run("acrobat-build", build_all), own)
+        _BUILD["folder"] = own
+    return _BUILD["folder"]
 
 
 @pytest.fixture(scope="session")
-def built_fmus(tmp_path_factory) -> dict[str, Path]:
-    """``{"AcrobatController": path, "AcrobatPlant": path}``, built once per test process."""
-    if not _BUILT:
-        from build_scripts.build import build_fmus
+def built_fmus() -> dict[str, Path]:
+    """``{"AcrobatController": path, "AcrobatPlant": path, "AcrobatPlant3": path}``, built once per test run."""
+    from build_scripts.build import MODELS
 
-        _BUILT.update(build_fmus(tmp_path_factory.mktemp("fmus")))
-    return dict(_BUILT)
+    folder = build_folder()
+    return {name: folder / f"{name}.fmu" for name in MODELS}
 
 
 _SLAVE_MODULES: dict = {}
@@ -115,14 +133,15 @@ _PLANT: dict[str, object] = {}
 
 def plant_binary(name: str = "AcrobatPlant"):
     """``(extracted folder, model description)`` of the plant FMU ``name`` (``AcrobatPlant``, FMI 2.0, or
-    ``AcrobatPlant3``, FMI 3.0), both compiled once per test process."""
+    ``AcrobatPlant3``, FMI 3.0), from the run's build (:func:`build_folder`), extracted once per process."""
     if not _PLANT:
         from fmpy import extract, read_model_description
 
-        from build_scripts.plant_fmu import build_plant_fmus
+        from build_scripts.plant_fmu import EDITIONS
 
         tmp = Path(tempfile.mkdtemp(prefix="acrobat_plant_test_"))
-        for key, fmu in build_plant_fmus(tmp).items():
+        for key, edition in EDITIONS.items():
+            fmu = build_folder() / edition.file_name
             _PLANT[key] = (str(fmu), extract(str(fmu), str(tmp / key)), read_model_description(str(fmu)))
     _, folder, md = _PLANT[name]
     return folder, md

@@ -22,6 +22,7 @@ import pytest
 
 import controller
 from importer_helpers import SYSTEM_HOST_SOURCE, compile_native_host, extract_fmu, fmu_info, run_native_host
+from fmu_fixtures import build_folder, built_fmus  # noqa: F401  (fixture)
 
 PI = math.pi
 BARE = {"PATH": "/usr/bin:/bin"}  # what a C program started from a desktop or a service has, at most
@@ -35,10 +36,9 @@ def _theta_after(t: float) -> float:
 
 
 @pytest.fixture(scope="module")
-def fmus(tmp_path_factory):
-    from build_scripts.build import build_all
-
-    return build_all(tmp_path_factory.mktemp("fmus"))
+def fmus(built_fmus):  # noqa: F811
+    """The FMUs and acrobat.ssp as `acrobat build` writes them (once per run: tests/fmu_fixtures.py)."""
+    return {**built_fmus, "acrobat (SSP system)": build_folder() / "acrobat.ssp"}
 
 
 @pytest.fixture(scope="module")

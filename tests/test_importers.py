@@ -44,6 +44,7 @@ from importer_helpers import (
     run_native_host,
     ssp_parameter_set_names,
 )
+from fmu_fixtures import built_fmus  # noqa: F401  (fixture)
 
 T_END = 1.5  # s: past the arrival T = 1.1878 s, so the hold after arrival is checked too
 ROUNDING = 1e-11  # rad: 150 exact flow steps, each exact to ~1e-15 relative on |theta| < 13 rad
@@ -51,11 +52,9 @@ EXACT = 1e-9  # rad: "does not depend on the grid" for the announced switch (mea
 
 
 @pytest.fixture(scope="module")
-def fmus(tmp_path_factory):
-    """Both FMUs, freshly built from the sources (build_scripts.build.build_fmus)."""
-    from build_scripts.build import build_fmus
-
-    built = build_fmus(tmp_path_factory.mktemp("fmus"))
+def fmus(built_fmus):  # noqa: F811
+    """Both FMUs, freshly built from the sources (the run's build, tests/fmu_fixtures.py)."""
+    built = built_fmus
     assert set(built) == {"AcrobatController", "AcrobatPlant", "AcrobatPlant3"}, built
     return built
 

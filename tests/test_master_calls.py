@@ -15,13 +15,12 @@ import pytest
 import cosim.fmu as cosim_fmu
 from acrobat.problem import diver_problem
 from acrobat.simulation import simulate_problem
+from fmu_fixtures import built_fmus  # noqa: F401  (fixture)
 
 
 @pytest.fixture(scope="module")
-def fmus(tmp_path_factory):
-    from build_scripts.build import build_fmus
-
-    return build_fmus(tmp_path_factory.mktemp("fmus"))
+def fmus(built_fmus):  # noqa: F811
+    return built_fmus
 
 
 @pytest.mark.parametrize("mode", ["schedule", "feedback"])

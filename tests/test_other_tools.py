@@ -28,6 +28,7 @@ import numpy as np
 import pytest
 
 from importer_helpers import ANNOUNCED_CONNECTIONS, DIVER_PROBLEM, diver_solution, run_isolated, run_stock_host
+from fmu_fixtures import build_folder
 
 H = 0.01  # s: the issue's communication step
 T_END = 1.5  # s: past the arrival (T = 1.1878 s)
@@ -36,12 +37,11 @@ OBSERVED = {"plant": ["psi", "theta"], "controller": ["u", "phase", "t_arrival"]
 
 
 @pytest.fixture(scope="module")
-def built(tmp_path_factory):
-    """Both FMUs and acrobat.ssp as `acrobat build` writes them (build_scripts.build.build_all)."""
-    from build_scripts.build import build_all
-
-    out = build_all(tmp_path_factory.mktemp("build"))
-    return {"controller": out["AcrobatController"], "plant": out["AcrobatPlant"], "ssp": out["acrobat (SSP system)"]}
+def built():
+    """Both FMUs and acrobat.ssp as `acrobat build` writes them (build_scripts.build.build_all, once per
+    run: tests/fmu_fixtures.py)."""
+    out = build_folder()
+    return {"controller": out / "AcrobatController.fmu", "plant": out / "AcrobatPlant.fmu", "ssp": out / "acrobat.ssp"}
 
 
 @pytest.fixture(scope="module")

@@ -24,7 +24,7 @@ from scipy.integrate import solve_ivp
 import controller
 import plant
 from build_scripts import plant_fmu, toolchain
-from fmu_fixtures import PlantFMU, plant_binary
+from fmu_fixtures import PlantFMU, build_folder, plant_binary
 
 PI = math.pi
 DIVER = plant.default_parameters()
@@ -406,8 +406,9 @@ FMI2_FUNCTIONS = (
 def test_build_of_every_platform_takes_a_second_or_two_once_the_toolchain_cache_is_warm(tmp_path):
     """Building the plant for all platforms runs the compiles in parallel (Zig caches each target's C
     runtime after the first build on a machine). Not a timing assertion: the build finishing and its
-    binaries being identical to the first build's (a reproducible build) is what is checked here."""
-    first = plant_fmu.build_plant_fmu(tmp_path / "a")
+    binaries being identical to the first build's (a reproducible build) is what is checked here; the
+    first build is the run's (tests/fmu_fixtures.py: both editions, as `acrobat build` makes them)."""
+    first = build_folder() / "AcrobatPlant.fmu"
     second = plant_fmu.build_plant_fmu(tmp_path / "b")
     with zipfile.ZipFile(first) as a, zipfile.ZipFile(second) as b:
         for name in a.namelist():

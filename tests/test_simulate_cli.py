@@ -14,18 +14,16 @@ from pathlib import Path
 import pytest
 from fmpy.util import read_csv
 
+from fmu_fixtures import build_folder
+
 ROOT = Path(__file__).resolve().parents[1]
 ACROBAT = [sys.executable, "-m", "acrobat.cli"]
 SUMMARY_KEYS = {"arrival_time", "q_arrival", "q_r", "arrival_error", "switch_times", "events", "steps", "rollbacks", "wall_time_s"}
 
 
 @pytest.fixture(scope="module")
-def fmu_dir(tmp_path_factory):
-    from build_scripts.build import build_all
-
-    out = tmp_path_factory.mktemp("fmus")
-    build_all(out)
-    return out
+def fmu_dir():
+    return build_folder()  # `acrobat build`'s folder, built once per run (tests/fmu_fixtures.py)
 
 
 def acrobat(*args, cwd=ROOT):
