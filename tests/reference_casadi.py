@@ -95,6 +95,21 @@ class RefResult:
 # ----------------------------------------------------------------------------------------------
 # stage 1: free-control direct multiple shooting
 # ----------------------------------------------------------------------------------------------
+def _interval(f, n_sub):
+    """One shooting interval as a CasADi function ``(x, u, h) -> x after n_sub RK4 substeps of size h``."""
+    x = ca.SX.sym("x", 2)
+    u = ca.SX.sym("u")
+    h = ca.SX.sym("h")
+    xk = x
+    for _ in range(n_sub):  # RK4 substeps on the scaled interval
+        k1 = f(xk, u)
+        k2 = f(xk + 0.5 * h * k1, u)
+        k3 = f(xk + 0.5 * h * k2, u)
+        k4 = f(xk + h * k3, u)
+        xk = xk + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return ca.Function("interval", [x, u, h], [xk])
+
+
 def _free_solve(f, q0, qT, u_max, T_guess, first_sign, N, n_sub, psi_max):
     """One direct multiple-shooting solve from a guess that first moves the leg by ``first_sign``."""
     opti = ca.Opti()
@@ -102,15 +117,8 @@ def _free_solve(f, q0, qT, u_max, T_guess, first_sign, N, n_sub, psi_max):
     U = opti.variable(1, N)
     T = opti.variable()
     h = T / N / n_sub
-    for k in range(N):
-        xk = X[:, k]
-        for _ in range(n_sub):  # RK4 substeps on the scaled interval
-            k1 = f(xk, U[k])
-            k2 = f(xk + 0.5 * h * k1, U[k])
-            k3 = f(xk + 0.5 * h * k2, U[k])
-            k4 = f(xk + h * k3, U[k])
-            xk = xk + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
-        opti.subject_to(X[:, k + 1] == xk)
+    # the N intervals in one call (column k: X[:, k], U[k] -> the state that must equal X[:, k + 1])
+    opti.subject_to(X[:, 1:] == _interval(f, n_sub).map(N)(X[:, :N], U, h))
     opti.subject_to(X[:, 0] == ca.DM(q0))
     opti.subject_to(X[:, N] == ca.DM(qT))
     opti.subject_to(opti.bounded(-u_max, U, u_max))
@@ -128,7 +136,9 @@ def _free_solve(f, q0, qT, u_max, T_guess, first_sign, N, n_sub, psi_max):
     opti.set_initial(X, np.vstack([psi_g, theta_g]))
     opti.set_initial(U, u_g.reshape(1, -1))
     opti.set_initial(T, T_guess)
-    opti.solver("ipopt", {"print_time": False}, {**_IPOPT_QUIET, "max_iter": 3000, "tol": 1e-10})
+    # expand: IPOPT evaluates the problem as one SX graph (the same operations; MX's virtual machine
+    # took twice the time)
+    opti.solver("ipopt", {"print_time": False, "expand": True}, {**_IPOPT_QUIET, "max_iter": 3000, "tol": 1e-10})
     try:
         sol = opti.solve()
     except RuntimeError:

@@ -21,9 +21,18 @@ from scipy.integrate import solve_ivp
 
 from controller import DIVER, Body, solve
 
+from run_shared import value_once_per_run
 from tests.reference_casadi import inertia_constants, min_time, simulate_profile
 
 pytestmark = pytest.mark.slow
+
+
+def reference(body, P0, u_max, q0, q_target, **options):
+    """:func:`min_time` once per problem in the run (tests/run_shared.py): the paper's example and the
+    first shift are each asked by two tests, which may run on two xdist workers."""
+    return value_once_per_run(("min_time", body, P0, u_max, q0, q_target, sorted(options.items())),
+                              lambda: min_time(body, P0, u_max, q0, q_target, **options))
+
 
 PI = math.pi
 #: T agreement closed form vs CasADi (relative), from the brief; observed ~1e-10.
@@ -119,7 +128,7 @@ def test_closed_form_is_the_numerical_optimum(case):
     assert sol.k_shift == case.k_shift
     assert sol.q_target[1] == pytest.approx(case.q_r[1] + 2 * PI * case.k_shift, abs=1e-12)
 
-    ref = min_time(case.body, case.P0, case.u_max, case.q0, sol.q_target)
+    ref = reference(case.body, case.P0, case.u_max, case.q0, sol.q_target)
     assert ref.converged, ref.candidates
     # the reference hits the target; checked with a second integrator (DOP853, not CVODES)
     end = simulate_profile(case.body, case.P0, case.q0, ref.structure, ref.durations, case.u_max)
@@ -162,7 +171,7 @@ def test_closed_form_is_the_numerical_optimum(case):
 def test_paper_example_values():
     """Section III-B: t2 = 0.5939 s, T = 1.1878 s (printed to 4 decimals)."""
     sol = solve(DIVER, 170.0, 5.0, (0.0, PI / 2), (0.0, 7 * PI / 2))
-    ref = min_time(DIVER, 170.0, 5.0, (0.0, PI / 2), (0.0, 7 * PI / 2))
+    ref = reference(DIVER, 170.0, 5.0, (0.0, PI / 2), (0.0, 7 * PI / 2))
     assert sol.case == "B"  # the paper's choice on the tie
     for T in (sol.T, ref.T):
         assert T == pytest.approx(1.1878, abs=5e-5)
@@ -188,7 +197,7 @@ def test_shift_is_the_cheapest_feasible():
     assert sol.k_shift == 1
     unshifted = min_time(DIVER, 170.0, 5.0, q0, q_r)
     assert not unshifted.converged
-    T_k = min_time(DIVER, 170.0, 5.0, q0, sol.q_target)
+    T_k = reference(DIVER, 170.0, 5.0, q0, sol.q_target)
     T_k1 = min_time(DIVER, 170.0, 5.0, q0, (q_r[0], q_r[1] + 2 * PI * (sol.k_shift + 1)))
     assert T_k.converged and T_k1.converged
     assert T_k.T < T_k1.T - 0.1  # one more turn costs ~0.5 s
