@@ -307,6 +307,14 @@ def wait_for(predicate, timeout=60.0, what="condition"):
         time.sleep(0.05)
 
 
+def steps_started_after(log: Path, t: float) -> int:
+    """doStep calls the faults FMU logged (``f do_step <t> <h>``) with a communication point past ``t``."""
+    if not log.exists():
+        return 0
+    calls = [line.split() for line in log.read_text().splitlines()]
+    return sum(1 for c in calls if len(c) == 4 and c[1] == "do_step" and float(c[2]) > t)
+
+
 def test_ctrl_c_on_the_command_line_keeps_the_results(fmus, tmp_path):
     """SIGINT to `acrobat cosim` while a slow FMU runs (0.2 s per step past t_fail): the child is
     stopped at its next step boundary, the rows streamed so far are written with status
@@ -324,8 +332,8 @@ def test_ctrl_c_on_the_command_line_keeps_the_results(fmus, tmp_path):
                              "--step", str(H)], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             env={**os.environ, "COSIM_TEST_CALL_LOG": str(log)})
     try:
-        wait_for(lambda: log.exists() and "do_step 0.5 " in log.read_text(), what="the first slow step")
-        time.sleep(0.3)  # a slow step or two streamed
+        # the first slow step (from t_fail) has returned when the FMU is asked for the next one (t_fail + H)
+        wait_for(lambda: steps_started_after(log, T_FAIL + H / 2) >= 1, what="the first slow step done")
         proc.send_signal(signal.SIGINT)
         _, err = proc.communicate(timeout=30)
     finally:

@@ -47,8 +47,8 @@ def fmu_dir(built_fmus) -> Path:  # noqa: F811
     return Path(built_fmus["AcrobatController"]).parent
 
 
-def acrobat(*args, cwd=None, **popen) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-m", "acrobat", *map(str, args)], cwd=cwd or ROOT, env=ENV,
+def acrobat(*args, cwd=None, env=None, **popen) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-m", "acrobat", *map(str, args)], cwd=cwd or ROOT, env={**ENV, **(env or {})},
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **popen)
 
 
@@ -370,10 +370,16 @@ def test_sigterm_during_a_hung_dostep_kills_the_child_after_grace_and_keeps_the_
                    Component("plant", test_fmus["integrator"])], [Connection("f", "y", "plant", "u")])
     ssp = write_ssp(hung, tmp_path / "hung.ssp", stop_time=1.0)
     out = tmp_path / "out"
-    proc = acrobat("cosim", ssp, "--out", out, "--step", "0.01")
+    log = tmp_path / "calls.log"  # the faults FMU logs each doStep as it begins: "f do_step <t> <h>"
+    proc = acrobat("cosim", ssp, "--out", out, "--step", "0.01", env={"COSIM_TEST_CALL_LOG": str(log)})
+
+    def inside_the_hung_step():
+        calls = [line.split() for line in log.read_text().splitlines()] if log.exists() else []
+        return any(c[1] == "do_step" and float(c[2]) + float(c[3]) > 0.5 for c in calls if len(c) == 4)
+
     try:
         wait_for(lambda: staged_rows(out) >= 51, what="the rows before the hang")  # header + 0 ... 0.49
-        time.sleep(0.3)  # now inside the doStep that never returns
+        wait_for(inside_the_hung_step, what="the doStep past t_fail = 0.5 (it never returns)")
         t0 = time.monotonic()
         proc.send_signal(signal.SIGTERM)
         _, err = proc.communicate(timeout=60)
