@@ -30,14 +30,15 @@ def own_folder() -> Path:
 
 @contextmanager
 def _locked(name: str):
-    with open(_PLACES["shared"] / f"{name}.lock", "w") as lock:
+    with open(_PLACES["shared"] / f"run-{name}.lock", "w") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)  # released when the file closes (also if this process dies)
         yield
 
 
 def folder_once_per_run(name: str, make: Callable[[Path], object]) -> Path:
     """The run's folder ``name``, filled by ``make(folder)`` in the first process that asks."""
-    folder, complete = _PLACES["shared"] / name, _PLACES["shared"] / f"{name}.complete"
+    # "run-": without xdist the run's folder is this process's own, where the copies go
+    folder, complete = _PLACES["shared"] / f"run-{name}", _PLACES["shared"] / f"run-{name}.complete"
     with _locked(name):
         if not complete.exists():
             shutil.rmtree(folder, ignore_errors=True)  # left by a failed attempt elsewhere: ours reports why
@@ -49,7 +50,7 @@ def folder_once_per_run(name: str, make: Callable[[Path], object]) -> Path:
 def value_once_per_run(key: tuple, make: Callable[[], object]):
     """``make()``, computed once per run for ``key`` (its repr names it) and read back by the other workers."""
     digest = hashlib.sha256(repr(key).encode()).hexdigest()[:20]
-    path = _PLACES["shared"] / f"value-{digest}.pickle"
+    path = _PLACES["shared"] / f"run-value-{digest}.pickle"
     with _locked(f"value-{digest}"):
         if not path.exists():
             value = make()
