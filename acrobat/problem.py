@@ -40,7 +40,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Mapping
 
-from controller.body import BODY_RANGE, DIVER, Body, ParameterError
+from controller import example
+from controller.body import BODY_RANGE, Body, ParameterError
 from controller.canonical import MOTION_RANGE
 
 __all__ = [
@@ -366,16 +367,10 @@ class Problem:
 
 
 def diver_problem() -> Problem:
-    """The paper's example (section III-B): the diver, ``P0 = 170``, ``u_m = 5``,
-    ``q0 = (0, pi/2)``, ``q_r = (0, 7 pi/2)``, ``V_X = 1.5``, ``V_Y = 1.8`` m/s."""
-    return Problem(
-        body=DIVER,
-        P0=170.0,
-        u_max=5.0,
-        q0=(0.0, math.pi / 2),
-        q_r=(0.0, 7 * math.pi / 2),
-        v0=(1.5, 1.8),
-    )
+    """The paper's example (section III-B, :mod:`controller.example`): the diver, ``P0 = 170``,
+    ``u_m = 5``, ``q0 = (0, pi/2)``, ``q_r = (0, 7 pi/2)``, ``V_X = 1.5``, ``V_Y = 1.8`` m/s."""
+    return Problem(body=example.BODY, P0=example.P0, u_max=example.U_MAX, q0=example.Q0, q_r=example.Q_R,
+                   v0=example.V0)
 
 
 # --- reading ---------------------------------------------------------------------------------------

@@ -11,5 +11,6 @@ from .law import Arc, Phase, Plan, Solution, plan, solve
 __all__ = ["Body", "DIVER", "Inertia", "ParameterError", "Canonical", "Arc", "Phase", "Plan", "Solution", "plan", "solve"]
 from .batch import CASES, BatchSolution, solve_batch  # noqa: E402
 from .feedback import Decision, FeedbackLaw  # noqa: E402
+from . import example, noise  # noqa: E402  (the paper's example: every default; the sensor-noise model)
 
-__all__ += ["CASES", "BatchSolution", "solve_batch", "Decision", "FeedbackLaw"]
+__all__ += ["CASES", "BatchSolution", "solve_batch", "Decision", "FeedbackLaw", "example", "noise"]

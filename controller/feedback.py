@@ -30,7 +30,7 @@ from dataclasses import dataclass
 
 from .body import Body, ParameterError
 from .canonical import Canonical, check_problem
-from .law import Phase, Plan, Solution, _candidate, plan, reach_margin
+from .law import N_CHANGES, Phase, Plan, Solution, _candidate, padded_changes, plan, reach_margin
 
 __all__ = ["Decision", "FeedbackLaw"]
 
@@ -171,6 +171,25 @@ class FeedbackLaw:
         if phase is Phase.SINGULAR:
             return self._singular(x1, x, direction, x2n, gn_over_um, x2n + direction * gn_over_um)
         return self._second_arc(x1, x, direction, -direction * x1)
+
+    def upcoming_changes(self, decision: Decision, t: float, n: int = N_CHANGES) -> list[tuple[float, float]]:
+        """The next ``n`` changes of u predicted from ``decision`` (this law's, for the state measured
+        at time ``t``), as absolute ``(time, u from then on)``: its next switch (``time_to_switch``,
+        ``u_next``), then the rest of the time-optimal structure from the same state (section III:
+        singular arc (38), second arc, arrival), padded by :func:`controller.law.padded_changes`.
+        For an ARRIVED decision the caller knows the arrival's time (this law does not)."""
+        phase = decision.phase
+        first = (t + decision.time_to_switch, decision.u_next)
+        if phase == Phase.FIRST_ARC:
+            arrival = (t + decision.time_to_arrival, 0.0)
+            if decision.u_next == 0.0:  # the first arc ends at the singular line: u = 0, then the second arc
+                p = self.plan(*decision.x, decision.direction)  # the plan decide() used (deterministic)
+                um = self.canonical.u_max
+                return padded_changes([first, (t + p.t_first + p.t_singular, -decision.direction * um), arrival], n)
+            return padded_changes([first, arrival], n)
+        if phase == Phase.SINGULAR:
+            return padded_changes([first, (t + decision.time_to_arrival, 0.0)], n)
+        return padded_changes([first], n)  # second arc: the arrival
 
     def _singular(self, x1, x, d, x2n, gn_over_um, sf):
         to_line = x2n + d * gn_over_um

@@ -137,6 +137,20 @@ def shift_for(c: Canonical, x1: float, x2: float, target: str) -> int:
     return int(m) * int(c.sign)
 
 
+#: The most changes of u a time-optimal motion has left (switch, switch, arrival): how many an
+#: announcement lists (:meth:`Solution.upcoming_changes`, :meth:`FeedbackLaw.upcoming_changes`).
+N_CHANGES = 3
+
+
+def padded_changes(changes, n: int = N_CHANGES) -> list[tuple[float, float]]:
+    """``changes`` (a list of ``(t, u)``, at least one) cut or padded to ``n`` by repeating the last
+    one: a repeated change is a no-op for a plant that applies them (same time, same u)."""
+    changes = list(changes[:n])
+    while len(changes) < n:
+        changes.append(changes[-1])
+    return changes
+
+
 @dataclass(frozen=True)
 class Solution:
     """The time-optimal motion from ``q0`` to ``q_target = (psi_r, theta_r + 2 pi k_shift)``.
@@ -188,6 +202,26 @@ class Solution:
             return math.inf, 0.0
         nxt = self.arcs[i + 1].u if i + 1 < len(self.arcs) else 0.0
         return t0 + self.arcs[i].t_end, nxt
+
+    def upcoming_changes(self, t: float, t0: float = 0.0, n: int = N_CHANGES) -> list[tuple[float, float]]:
+        """The next ``n`` changes of u at time ``t`` of the motion started at ``t0``, as absolute
+        ``(time, u from then on)``: the end of each remaining arc with the next arc's u (0 after the
+        last: the arrival), padded by :func:`padded_changes`; after the arrival only ``(t0 + T, 0)``.
+        The first equals :meth:`next_switch` before the arrival."""
+        i = self.arc_index(t, t0)
+        arcs = self.arcs
+        changes = [(t0 + arcs[j].t_end, arcs[j + 1].u if j + 1 < len(arcs) else 0.0) for j in range(i, len(arcs))]
+        return padded_changes(changes or [(t0 + self.T, 0.0)], n)
+
+    @property
+    def direction(self) -> int:
+        """Direction d of the first arc (u = d u_max there, -d u_max on the second arc); 0 if no arcs."""
+        for arc in self.arcs:
+            if arc.phase == Phase.FIRST_ARC and arc.u != 0.0:
+                return 1 if arc.u > 0 else -1
+            if arc.phase == Phase.SECOND_ARC and arc.u != 0.0:
+                return -1 if arc.u > 0 else 1
+        return 0
 
     def canonical_state(self, t):
         """The canonical state ``(x1, x2)`` along the optimal motion at time(s) ``t`` (exact)."""

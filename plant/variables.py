@@ -2,7 +2,7 @@
 
 Every variable has a name (an interface: the FMU uses these names verbatim), a causality, a
 variability, a type, an SI unit, a description, a start value and, where physics bounds it, min/max.
-Defaults are the diver of the paper's example (III-B). Start values of outputs are their values at
+Defaults are the diver of the paper's example (III-B, :mod:`controller.example`). Start values of outputs are their values at
 ``t = 0`` for the default parameters and ``u = 0``, computed here with the plant's own functions; an
 FMI export whose outputs are ``initial="calculated"`` may leave them out.
 
@@ -14,6 +14,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from controller import example
 from controller.body import Body
 
 from ._outputs import output_values_scalar
@@ -102,31 +103,32 @@ def _output(name, unit, description, start, min=None, max=None):  # noqa: A002
     return Variable(name, "output", "continuous", "Real", unit, description, float(start), min, max)
 
 
+_D = example.BODY
 _PARAMETERS = (
-    # body (trunk) and leg, Fig. 1, (2)
-    _parameter("M", "kg", "Mass of the body (trunk); must be > 0", 30.0, min=0.0),
-    _parameter("L", "m", "Distance from the joint to the body's CM (drawn body length 2 L); must be > 0", 0.75, min=0.0),
-    _parameter("J_L", "kg.m2", "Moment of inertia of the body about its own CM; must be > 0", 5.0, min=0.0),
-    _parameter("m", "kg", "Mass of the leg; must be > 0", 25.0, min=0.0),
-    _parameter("l", "m", "Distance from the joint to the leg's CM (drawn leg length 2 l); must be > 0", 0.8, min=0.0),
-    _parameter("J_l", "kg.m2", "Moment of inertia of the leg about its own CM; must be > 0", 4.5, min=0.0),
+    # body (trunk) and leg, Fig. 1, (2); defaults: the paper's diver
+    _parameter("M", "kg", "Mass of the body (trunk); must be > 0", _D.M, min=0.0),
+    _parameter("L", "m", "Distance from the joint to the body's CM (drawn body length 2 L); must be > 0", _D.L, min=0.0),
+    _parameter("J_L", "kg.m2", "Moment of inertia of the body about its own CM; must be > 0", _D.J_L, min=0.0),
+    _parameter("m", "kg", "Mass of the leg; must be > 0", _D.m, min=0.0),
+    _parameter("l", "m", "Distance from the joint to the leg's CM (drawn leg length 2 l); must be > 0", _D.l, min=0.0),
+    _parameter("J_l", "kg.m2", "Moment of inertia of the leg about its own CM; must be > 0", _D.J_l, min=0.0),
     _parameter(
-        "P0", "kg.m2/s", "Angular momentum about the whole robot's CM, given at take-off and conserved (1); must be != 0", 170.0
+        "P0", "kg.m2/s", "Angular momentum about the whole robot's CM, given at take-off and conserved (1); must be != 0", example.P0
     ),
     # initial posture
     _parameter(
         "psi0", "rad", "Joint angle psi at take-off, leg relative to body, counterclockwise (0 straight, +-pi folded)",
-        0.0, min=-PI, max=PI,
+        example.Q0[0], min=-PI, max=PI,
     ),
-    _parameter("theta0", "rad", "Absolute angle theta of the body at take-off, counterclockwise (pi/2: body upright)", PI / 2),
+    _parameter("theta0", "rad", "Absolute angle theta of the body at take-off, counterclockwise (pi/2: body upright)", example.Q0[1]),
     # reference for the canonical coordinates (6)
-    _parameter("psi_r", "rad", "Reference joint angle psi_r of the canonical coordinates x1, x2 (6)", 0.0, min=-PI, max=PI),
-    _parameter("theta_r", "rad", "Reference body angle theta_r of the canonical coordinates x1, x2 (6)", 7 * PI / 2),
+    _parameter("psi_r", "rad", "Reference joint angle psi_r of the canonical coordinates x1, x2 (6)", example.Q_R[0], min=-PI, max=PI),
+    _parameter("theta_r", "rad", "Reference body angle theta_r of the canonical coordinates x1, x2 (6)", example.Q_R[1]),
     # ballistic flight of the whole robot's CM
     _parameter("x0", "m", "Horizontal position of the whole robot's CM at take-off", 0.0),
     _parameter("y0", "m", "Vertical position (up) of the whole robot's CM at take-off", 0.0),
-    _parameter("vx0", "m/s", "Horizontal velocity of the whole robot's CM at take-off (paper's V_X)", 1.5),
-    _parameter("vy0", "m/s", "Vertical velocity (up) of the whole robot's CM at take-off (paper's V_Y)", 1.8),
+    _parameter("vx0", "m/s", "Horizontal velocity of the whole robot's CM at take-off (paper's V_X)", example.V0[0]),
+    _parameter("vy0", "m/s", "Vertical velocity (up) of the whole robot's CM at take-off (paper's V_Y)", example.V0[1]),
     _parameter("gravity", "m/s2", "Gravitational acceleration, pointing in -y; must be >= 0", 9.81, min=0.0),
 )
 

@@ -286,3 +286,56 @@ def test_switching_function_rises_through_zero_at_each_switch():
             at = law.decide(tuple(float(v) for v in sol.state(arc.t_end)), arc.phase, direction)
             assert before.switching_function < 0 <= at.switching_function + law.tol
             assert before.time_to_switch == pytest.approx(1e-4, rel=1e-6)
+
+
+# ---------------------------------------------------------------------------------------------
+# the announced changes of u (what the controller FMU outputs as t_next_switch/u_next, t_switch_2 ...)
+# ---------------------------------------------------------------------------------------------
+def test_schedule_announces_each_remaining_arc_end_then_pads():
+    """The paper's diver (III-B, case B): -u_m until t2 = 0.5939 s, +u_m until T = 1.1878 s (printed
+    to 4 decimals: 5e-5); the changes are the arc ends exactly as Solution.arcs hold them, in absolute time."""
+    sol = solve(DIVER, P0, UM, DIVER_Q0, DIVER_QR)
+    t0 = 2.0  # a motion started at 2 s
+    (t1, u1), (t2, u2), (t3, u3) = sol.upcoming_changes(t0, t0)
+    assert abs((t1 - t0) - 0.5939) < 5e-5 and u1 == UM
+    assert abs((t2 - t0) - 1.1878) < 5e-5 and u2 == 0.0
+    assert (t3, u3) == (t2, u2)  # no third change: the last one repeated, a no-op for the plant
+    assert (t1, u1) == sol.next_switch(t0, t0) and t1 == t0 + sol.arcs[0].t_end and t2 == t0 + sol.T
+    # on the second arc: the arrival, padded; at and after the arrival: the arrival only
+    assert sol.upcoming_changes(t1, t0) == [(t2, 0.0)] * 3
+    assert sol.upcoming_changes(t2, t0) == sol.upcoming_changes(t2 + 5.0, t0) == [(t0 + sol.T, 0.0)] * 3
+    assert len(sol.upcoming_changes(t0, t0, n=1)) == 1
+
+
+def test_first_arc_direction():
+    """Case B starts with -u_m (d = -1), case A with +u_m (the paper's cases, section III)."""
+    assert solve(DIVER, P0, UM, DIVER_Q0, DIVER_QR).direction == -1
+    assert solve(DIVER, P0, UM, (1.0, 0.3), (0.0, 2.5)).direction == 1
+    assert solve(DIVER, P0, UM, (0.3, 1.0), (0.3, 1.0)).direction == 0  # at the target: no arcs
+
+
+@pytest.mark.parametrize("name, P0_, um, q0, qr, case, k", FAMILIES, ids=[f[0] for f in FAMILIES])
+def test_feedback_announces_what_the_schedule_does(name, P0_, um, q0, qr, case, k):
+    """From the initial state the feedback law's predicted changes (its next switch, then the plan's
+    singular arc (38), second arc and arrival) are the closed-form schedule's, to 1e-9 s (two routes:
+    Solution's arcs and the law's decision from the measured state). A u superseded at the same
+    instant (the law announces a second arc of zero length when the target is at the fold) is not
+    compared: the plant applies the later one."""
+    sol = solve(DIVER, P0_, um, q0, qr)
+    law = FeedbackLaw.for_solution(sol)
+    t = 0.25
+    decision = law.decide(q0, Phase.FIRST_ARC, 0)
+    predicted = law.upcoming_changes(decision, t)
+    scheduled = sol.upcoming_changes(t, t)
+    assert len(predicted) == len(scheduled) == 3
+    for i, ((tp, up), (ts, us)) in enumerate(zip(predicted, scheduled)):
+        superseded = i + 1 < len(predicted) and predicted[i + 1][0] == tp
+        assert abs(tp - ts) < 1e-9 and (superseded or abs(up - us) < 1e-12), (predicted, scheduled)
+
+
+def test_padded_changes_cut_and_pad():
+    from controller.law import N_CHANGES, padded_changes
+
+    assert N_CHANGES == 3  # switch, switch, arrival: the most a time-optimal motion has left
+    assert padded_changes([(1.0, 5.0)]) == [(1.0, 5.0)] * 3
+    assert padded_changes([(1.0, 5.0), (2.0, 0.0), (3.0, 1.0), (4.0, 2.0)]) == [(1.0, 5.0), (2.0, 0.0), (3.0, 1.0)]
