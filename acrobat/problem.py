@@ -40,6 +40,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Mapping
 
+from build_scripts.system import PairSetup
 from controller import example
 from controller.body import BODY_RANGE, Body, ParameterError
 from controller.canonical import MOTION_RANGE
@@ -334,36 +335,21 @@ def schema_markdown(schema: Mapping[str, Section] = SCHEMA) -> str:
 # --- the record ------------------------------------------------------------------------------------
 
 @dataclass(frozen=True)
-class Problem:
+class Problem(PairSetup):
     """One posture-control problem: the body, ``P0`` and ``u_max`` of (1), (13), the postures
     ``q0 = (psi0, theta0)``, ``q_r = (psi_r, theta_r)`` of (6), the CM's initial velocity ``v0``,
-    and the controller's ``target`` rule and Remark 1 ``fold_margin``.
+    and the controller's ``target`` rule and Remark 1 ``fold_margin`` (the fields of
+    :class:`build_scripts.system.PairSetup`, the system of the pair made from them), and how to
+    simulate it.
 
     Build it with :func:`load_problem` (checked) or :func:`diver_problem`.
     """
 
-    body: Body
-    P0: float
-    u_max: float
-    q0: tuple[float, float]
-    q_r: tuple[float, float]
-    v0: tuple[float, float] = (0.0, 0.0)
-    target: str = "nearest"
-    fold_margin: float = 0.0
-    #: the plant FMU's body when it differs from the controller's (``[plant_body]``), else None
-    plant_body: Body | None = None
-    #: ``[simulation]``: communication step, start and stop time (0: automatic), mode, master
+    #: ``[simulation]``: communication step, stop time (0: automatic) and master (start time and
+    #: mode: PairSetup's)
     step: float = 0.01
-    start_time: float = 0.0
     stop_time: float = 0.0
-    mode: str = "schedule"
     master: str = "event"
-    #: ``[robustness]``: the controller FMU's robust_margin, robust_settle and sensor noise
-    robust_margin: float = 0.0
-    robust_settle: bool = False
-    noise_std: float = 0.0
-    noise_seed: int = 0
-    noise_period: float = 1e-3
 
 
 def diver_problem() -> Problem:

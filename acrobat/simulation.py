@@ -1,7 +1,8 @@
 """The acrobat as a co-simulation: the controller FMU and the plant FMU coupled by :mod:`cosim`.
 
 This module knows both sides: it turns a :class:`~acrobat.problem.Problem` into a
-:class:`cosim.System` (FMUs, parameter values, connections), tells the master which outputs
+:class:`cosim.System` (FMUs, parameter values, connections: :func:`build_scripts.system.acrobat_system`,
+the system the build writes as ``acrobat.ssp``), tells the master which outputs
 announce events, runs it, and reduces the result to the quantities a user checks against the
 paper: the switch instants, the arrival time and posture, the arrival error.
 
@@ -27,6 +28,7 @@ from typing import Callable
 
 import numpy as np
 
+from build_scripts.system import BODY_NAMES, acrobat_system, default_stop_time
 from controller import Phase, Solution
 
 from .problem import Problem, solve_problem
@@ -41,16 +43,9 @@ OUTPUT_NAMES = ("results.csv", "events.csv", "summary.json", "time_responses.png
 #: The paper's printed numbers for its example (section III-B).
 PAPER = {"switch_times": (0.5939,), "T": 1.1878, "x_switch": (-2.9694, -4.7124)}
 
-BODY_NAMES = ("M", "L", "J_L", "m", "l", "J_l")
 PLANT_OUTPUTS = ("psi", "theta", "psi_dot", "theta_dot", "angular_momentum", "inertia",
                  "cm_x", "cm_y", "joint_x", "joint_y", "body_end_x", "body_end_y", "leg_end_x", "leg_end_y")
 CONTROLLER_OUTPUTS = ("u", "phase", "t_arrival", "t_next_switch", "u_next", "x1", "x2", "switching_function")
-
-
-def default_stop_time(solution: Solution, start_time: float = 0.0) -> float:
-    """The closed-form T plus 25 %, at least T + 0.1 s, rounded up to 0.1 s."""
-    T = solution.T
-    return start_time + math.ceil(max(1.25 * T, T + 0.1) * 10.0) / 10.0
 
 
 def ensure_fmus(fmu_dir: str | Path) -> dict[str, Path]:
@@ -68,61 +63,6 @@ def ensure_fmus(fmu_dir: str | Path) -> dict[str, Path]:
             if fmus_are_stale(fmu_dir):  # not built meanwhile by the holder of the lock
                 return build_fmus(fmu_dir)
     return {name: fmu_dir / f"{name}.fmu" for name in MODELS}
-
-
-def _body_values(body) -> dict[str, float]:
-    return {name: float(getattr(body, name)) for name in BODY_NAMES}
-
-
-def acrobat_system(problem: Problem, fmus: dict[str, Path], *, mode: str | None = None,
-                   plant_P0: float | None = None, announce_switch: bool = False,
-                   controller_parameters: dict | None = None):
-    """The :class:`cosim.System` of the two FMUs for ``problem``.
-
-    Connections: plant ``psi, theta`` -> controller ``psi, theta`` (the measured posture) and
-    controller ``u`` -> plant ``u``. With ``announce_switch`` the plant also takes the announced
-    switches (``t_next_switch, u_next`` -> ``t_switch, u_after`` and the two after them) and
-    applies them inside its own step, which makes even a fixed-step run grid-independent, and the
-    plant's ``valid`` reaches the controller's ``measurement_valid`` (see the controller FMU's
-    docstring: a master without a start-up exchange). ``plant_P0`` gives the plant another
-    angular momentum than the controller's (a mismatch study); ``problem.plant_body`` another body.
-    ``controller_parameters`` override the controller FMU's parameter values by name.
-    """
-    from cosim import Component, Connection, System
-
-    mode = mode or problem.mode
-    plant_body = problem.plant_body or problem.body
-    controller = Component("controller", fmus["AcrobatController"], {
-        **_body_values(problem.body),
-        "P0": problem.P0, "u_max": problem.u_max, "psi_r": problem.q_r[0], "theta_r": problem.q_r[1],
-        "fold_margin": problem.fold_margin, "feedback": mode == "feedback",
-        "target_modulo": problem.target == "modulo",
-        "robust_margin": problem.robust_margin, "robust_settle": problem.robust_settle,
-        "noise_std": problem.noise_std, "noise_seed": problem.noise_seed, "noise_period": problem.noise_period,
-        **(controller_parameters or {}),
-    })
-    plant = Component("plant", fmus["AcrobatPlant"], {
-        **_body_values(plant_body),
-        "P0": problem.P0 if plant_P0 is None else float(plant_P0),
-        "psi0": problem.q0[0], "theta0": problem.q0[1],
-        "psi_r": problem.q_r[0], "theta_r": problem.q_r[1],
-        "vx0": problem.v0[0], "vy0": problem.v0[1],
-        "apply_switch": bool(announce_switch),
-    })
-    connections = [
-        Connection("plant", "psi", "controller", "psi"),
-        Connection("plant", "theta", "controller", "theta"),
-        Connection("controller", "u", "plant", "u"),
-    ]
-    if announce_switch:  # the next three changes of u (at most: switch, switch, arrival)
-        for t_out, u_out, t_in, u_in in (("t_next_switch", "u_next", "t_switch", "u_after"),
-                                         ("t_switch_2", "u_after_2", "t_switch_2", "u_after_2"),
-                                         ("t_switch_3", "u_after_3", "t_switch_3", "u_after_3")):
-            connections += [Connection("controller", t_out, "plant", t_in), Connection("controller", u_out, "plant", u_in)]
-        # the plant's always-true `valid`: an importer that starts every input at false and exchanges
-        # nothing before its first step (fmpy.ssp) shows the controller that psi, theta are no measurement yet
-        connections.append(Connection("plant", "valid", "controller", "measurement_valid"))
-    return System(tuple([controller, plant]), tuple(connections), name="acrobat")
 
 
 @dataclass

@@ -89,11 +89,12 @@ def _slave_modules():
     if not _SLAVE_MODULES:
         import importlib
 
-        names = ("acrobat_fmu_support", "acrobat_controller_fmu")
+        names = ("acrobat_fmu_workarounds", "acrobat_fmu_state", "acrobat_fmu_description", "acrobat_fmu_support",
+                 "acrobat_controller_fmu")
         path_before = list(sys.path)
         sys.path.insert(0, str(ROOT / "fmu_src"))
         try:
-            _SLAVE_MODULES.extend(importlib.import_module(n) for n in names[1:])
+            _SLAVE_MODULES.extend(importlib.import_module(n) for n in names[-1:])
         finally:
             sys.path[:] = path_before
             for name in names:

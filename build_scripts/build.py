@@ -3,10 +3,11 @@
     python -m build_scripts.build [--out DIR]        (default build/fmus)
 
 AcrobatController.fmu carries, under ``resources/``: its script (``acrobat_controller_fmu.py``, a
-unique module name), the helper ``acrobat_fmu_support.py``, a copy of the repository's
-``controller/`` package in ``acrobat_bundle/`` (no ``__pycache__``; imported in isolation, see
-``fmu_src/acrobat_fmu_support.py``; its scalar law runs on ``math``, so a stock CPython >= 3.10 is
-enough), pythonfmu's runtime and a ``requirements.txt`` that asks for nothing; and an FMI
+unique module name), the slave core ``acrobat_fmu_support.py`` and its helpers by job
+(``acrobat_fmu_workarounds.py``, ``acrobat_fmu_state.py``, ``acrobat_fmu_description.py``), a copy
+of the repository's ``controller/`` package in ``acrobat_bundle/`` (no ``__pycache__``; imported in
+isolation, see ``fmu_src/acrobat_fmu_workarounds.py``; its scalar law runs on ``math``, so a stock
+CPython >= 3.10 is enough), pythonfmu's runtime and a ``requirements.txt`` that asks for nothing; and an FMI
 ``documentation/index.html`` (:mod:`build_scripts.controller_doc`). Capability flags are passed to
 the builder explicitly (it rewrites them after the slave's ``to_xml``). Its linux64 binary is a small
 C loader in front of pythonfmu's (:mod:`build_scripts.controller_loader`). AcrobatPlant.fmu is compiled C for linux64, win64 and darwin64 with
@@ -21,12 +22,20 @@ import sys
 import tempfile
 from pathlib import Path
 
+from controller import solve
+from fmu_src.acrobat_fmu_description import CAPABILITY_FLAGS
+from fmu_src.acrobat_fmu_workarounds import BUNDLE_DIR
+
 from . import controller_loader, plant_fmu
 from .controller_doc import add_documentation
+from .cross_check import write_cross_check
+from .system import DIVER_SETUP, acrobat_system, default_stop_time
 
 REPO = Path(__file__).resolve().parent.parent
 FMU_SRC = REPO / "fmu_src"
-SUPPORT = FMU_SRC / "acrobat_fmu_support.py"
+#: the slave core and its three helpers by job, bundled beside the script (imported by these top-level names)
+SUPPORT: tuple[Path, ...] = tuple(FMU_SRC / f"{name}.py" for name in (
+    "acrobat_fmu_support", "acrobat_fmu_workarounds", "acrobat_fmu_state", "acrobat_fmu_description"))
 #: pythonfmu FMU model name -> its slave script in fmu_src/
 SCRIPTS: dict[str, Path] = {
     "AcrobatController": FMU_SRC / "acrobat_controller_fmu.py",
@@ -35,7 +44,6 @@ SCRIPTS: dict[str, Path] = {
 MODELS = (*SCRIPTS, *plant_fmu.EDITIONS)
 #: the pure package bundled into the controller FMU (its scalar law runs on math: no numpy)
 BUNDLED_PACKAGES = ("controller",)
-BUNDLE_DIR = "acrobat_bundle"  # must match acrobat_fmu_support.BUNDLE_DIR (checked by a test)
 REQUIREMENTS = "# AcrobatController needs CPython >= 3.10 and its standard library only: nothing to install\n"
 DEFAULT_OUT = "build/fmus"
 
@@ -45,17 +53,15 @@ _IGNORE = shutil.ignore_patterns("__pycache__", "*.pyc", "*.pyo")
 
 
 def capability_flags() -> dict[str, bool]:
-    """The flags both FMUs declare (read from the shared helper, the one place they are set)."""
-    from fmu_src.acrobat_fmu_support import CAPABILITY_FLAGS  # noqa: PLC0415  (pythonfmu needed only here)
-
+    """The flags the controller FMU declares (set in ``fmu_src/acrobat_fmu_description.py``, the one place)."""
     return dict(CAPABILITY_FLAGS)
 
 
 def source_files() -> list[Path]:
-    """Every file an FMU is built from: the scripts, the helper, the bundled packages, the C sources, the builders."""
+    """Every file an FMU is built from: the scripts, their helpers, the bundled packages, the C sources, the builders."""
     here = Path(__file__).resolve().parent
-    files = [SUPPORT, *sorted(here.glob("*.py")), *SCRIPTS.values(), *plant_fmu.SOURCE_FILES.values(),
-             *sorted(controller_loader.LOADER_DIR.iterdir()), *sorted((REPO / "plant").glob("*.py"))]
+    files = [*SUPPORT, *sorted(here.glob("*.py")), FMU_SRC / "model_description.py", *SCRIPTS.values(),
+             *plant_fmu.SOURCE_FILES.values(), *sorted(controller_loader.LOADER_DIR.iterdir()), *sorted((REPO / "plant").glob("*.py"))]
     for package in BUNDLED_PACKAGES:
         files += [p for p in sorted((REPO / package).rglob("*.py")) if "__pycache__" not in p.parts]
     return files
@@ -80,10 +86,11 @@ def _stage_bundle(stage: Path) -> list[Path]:
         if not (src / "__init__.py").is_file():
             raise FileNotFoundError(f"`{package}` package not found at {src}: the FMUs bundle it")
         shutil.copytree(src, bundle / package, ignore=_IGNORE)
-    shutil.copy2(SUPPORT, stage / SUPPORT.name)
+    for module in SUPPORT:
+        shutil.copy2(module, stage / module.name)
     requirements = stage / "requirements.txt"
     requirements.write_text(REQUIREMENTS)
-    return [bundle, stage / SUPPORT.name, requirements]
+    return [bundle, *(stage / module.name for module in SUPPORT), requirements]
 
 
 def build_fmus(out_dir: str | os.PathLike = DEFAULT_OUT) -> dict[str, Path]:
@@ -103,7 +110,7 @@ def build_fmus(out_dir: str | os.PathLike = DEFAULT_OUT) -> dict[str, Path]:
     out.mkdir(parents=True, exist_ok=True)
     flags = capability_flags()
     path_before = list(sys.path)
-    ours = {p.stem for p in SCRIPTS.values()} | {SUPPORT.stem}
+    ours = {p.stem for p in (*SCRIPTS.values(), *SUPPORT)}
     modules_before = {name: sys.modules[name] for name in ours if name in sys.modules}
     built: dict[str, Path] = plant_fmu.build_plant_fmus(out)
     try:
@@ -133,19 +140,21 @@ def write_system_ssp(out_dir: str | os.PathLike = DEFAULT_OUT, problem=None, *, 
     """Write the acrobat system (both FMUs, their parameters, the connections) as ``out_dir/acrobat.ssp``.
 
     The FMUs in ``out_dir`` (built by :func:`build_fmus`) are copied into the archive. ``problem``
-    defaults to the paper's diver; ``announce_switch`` (default on) also connects the announced
-    switches to the plant, so that fixed-step importers (libcosim, fmpy.ssp) that run this file
-    stay exact. The same file runs in :func:`cosim.read_ssp` + :func:`cosim.simulate`.
+    (a :class:`build_scripts.system.PairSetup`, such as an ``acrobat.problem.Problem``) defaults to
+    the paper's diver; ``announce_switch`` (default on)
+    also connects the announced switches to the plant, so that fixed-step importers (libcosim,
+    fmpy.ssp) that run this file stay exact. The same file runs in :func:`cosim.read_ssp` +
+    :func:`cosim.simulate`.
     """
-    from acrobat.problem import diver_problem, solve_problem  # noqa: PLC0415
-    from acrobat.simulation import acrobat_system, default_stop_time  # noqa: PLC0415
-    from cosim import write_ssp  # noqa: PLC0415
+    from cosim import write_ssp  # noqa: PLC0415  (fmpy's import only when a system file is written)
 
     out = Path(out_dir)
-    problem = problem or diver_problem()
+    problem = problem or DIVER_SETUP
     fmus = {name: out / f"{name}.fmu" for name in MODELS}
     system = acrobat_system(problem, fmus, announce_switch=announce_switch)
-    stop = default_stop_time(solve_problem(problem), problem.start_time)
+    solution = solve(problem.body, problem.P0, problem.u_max, problem.q0, problem.q_r, target=problem.target,
+                     fold_margin=problem.fold_margin)
+    stop = default_stop_time(solution, problem.start_time)
     return write_ssp(system, out / SYSTEM_FILE, start_time=problem.start_time, stop_time=stop)
 
 
@@ -153,7 +162,6 @@ def build_all(out_dir: str | os.PathLike = DEFAULT_OUT) -> dict[str, Path]:
     """:func:`build_fmus` and then :func:`write_system_ssp`: ``{name: path}`` for all three files."""
     built = build_fmus(out_dir)
     built["acrobat (SSP system)"] = write_system_ssp(out_dir)
-    from build_scripts.cross_check import write_cross_check  # noqa: PLC0415  (the cross-check references)
     built.update(write_cross_check(out_dir))
     return built
 

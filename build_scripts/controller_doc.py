@@ -2,8 +2,8 @@
 
 Written from the FMU's own ``modelDescription.xml`` after pythonfmu built it, so the page and the
 description cannot disagree: what the FMU needs on the target, its variables with units and
-bounds, how to couple it to the plant (the connections of ``acrobat.ssp``) and how the importer's
-master changes the result.
+bounds, how to couple it to the plant (the connections of ``acrobat.ssp``,
+:data:`build_scripts.system.CONNECTIONS`) and how the importer's master changes the result.
 """
 from __future__ import annotations
 
@@ -12,21 +12,9 @@ import os
 import zipfile
 from xml.etree import ElementTree
 
-__all__ = ["CONNECTIONS", "documentation_html", "add_documentation"]
+from .system import CONNECTIONS
 
-#: plant output -> controller input, controller output -> plant input: the wiring of acrobat.ssp
-CONNECTIONS = (
-    ("plant", "psi", "controller", "psi"),
-    ("plant", "theta", "controller", "theta"),
-    ("plant", "valid", "controller", "measurement_valid"),
-    ("controller", "u", "plant", "u"),
-    ("controller", "t_next_switch", "plant", "t_switch"),
-    ("controller", "u_next", "plant", "u_after"),
-    ("controller", "t_switch_2", "plant", "t_switch_2"),
-    ("controller", "u_after_2", "plant", "u_after_2"),
-    ("controller", "t_switch_3", "plant", "t_switch_3"),
-    ("controller", "u_after_3", "plant", "u_after_3"),
-)
+__all__ = ["CONNECTIONS", "documentation_html", "add_documentation"]
 
 _STYLE = ("body{font-family:sans-serif;max-width:60em;margin:2em auto;line-height:1.4}"
           "table{border-collapse:collapse}td,th{border:1px solid #bbb;padding:2px 6px;vertical-align:top}"

@@ -43,7 +43,7 @@ import numpy as np
 from controller import DIVER, Body, FeedbackLaw, Phase, solve
 from plant import check_parameters, flow, outputs
 
-from .controller_doc import CONNECTIONS
+from .system import CONNECTIONS
 
 __all__ = ["Case", "CASES", "Motion", "CaseReference", "reference", "write_case", "write_cross_check",
            "CROSS_CHECK_DIR", "PAIR_MODEL", "MODELS", "BAND", "ARRIVAL_TOL", "SWITCH_SLACK", "main"]
@@ -62,7 +62,7 @@ OUTPUT_INTERVAL = 0.01
 PLANT_SIGNALS = ("psi", "theta", "psi_dot", "theta_dot", "angular_momentum", "inertia", "x1", "x2")
 PLANT_INPUTS = ("u", "t_switch", "u_after", "t_switch_2", "u_after_2", "t_switch_3", "u_after_3")
 BODY_NAMES = ("M", "L", "J_L", "m", "l", "J_l")
-#: the announced-switch wiring of the pair (acrobat.ssp's; acrobat.simulation.acrobat_system with announce_switch)
+#: the announced-switch wiring of the pair (acrobat.ssp's; build_scripts.system.acrobat_system with announce_switch)
 PAIR_CONNECTIONS = CONNECTIONS
 
 

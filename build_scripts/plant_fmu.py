@@ -39,9 +39,9 @@ import plant
 import plant.dynamics
 import plant.geometry
 import plant.model
+from fmu_src.model_description import model_description, model_description_3, to_bytes
 
 from . import toolchain
-from .model_description import model_description, model_description_3, to_bytes
 
 __all__ = ["MODEL_NAME", "C_SOURCES", "EDITIONS", "variables_header", "plant_model_description",
            "plant_model_description_3", "build_plant_fmus", "build_plant_fmu"]

@@ -50,12 +50,14 @@ from __future__ import annotations
 import math
 import operator
 
-import acrobat_fmu_support as support
+import acrobat_fmu_description as fmu_description
+import acrobat_fmu_workarounds as workarounds
+from acrobat_fmu_support import AcrobatSlave
 
 # pythonfmu 0.7.0 re-runs this script's text in the cached module's globals at every
 # instantiation, with ``__file__`` still naming the first extraction folder (which libcosim and
 # ecos delete after a run): import the bundle only once per process, or a second run segfaults.
-_MODULES = globals().get("_MODULES") or support.isolated_import(support.bundle_root(__file__), ("controller",))
+_MODULES = globals().get("_MODULES") or workarounds.isolated_import(workarounds.bundle_root(__file__), ("controller",))
 _controller = _MODULES["controller"]
 Phase = _controller.Phase
 
@@ -64,7 +66,10 @@ PI = math.pi
 BODY_MIN, BODY_MAX = _MODULES["controller.body"].BODY_RANGE
 RATE_MIN, RATE_MAX = _MODULES["controller.canonical"].MOTION_RANGE
 THETA_LIMIT = _MODULES["controller.canonical"].THETA_LIMIT
-Var = support.Variable  # the same record as plant.Variable (no plant bundled: it needs numpy)
+#: the defaults: the paper's diver (III-B), from the one place they are written
+_EXAMPLE = _MODULES["controller.example"]
+_DIVER = _EXAMPLE.BODY
+Var = fmu_description.Variable  # the same record as plant.Variable (no plant bundled: it needs numpy)
 
 
 def _param(name, unit, description, start, min=None, max=None):  # noqa: A002  (FMI's names)
@@ -78,17 +83,17 @@ def _out(name, unit, description, type_="Real", variability="continuous", min=No
 
 _VARIABLES = (
     # body (trunk) and leg, Fig. 1, (2); defaults: the paper's diver (III-B)
-    _param("M", "kg", "Mass of the body (trunk); must be > 0", 30.0, min=BODY_MIN, max=BODY_MAX),
-    _param("L", "m", "Distance from the joint to the body's CM; must be > 0", 0.75, min=BODY_MIN, max=BODY_MAX),
-    _param("J_L", "kg.m2", "Moment of inertia of the body about its own CM; must be > 0", 5.0, min=BODY_MIN, max=BODY_MAX),
-    _param("m", "kg", "Mass of the leg; must be > 0", 25.0, min=BODY_MIN, max=BODY_MAX),
-    _param("l", "m", "Distance from the joint to the leg's CM; must be > 0", 0.8, min=BODY_MIN, max=BODY_MAX),
-    _param("J_l", "kg.m2", "Moment of inertia of the leg about its own CM; must be > 0", 4.5, min=BODY_MIN, max=BODY_MAX),
-    _param("P0", "kg.m2/s", "Angular momentum about the whole robot's CM, conserved (1); must be != 0", 170.0),
-    _param("u_max", "rad/s", "Bound |u| <= u_max of the joint rate (the control constraint); must be > 0", 5.0,
+    _param("M", "kg", "Mass of the body (trunk); must be > 0", _DIVER.M, min=BODY_MIN, max=BODY_MAX),
+    _param("L", "m", "Distance from the joint to the body's CM; must be > 0", _DIVER.L, min=BODY_MIN, max=BODY_MAX),
+    _param("J_L", "kg.m2", "Moment of inertia of the body about its own CM; must be > 0", _DIVER.J_L, min=BODY_MIN, max=BODY_MAX),
+    _param("m", "kg", "Mass of the leg; must be > 0", _DIVER.m, min=BODY_MIN, max=BODY_MAX),
+    _param("l", "m", "Distance from the joint to the leg's CM; must be > 0", _DIVER.l, min=BODY_MIN, max=BODY_MAX),
+    _param("J_l", "kg.m2", "Moment of inertia of the leg about its own CM; must be > 0", _DIVER.J_l, min=BODY_MIN, max=BODY_MAX),
+    _param("P0", "kg.m2/s", "Angular momentum about the whole robot's CM, conserved (1); must be != 0", _EXAMPLE.P0),
+    _param("u_max", "rad/s", "Bound |u| <= u_max of the joint rate (the control constraint); must be > 0", _EXAMPLE.U_MAX,
            min=RATE_MIN, max=RATE_MAX),
-    _param("psi_r", "rad", "Target joint angle psi_r, in [-pi, pi] (0 straight, +-pi folded)", 0.0, min=-PI, max=PI),
-    _param("theta_r", "rad", "Target body angle theta_r (shifted by 2 k pi unless reachable, see k_shift)", 3.5 * PI,
+    _param("psi_r", "rad", "Target joint angle psi_r, in [-pi, pi] (0 straight, +-pi folded)", _EXAMPLE.Q_R[0], min=-PI, max=PI),
+    _param("theta_r", "rad", "Target body angle theta_r (shifted by 2 k pi unless reachable, see k_shift)", _EXAMPLE.Q_R[1],
            min=-THETA_LIMIT, max=THETA_LIMIT),
     _param(
         "fold_margin", "rad",
@@ -103,9 +108,9 @@ _VARIABLES = (
         "true: theta_r modulo 2 pi, the shift of least time", False),
     # measured posture
     Var("psi", "input", "continuous", "Real", "rad", "Measured joint angle psi (plant output psi), in [-pi, pi]",
-        0.0, -PI, PI),
+        _EXAMPLE.Q0[0], -PI, PI),
     Var("theta", "input", "continuous", "Real", "rad", "Measured absolute body angle theta (plant output theta)",
-        PI / 2),
+        _EXAMPLE.Q0[1]),
     # commands and predictions
     _out("u", "rad/s", "Joint-rate command d psi/dt for the step starting now (+-u_max on bang arcs, 0 singular/arrived)"),
     _out("phase", "1", "Arc of the motion: 1 first arc, 2 singular arc, 3 second arc, 4 arrived (u = 0 held)",
@@ -151,7 +156,9 @@ _VARIABLES = (
 
 #: how many upcoming changes of u the controller announces (t_next_switch/u_next, t_switch_2/u_after_2,
 #: t_switch_3/u_after_3): the most a time-optimal motion has left (switch, switch, arrival)
-N_ANNOUNCED = 3
+N_ANNOUNCED = _MODULES["controller.law"].N_CHANGES
+_padded = _MODULES["controller.law"].padded_changes
+_noise = _MODULES["controller.noise"].sensor_noise
 
 _BODY = ("M", "L", "J_L", "m", "l", "J_l")
 _PROBLEM = _BODY + ("P0", "u_max", "psi_r", "theta_r", "fold_margin", "target_modulo", "feedback", "robust_margin",
@@ -165,82 +172,13 @@ def _same_time(a: float, b: float) -> bool:
     return a == b and (a != 0.0 or math.copysign(1.0, a) == math.copysign(1.0, b))
 
 
-def _unit_normal(seed: int, channel: int, k: int) -> float:
-    """A standard normal value that is a pure function of ``(seed, channel, k)`` (SplitMix64, Box-Muller)."""
-    z = (seed * 0x9E3779B97F4A7C15 + channel * 0xD1B54A32D192ED03 + k * 0x94D049BB133111EB) & 0xFFFFFFFFFFFFFFFF
-    out = []
-    for _ in range(2):
-        z = (z + 0x9E3779B97F4A7C15) & 0xFFFFFFFFFFFFFFFF
-        x = ((z ^ (z >> 30)) * 0xBF58476D1CE4E5B9) & 0xFFFFFFFFFFFFFFFF
-        x = ((x ^ (x >> 27)) * 0x94D049BB133111EB) & 0xFFFFFFFFFFFFFFFF
-        out.append(((x ^ (x >> 31)) >> 11) * 2.0**-53)
-    return math.sqrt(-2.0 * math.log(1.0 - out[0])) * math.cos(2.0 * PI * out[1])
-
-
-def _sensor_noise(values, t: float, channel: int) -> float:
-    """The noise on one measured angle at time ``t``: knots every ``noise_period`` (independent
-    N(0, noise_std^2)), linear in between, so it is continuous in t (a switching function built on
-    it can be bracketed) and the same on every replay of a step."""
-    s = t / values["noise_period"]
-    k = math.floor(s)
-    f = s - k
-    seed = int(values["noise_seed"])
-    a, b = _unit_normal(seed, channel, k), _unit_normal(seed, channel, k + 1)
-    return values["noise_std"] * ((1.0 - f) * a + f * b)
-
-
 def _measured(values, t: float) -> tuple[float, float]:
     """The posture the controller sees: the inputs ``psi, theta`` plus the sensor noise (if any)."""
-    if values["noise_std"] == 0.0:
+    std = values["noise_std"]
+    if std == 0.0:
         return values["psi"], values["theta"]
-    return values["psi"] + _sensor_noise(values, t, 0), values["theta"] + _sensor_noise(values, t, 1)
-
-
-def _direction(solution) -> int:
-    """Direction d of the first arc (u = d u_max there, -d u_max on the second arc); 0 if no arcs."""
-    for arc in solution.arcs:
-        if arc.phase == Phase.FIRST_ARC and arc.u != 0.0:
-            return 1 if arc.u > 0 else -1
-        if arc.phase == Phase.SECOND_ARC and arc.u != 0.0:
-            return -1 if arc.u > 0 else 1
-    return 0
-
-
-def _padded(changes):
-    """``changes`` (a list of ``(t, u)``, at least one) cut or padded to :data:`N_ANNOUNCED` by
-    repeating the last one: a repeated change is a no-op for the plant (same time, same u)."""
-    changes = list(changes[:N_ANNOUNCED])
-    while len(changes) < N_ANNOUNCED:
-        changes.append(changes[-1])
-    return changes
-
-
-def _schedule_changes(solution, t, t_start):
-    """The upcoming changes of u of the schedule at time ``t`` (motion started at ``t_start``),
-    absolute times: the end of each remaining arc with the next arc's u (0 after the last, the
-    arrival); after the arrival only ``(t_start + T, 0)``. The first equals ``Solution.next_switch``."""
-    i = solution.arc_index(t, t_start)
-    arcs = solution.arcs
-    changes = [(t_start + arcs[j].t_end, arcs[j + 1].u if j + 1 < len(arcs) else 0.0) for j in range(i, len(arcs))]
-    return _padded(changes or [(t_start + solution.T, 0.0)])
-
-
-def _feedback_changes(law, decision, t):
-    """The upcoming changes of u predicted by the feedback law from the measured state at ``t``:
-    its next switch (``time_to_switch``, ``u_next``), then the rest of the time-optimal structure
-    from the same state (``controller.plan``, section III: singular arc (38), second arc, arrival)."""
-    phase = decision.phase
-    um = law.canonical.u_max
-    first = (t + decision.time_to_switch, decision.u_next)
-    if phase == Phase.FIRST_ARC:
-        arrival = (t + decision.time_to_arrival, 0.0)
-        if decision.u_next == 0.0:  # the first arc ends at the singular line: u = 0, then the second arc
-            p = law.plan(*decision.x, decision.direction)  # the plan decide() used (deterministic)
-            return _padded([first, (t + p.t_first + p.t_singular, -decision.direction * um), arrival])
-        return _padded([first, arrival])
-    if phase == Phase.SINGULAR:
-        return _padded([first, (t + decision.time_to_arrival, 0.0)])
-    return _padded([first])  # second arc: the arrival; arrived: replaced by the caller
+    seed, period = values["noise_seed"], values["noise_period"]
+    return values["psi"] + _noise(std, seed, period, t, 0), values["theta"] + _noise(std, seed, period, t, 1)
 
 
 #: controller.solve's argument names -> this FMU's variable names (for error messages)
@@ -265,11 +203,10 @@ def _check_measured(values) -> None:
             raise _controller.ParameterError(name, values[name], "the measured posture must be finite (rad)")
 
 
-class AcrobatController(support.AcrobatSlave):
+class AcrobatController(AcrobatSlave):
     """Time-optimal posture control (section III): inputs the measured ``psi, theta``, output ``u`` and its plan."""
 
     VARIABLES = _VARIABLES
-    UNIT_DEFINITIONS = support.UNIT_DEFINITIONS
     FEEDTHROUGH = {name: ("psi", "theta", "measurement_valid") for name in _OUTPUT_NAMES}
     DEFAULT_EXPERIMENT = {"startTime": 0.0, "stopTime": 1.5, "stepSize": 0.01}
     MODEL_DESCRIPTION = (
@@ -301,7 +238,7 @@ class AcrobatController(support.AcrobatSlave):
                 feedback = values["feedback"]
                 law = _controller.FeedbackLaw.for_solution(solution, margin=values["robust_margin"] if feedback else 0.0,
                                                            settle=bool(values["robust_settle"] and feedback))
-            hit = (solution, law, _direction(solution))
+            hit = (solution, law, solution.direction)
             if len(cache) > 8:
                 cache.clear()
             cache[key] = hit
@@ -389,7 +326,7 @@ class AcrobatController(support.AcrobatSlave):
             phase = solution.phase(t, t_start)
             u = solution.control(t, t_start)
             t_arrival = t_start + solution.T
-            changes = _schedule_changes(solution, t, t_start)
+            changes = solution.upcoming_changes(t, t_start)
             decision = law.decide(q, phase, first_direction)
             direction = decision.direction
         else:
@@ -407,7 +344,7 @@ class AcrobatController(support.AcrobatSlave):
                 changes = _padded([(arrived, 0.0)])
             else:
                 t_arrival = t + decision.time_to_arrival
-                changes = _feedback_changes(law, decision, t)
+                changes = law.upcoming_changes(decision, t)
         (t_next, u_next), (t_2, u_2), (t_3, u_3) = changes
         outputs = {
             "u": u,
@@ -496,4 +433,4 @@ class AcrobatController(support.AcrobatSlave):
         return psi, theta + values["P0"] * (h / body.inertia.total(psi))
 
 
-support.keep_first_definitions()  # pythonfmu re-runs this file per instance: free the copies
+workarounds.keep_first_definitions()  # pythonfmu re-runs this file per instance: free the copies

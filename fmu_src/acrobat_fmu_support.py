@@ -1,10 +1,12 @@
-"""What the pythonfmu controller FMU stands on: the variable table -> pythonfmu variables, the
-modelDescription fix-ups, the whole-state save/restore, the error policy and the isolated import of
-the bundled package. (The plant FMU is compiled C: fmu_src/c/.)
+"""The controller FMU's slave core: a pythonfmu slave driven by a variable table, that never lets an
+exception escape. (The plant FMU is compiled C: fmu_src/c/.)
 
 The slave (``acrobat_controller_fmu.AcrobatController``) subclasses :class:`AcrobatSlave` and only
 says what its variables are, how its outputs follow from parameters, inputs and internal state, and
-what one step does.
+what one step does. Beside this module, by job: :mod:`acrobat_fmu_workarounds` (pythonfmu's shared
+interpreter, script re-runs and exit), :mod:`acrobat_fmu_state` (the whole state, serialized as plain
+data) and :mod:`acrobat_fmu_description` (capability flags, units, log categories, the variable
+record, the modelDescription writer).
 
 Measured facts this module designs around (pythonfmu 0.7.0, docs/fmi-findings.md):
 
@@ -20,306 +22,36 @@ Measured facts this module designs around (pythonfmu 0.7.0, docs/fmi-findings.md
   fmi2Discard.
 * Log messages reach the importer only when it instantiated with ``loggingOn=True``; errors are
   therefore also written as one line to ``sys.stderr``.
-* pythonfmu's own state save/restore keeps only registered variables, as lossy JSON; here the
-  whole state (parameters, inputs, internal memory) is kept as Python objects in memory and
-  serialized with pickle restricted to plain data (floats round-trip bit-exactly).
-* All pythonfmu FMUs share one interpreter and one ``sys.modules``: the bundled ``controller``
-  and ``plant`` packages are imported by :func:`isolated_import` and never left in
-  ``sys.modules``; this module and the two scripts carry names no other FMU is likely to use.
+
+Getters and setters have one fast path (:meth:`AcrobatSlave._read`, :meth:`AcrobatSlave._write`:
+table lookups, outputs computed once per parameters, inputs and state) and one checked path
+(:meth:`AcrobatSlave._checked_read`, :meth:`AcrobatSlave._checked_write`) that anything unusual
+falls back to and that names what is wrong.
+
+This module and its three siblings are imported by their top-level names, as the script finds
+them in the FMU's ``resources/`` (the builder lists them as project files).
 """
 from __future__ import annotations
 
-import atexit
-import ctypes
-import importlib
-import io
 import math
 import operator
-import os
-import pickle
 import sys
-import threading
-from dataclasses import dataclass
 from pathlib import Path
-from types import ModuleType
-from typing import Any, Callable, Iterable, Mapping
+from typing import Any, Callable, Mapping, NamedTuple
 from xml.etree.ElementTree import Element
 
+import acrobat_fmu_state as fmu_state
+from acrobat_fmu_description import CAPABILITY_FLAGS, LOG_CATEGORIES, complete_model_description
+from acrobat_fmu_workarounds import guard_runtime_exit
 from pythonfmu import Fmi2Slave
 from pythonfmu.enums import Fmi2Causality, Fmi2Status, Fmi2Variability
 from pythonfmu.variables import Boolean, Integer, Real
 
-__all__ = [
-    "AcrobatSlave",
-    "Variable",
-    "UNIT_DEFINITIONS",
-    "BUNDLE_DIR",
-    "CAPABILITY_FLAGS",
-    "LOG_CATEGORIES",
-    "bundle_root",
-    "isolated_import",
-    "keep_first_definitions",
-    "guard_runtime_exit",
-]
-
-#: Name of the folder under ``resources/`` holding copies of the repository's pure packages.
-BUNDLE_DIR = "acrobat_bundle"
-
-#: Capability flags, set on purpose (the builder is given the same values explicitly).
-CAPABILITY_FLAGS: dict[str, bool] = {
-    # the FMU runs Python code: the controller needs a CPython >= 3.10 (standard library only)
-    "needsExecutionTool": True,
-    # each doStep integrates exactly over whatever step it is given
-    "canHandleVariableCommunicationStepSize": True,
-    # inputs are held constant over a step (zero-order hold); no input derivatives
-    "canInterpolateInputs": False,
-    "canBeInstantiatedOnlyOncePerProcess": False,
-    # the whole state (also what is not a variable) is saved, restored and serialized exactly
-    "canGetAndSetFMUstate": True,
-    "canSerializeFMUstate": True,
-}
-
-LOG_CATEGORIES: dict[str, str] = {
-    "logEvents": "Switches of the control (arc changes), arrival, and other events, with their times",
-    "logStatusWarning": "Messages with fmi2Warning status (e.g. the joint passing the folded posture)",
-    "logStatusDiscard": "Messages with fmi2Discard status (a refused step)",
-    "logStatusError": "Messages with fmi2Error status (bad parameters or inputs: variable, value, allowed range)",
-    "logStatusFatal": "Messages with fmi2Fatal status (should never occur: no Python exception escapes)",
-    "logAll": "All messages",
-}
+__all__ = ["AcrobatSlave"]
 
 _NAN = math.nan
 
 
-#: SI base-unit exponents of the units the FMUs use (FMI 2.0 ``<BaseUnit>``); equal to
-#: ``plant.UNIT_DEFINITIONS`` (checked by a test): the controller FMU bundles no ``plant``.
-UNIT_DEFINITIONS: dict[str, dict[str, int]] = {
-    "1": {},
-    "s": {"s": 1},
-    "kg": {"kg": 1},
-    "m": {"m": 1},
-    "kg.m2": {"kg": 1, "m": 2},
-    "rad": {"rad": 1},
-    "rad/s": {"rad": 1, "s": -1},
-    "kg.m2/s": {"kg": 1, "m": 2, "s": -1},
-    "m/s": {"m": 1, "s": -1},
-    "m/s2": {"m": 1, "s": -2},
-}
-
-
-@dataclass(frozen=True)
-class Variable:
-    """One row of a slave's variable table (an FMI 2.0 ScalarVariable): the same fields as
-    ``plant.Variable`` (checked by a test), so either kind of table drives :class:`AcrobatSlave`."""
-
-    name: str
-    causality: str  # parameter | input | output
-    variability: str  # fixed | tunable | continuous | discrete
-    type: str  # Real | Integer | Boolean
-    unit: str  # a key of UNIT_DEFINITIONS
-    description: str
-    start: float | int | bool
-    min: float | None = None
-    max: float | None = None
-
-
-# --------------------------------------------------------------------------------------------
-# isolated import of the bundled pure packages
-# --------------------------------------------------------------------------------------------
-def bundle_root(script_file: str | Path) -> Path:
-    """Where ``controller/`` and ``plant/`` are: ``resources/acrobat_bundle`` inside an FMU, the
-    repository root when the script runs from ``fmu_src/`` (unit tests, the builder's first import)."""
-    here = Path(script_file).resolve().parent
-    bundled = here / BUNDLE_DIR
-    return bundled if bundled.is_dir() else here.parent
-
-
-def _owned(name: str, packages: Iterable[str]) -> bool:
-    return any(name == p or name.startswith(p + ".") for p in packages)
-
-
-#: One isolated import at a time in the process: the two FMUs' first instantiations in two threads
-#: (two masters at once) stashed each other's half-imported packages (ImportError, fmi2Fatal; reproduced).
-_IMPORT_LOCK = threading.RLock()
-
-
-def isolated_import(root: str | Path, packages: Iterable[str]) -> dict[str, ModuleType]:
-    """Import ``packages`` (and their submodules) from ``root`` without touching anyone else's modules.
-
-    Any ``sys.modules`` entries with those names (another FMU's ``controller``, the host's own
-    ``plant``...) are stashed, ``root`` goes to ``sys.path[0]``, the packages are imported, and then
-    ``sys.modules`` and ``sys.path`` are put back exactly as they were (only the entry added here is
-    removed, so another thread's change to ``sys.path`` meanwhile stays). The returned module objects
-    keep working because every import inside the packages is at module top (checked by a test).
-    Returns ``{dotted name: module}`` for the packages and all submodules they loaded. Serialized by
-    a process-wide lock; a host thread importing its own ``controller`` or ``plant`` lazily while an
-    FMU's first instantiation runs may get the bundled copy (the same code).
-    """
-    with _IMPORT_LOCK:
-        return _isolated_import(root, packages)
-
-
-def _isolated_import(root: str | Path, packages: Iterable[str]) -> dict[str, ModuleType]:
-    packages = tuple(packages)
-    root = str(root)
-    stashed = {name: sys.modules.pop(name) for name in list(sys.modules) if _owned(name, packages)}
-    sys.path.insert(0, root)
-    importlib.invalidate_caches()
-    try:
-        for name in packages:
-            importlib.import_module(name)
-        loaded = {name: mod for name, mod in sys.modules.items() if _owned(name, packages)}
-    finally:
-        for name in [n for n in sys.modules if _owned(n, packages)]:
-            del sys.modules[name]
-        sys.modules.update(stashed)
-        try:
-            sys.path.remove(root)
-        except ValueError:  # pragma: no cover - someone removed it already
-            pass
-        sys.path_importer_cache.pop(root, None)
-    for name in packages:
-        module_file = getattr(loaded[name], "__file__", None) or ""
-        if not Path(module_file).resolve().is_relative_to(Path(root).resolve()):
-            raise ImportError(f"`{name}` was imported from {module_file!r}, not from {root!r}")
-    return loaded
-
-
-def keep_first_definitions() -> None:
-    """The last line of each slave script: undo what pythonfmu leaks when it re-runs the script.
-
-    pythonfmu 0.7.0 runs the script's text again at every fmi2Instantiate, in the cached module's
-    globals with a fresh locals dict, and its C++ class finder keeps a never-released list of the
-    MRO of every class that run defines: each run's classes, their methods and code objects stay
-    alive, about 40 KB per instantiation (measured, tests/test_endurance.py). In such a re-run
-    (locals are not the globals) every class the run defined again is replaced in the run's
-    namespace by the module's first definition, so the new copies are freed; the class finder
-    then names the first class, which is the one it uses anyway (it reads it from the module).
-
-    The same class finder also releases a reference it does not own: the module's globals dict
-    (``PyModule_GetDict`` is borrowed), one per run. The leaked methods (each holding the dict as
-    ``__globals__``) used to cover that; freeing them without giving the reference back frees the
-    module's globals after a few instantiations (segfault, reproduced). So each re-run gives one
-    reference back (``Py_IncRef``). A normal import (the builder, tests) is left alone.
-    """
-    frame = sys._getframe(1)
-    try:
-        local, glob = frame.f_locals, frame.f_globals
-        if local is glob:
-            return
-        ctypes.pythonapi.Py_IncRef(ctypes.py_object(glob))
-        module = glob.get("__name__")
-        for name, value in list(local.items()):
-            first = glob.get(name)
-            if (isinstance(value, type) and isinstance(first, type) and value is not first
-                    and value.__module__ == module):
-                local[name] = first
-    finally:
-        del frame
-
-
-#: pythonfmu runtimes (``binaries/linux64/*.so``) of the instances created in this process.
-_RUNTIMES: set[str] = set()
-_RUNTIMES_LOCK = threading.Lock()
-_RUNTIMES_GUARDED = False
-
-
-def guard_runtime_exit(resources: str | os.PathLike | None) -> None:
-    """Called at each instantiation: make the process exit safe from pythonfmu's runtime.
-
-    pythonfmu 0.7.0's binary writes to freed memory at process exit (valgrind, reproduced): its
-    static ``std::shared_ptr`` to the interpreter state is destroyed by the C exit handlers, then
-    its ELF destructor ``finalizePythonInterpreter`` resets that same, already destroyed pointer
-    and decrements a 32-bit count inside the freed 128-byte block. Depending on where malloc put
-    the block, nothing happens (tcache) or a bin's back pointer is off by one and the process
-    dies after its last line with "corrupted double-linked list" (SIGABRT). It concerns the
-    runtime copies still loaded at exit: the first pythonfmu FMU loaded in the process (it owns
-    the C++ unique symbols, so ``dlclose`` leaves it mapped) and any never freed; a copy unloaded
-    by ``dlclose`` runs the two in the safe order. When the host is a Python program, each runtime
-    of these FMUs still loaded at the interpreter's exit is given its ``finalizePythonInterpreter``
-    call then, while the pointer is alive, so the later C destructors find it empty (in 0.7.0 it
-    only resets that pointer: a Python host's interpreter was not started by pythonfmu). A native
-    host (pythonfmu started the interpreter: ``sys.orig_argv`` empty), another pythonfmu version
-    (``resources/pythonfmu/_version.py``) and other FMUs' runtimes are left alone. Never raises.
-    """
-    global _RUNTIMES_GUARDED
-    try:
-        if not resources or not sys.platform.startswith("linux") or not sys.orig_argv:
-            return
-        # the runtime measured; another version's finalizePythonInterpreter may do more
-        if '"0.7.0"' not in (Path(resources) / "pythonfmu" / "_version.py").read_text():
-            return
-        # pythonfmu's runtime: beside the FMU's own binary, or behind the project's loader in pythonfmu/
-        linux64 = Path(resources).parent / "binaries" / "linux64"
-        libraries = {str(p) for p in (*linux64.glob("*.so"), *linux64.glob("pythonfmu/*.so"))}
-        with _RUNTIMES_LOCK:
-            _RUNTIMES.update(libraries)
-            if not _RUNTIMES_GUARDED:
-                atexit.register(_release_runtimes)
-                _RUNTIMES_GUARDED = True
-    except Exception:  # pragma: no cover - a missing guard is no reason to fail an instantiation
-        pass
-
-
-def _release_runtimes() -> None:
-    with _RUNTIMES_LOCK:
-        paths = sorted(_RUNTIMES)
-        _RUNTIMES.clear()
-    for path in paths:
-        try:  # RTLD_NOLOAD: only a runtime still loaded (the others already ran their destructors)
-            release = ctypes.CDLL(path, mode=os.RTLD_NOLOAD).finalizePythonInterpreter
-        except (OSError, AttributeError):
-            continue
-        try:
-            release.restype = None
-            release.argtypes = []
-            release()
-        except Exception:  # pragma: no cover - exiting anyway
-            pass
-
-
-# --------------------------------------------------------------------------------------------
-# formatting and state serialization
-# --------------------------------------------------------------------------------------------
-class _PlainUnpickler(pickle.Unpickler):
-    """Unpickles plain data only (dict, list, tuple, str, bytes, int, float, bool, None)."""
-
-    def find_class(self, module, name):  # noqa: D401  (pickle's API)
-        raise pickle.UnpicklingError(f"FMU state holds a `{module}.{name}` object: only plain data is allowed")
-
-
-_STATE_FORMAT = "acrobat-fmu-state-1"
-
-
-def _plain(value: Any, where: str) -> Any:
-    """Check that ``value`` is plain data (so the state pickles without any class); returns it."""
-    if value is None or isinstance(value, (bool, int, float, str)):
-        return value
-    if isinstance(value, tuple):
-        return tuple(_plain(v, where) for v in value)
-    if isinstance(value, dict):
-        return {str(k): _plain(v, where) for k, v in value.items()}
-    raise TypeError(f"state entry {where!r} holds a {type(value).__name__}: only plain data is allowed")
-
-
-_FLAT_TYPES = frozenset({float, int, bool, str, type(None)})
-
-
-def _check_plain(internal: dict) -> None:
-    """:func:`_plain` for an internal state dict, cheap when every entry is a float, int, bool, str,
-    None or a tuple of those (the per-step case); anything else takes the full check (same error)."""
-    flat = _FLAT_TYPES
-    if flat.issuperset(map(type, internal.values())):
-        return
-    for value in internal.values():
-        if type(value) not in flat and (type(value) is not tuple or not flat.issuperset(map(type, value))):
-            _plain(internal, "internal")
-            return
-
-
-# --------------------------------------------------------------------------------------------
-# the slave base class
-# --------------------------------------------------------------------------------------------
 def _vr_text(vr) -> str:
     """A value reference as the importer passed it: pythonfmu hands it over as a C int, so
     4294967295 arrives as -1 (fmi2ValueReference is unsigned)."""
@@ -330,6 +62,22 @@ _INT32 = (-(2**31), 2**31 - 1)  # fmi2Integer is a C int
 _PY_TYPES: dict[str, type] = {"Real": float, "Integer": int, "Boolean": bool}
 _PYTHONFMU_TYPES = {"Real": Real, "Integer": Integer, "Boolean": Boolean}
 _DEFAULT_OUT: dict[str, Any] = {"Real": _NAN, "Integer": 0, "Boolean": False}
+
+
+class _TypeTable(NamedTuple):
+    """The fast paths' data for one FMI type: value reference -> current value of every variable of
+    that type (outputs valid while the slave's ``_outputs`` is not None), the output value
+    references, every known value reference, the inputs a setter may write directly (value
+    reference -> name), the conversion, the outputs' value references in table order and a picker
+    of their values from an outputs dict."""
+
+    table: dict
+    output_vrs: frozenset
+    known: frozenset
+    inputs: dict
+    convert: type
+    vrs: tuple
+    pick: Any
 
 
 class AcrobatSlave(Fmi2Slave):
@@ -354,8 +102,6 @@ class AcrobatSlave(Fmi2Slave):
     """
 
     VARIABLES: tuple = ()
-    #: unit name -> SI base-unit exponents (``plant.UNIT_DEFINITIONS`` of the bundle)
-    UNIT_DEFINITIONS: Mapping[str, Mapping[str, int]] = {}
     FEEDTHROUGH: Mapping[str, tuple[str, ...]] = {}
     DEFAULT_EXPERIMENT: Mapping[str, float] = {}
     MODEL_DESCRIPTION: str = ""
@@ -381,7 +127,7 @@ class AcrobatSlave(Fmi2Slave):
         self._setters: list[Callable[[Any], None] | None] = []
         # Fast paths of the getters/setters (per FMI type): value reference -> current value of every
         # variable of that type (outputs valid while ``self._outputs`` is not None), the inputs that
-        # a setter may write directly, the output value references; see _fast_get/_fast_set.
+        # a setter may write directly, the output value references; see _read/_write.
         self._table: dict[str, dict[int, Any]] = {t: {} for t in _PY_TYPES}
         self._input_names: dict[str, dict[int, str]] = {t: {} for t in _PY_TYPES}
         self._output_vrs: dict[str, list[int]] = {t: [] for t in _PY_TYPES}
@@ -392,15 +138,13 @@ class AcrobatSlave(Fmi2Slave):
         self._vr_of = {v.name: v.value_reference for v in self.vars.values()}
         self._input_names_all = tuple(v.name for v in self.VARIABLES if v.causality == "input")
         self._terminated = False  # fmi2Terminate was called: no more steps or sets (FMI 2.0 state machine)
-        self._fast = {}
+        self._fast: dict[str, _TypeTable] = {}
         for t in _PY_TYPES:
             out_vrs = frozenset(self._output_vrs[t])
             names = self._output_names[t]
             pick = operator.itemgetter(*names) if len(names) > 1 else ((lambda d, n=names[0]: (d[n],)) if names else None)
-            self._fast[t] = (self._table[t], out_vrs, frozenset(self._table[t]), self._input_names[t], _PY_TYPES[t],
-                             tuple(self._output_vrs[t]), pick)
-        # Real, the type read and written at every step, gets its own get_real/set_real
-        self._real_table, self._real_outputs, self._real_known, self._real_inputs = self._fast["Real"][:4]
+            self._fast[t] = _TypeTable(self._table[t], out_vrs, frozenset(self._table[t]), self._input_names[t],
+                                       _PY_TYPES[t], tuple(self._output_vrs[t]), pick)
         guard_runtime_exit(self.resources)
         try:  # the script is imported by now: the host's sys.path is given back at once (in an
             # extracted FMU only: pythonfmu's builder removes the entry it inserted itself)
@@ -499,7 +243,7 @@ class AcrobatSlave(Fmi2Slave):
         pythonfmu's getters cannot return fmi2Error, so the value read is NaN with that log line."""
         try:
             try:  # the common case in one sum: a NaN or an inf makes it non-finite (an overflow too: checked below)
-                if math.isfinite(sum(self._fast["Real"][6](outputs))):
+                if math.isfinite(sum(self._fast["Real"].pick(outputs))):
                     return
             except Exception:  # a missing output (not computable): the names below
                 pass
@@ -662,7 +406,7 @@ class AcrobatSlave(Fmi2Slave):
             start = float(self._internal.get("start_time", 0.0))
             internal = {"start_time": start, "t": start, "initialized": True}
             internal.update(self.initial_internal(self._values, start))
-            _plain(internal, "internal")
+            fmu_state.plain(internal, "internal")
             self._internal = internal
             self._derived = None
             self._outputs = None
@@ -713,7 +457,7 @@ class AcrobatSlave(Fmi2Slave):
             at_t["t"] = t  # the master's communication point is the time of the step
             internal = dict(self.step(self._values, at_t, t, h))
             internal["t"] = t + h
-            _check_plain(internal)
+            fmu_state.check_plain(internal)
             self._internal = internal
             self._outputs = None
             return True
@@ -753,8 +497,44 @@ class AcrobatSlave(Fmi2Slave):
                 del sys.path[i]
                 break
 
-    # getters/setters: same contract as pythonfmu's, but never raising and a bit faster
-    def _get(self, vrs, type_: str) -> list:
+    # ---- getters/setters: pythonfmu's contract, never raising -----------------------------
+    def _read(self, vrs, type_: str) -> list:
+        """The fast path of every getter: outputs computed once per (parameters, inputs, state), then
+        each value a dict lookup. Anything unusual (an unknown value reference, another type) takes
+        :meth:`_checked_read`, which reports it."""
+        try:
+            fast = self._fast[type_]
+            if self._outputs is None and not fast.output_vrs.isdisjoint(vrs):
+                if not fast.known.issuperset(vrs):
+                    raise LookupError(vrs)
+                self._current_outputs()
+            table = fast.table
+            return [table[vr] for vr in vrs]
+        except Exception:
+            return self._checked_read(vrs, type_)
+
+    def _write(self, vrs, values, type_: str) -> None:
+        """The fast path of every setter: inputs written directly into the values and the table;
+        parameters, a terminated instance and anything unusual take :meth:`_checked_write`."""
+        done = 0
+        try:
+            if self._terminated:
+                raise RuntimeError  # _checked_write refuses it with its log line
+            fast = self._fast[type_]
+            inputs, table, convert, stored = fast.inputs, fast.table, fast.convert, self._values
+            for vr, value in zip(vrs, values):
+                name = inputs[vr]
+                value = convert(value)
+                stored[name] = value
+                table[vr] = value
+                self._outputs = None
+                done += 1
+        except Exception:
+            self._checked_write(list(vrs)[done:], list(values)[done:], type_)
+
+    def _checked_read(self, vrs, type_: str) -> list:
+        """Each value through its variable's getter, an Error line naming what is wrong with a value
+        reference (and the type's default value read for it)."""
         default = _DEFAULT_OUT[type_]
         out = []
         for vr in vrs:
@@ -766,17 +546,9 @@ class AcrobatSlave(Fmi2Slave):
                 out.append(default)
         return out
 
-    def _variable(self, vr, type_: str):
-        """The variable with value reference ``vr``, or a LookupError/TypeError saying what is wrong."""
-        var = self.vars.get(vr)
-        if var is None:
-            raise LookupError(f"no variable has this value reference (this FMU has 0 to {len(self.vars) - 1})")
-        if type(var) is not _PYTHONFMU_TYPES[type_]:
-            raise TypeError(f"`{var.name}` is a{'n' if type(var).__name__[0] in 'AEIOU' else ''} "
-                            f"{type(var).__name__}, not a {type_}")
-        return var
-
-    def _set(self, vrs, values, type_: str) -> None:
+    def _checked_write(self, vrs, values, type_: str) -> None:
+        """Each value through its variable's setter (a parameter's checks), an Error line naming what
+        is wrong with a value reference or a value (that one not applied)."""
         if self._terminated and self._refuse_when_terminated(f"set{type_}(valueReference = {list(vrs)!r})"):
             return
         for vr, value in zip(vrs, values):
@@ -789,80 +561,37 @@ class AcrobatSlave(Fmi2Slave):
             except Exception as exc:
                 self._report(Fmi2Status.error, f"set{type_}(valueReference = {_vr_text(vr)}, value = {value!r}): {exc}")
 
-    def _fast_get(self, vrs, type_: str) -> list:
-        """:meth:`_get` from the table: outputs computed once per (parameters, inputs, state), then
-        read as dict lookups. Anything unusual (an unknown value reference, another type) takes
-        :meth:`_get`, which reports it."""
-        try:
-            table, output_vrs, known, _, _, _, _ = self._fast[type_]
-            if self._outputs is None and not output_vrs.isdisjoint(vrs):
-                if not known.issuperset(vrs):
-                    raise LookupError(vrs)
-                self._current_outputs()
-            return [table[vr] for vr in vrs]
-        except Exception:
-            return self._get(vrs, type_)
-
-    def _fast_set(self, vrs, values, type_: str) -> None:
-        """:meth:`_set` for inputs written directly (parameters and anything unusual take :meth:`_set`)."""
-        done = 0
-        try:
-            if self._terminated:
-                raise RuntimeError  # _set refuses it with its log line
-            table, _, _, inputs, convert, _, _ = self._fast[type_]
-            stored = self._values
-            for vr, value in zip(vrs, values):
-                name = inputs[vr]
-                value = convert(value)
-                stored[name] = value
-                table[vr] = value
-                self._outputs = None
-                done += 1
-        except Exception:
-            self._set(list(vrs)[done:], list(values)[done:], type_)
+    def _variable(self, vr, type_: str):
+        """The variable with value reference ``vr``, or a LookupError/TypeError saying what is wrong."""
+        var = self.vars.get(vr)
+        if var is None:
+            raise LookupError(f"no variable has this value reference (this FMU has 0 to {len(self.vars) - 1})")
+        if type(var) is not _PYTHONFMU_TYPES[type_]:
+            raise TypeError(f"`{var.name}` is a{'n' if type(var).__name__[0] in 'AEIOU' else ''} "
+                            f"{type(var).__name__}, not a {type_}")
+        return var
 
     def get_real(self, vrs):
-        try:  # _fast_get(vrs, "Real"), written out
-            if self._outputs is None and not self._real_outputs.isdisjoint(vrs):
-                if not self._real_known.issuperset(vrs):
-                    raise LookupError(vrs)
-                self._current_outputs()
-            table = self._real_table
-            return [table[vr] for vr in vrs]
-        except Exception:
-            return self._get(vrs, "Real")
+        return self._read(vrs, "Real")
 
     def get_integer(self, vrs):
-        return self._fast_get(vrs, "Integer")
+        return self._read(vrs, "Integer")
 
     def get_boolean(self, vrs):
-        return self._fast_get(vrs, "Boolean")
+        return self._read(vrs, "Boolean")
 
     def get_string(self, vrs):
         self._report(Fmi2Status.error, f"getString(valueReference = {list(vrs)!r}): this FMU has no String variables")
         return ["" for _ in vrs]
 
     def set_real(self, vrs, values):
-        done = 0
-        try:  # _fast_set(vrs, values, "Real"), written out
-            if self._terminated:
-                raise RuntimeError  # _set refuses it with its log line
-            inputs, table, stored = self._real_inputs, self._real_table, self._values
-            for vr, value in zip(vrs, values):
-                name = inputs[vr]
-                value = float(value)
-                stored[name] = value
-                table[vr] = value
-                self._outputs = None
-                done += 1
-        except Exception:
-            self._set(list(vrs)[done:], list(values)[done:], "Real")
+        self._write(vrs, values, "Real")
 
     def set_integer(self, vrs, values):
-        self._fast_set(vrs, values, "Integer")
+        self._write(vrs, values, "Integer")
 
     def set_boolean(self, vrs, values):
-        self._fast_set(vrs, values, "Boolean")
+        self._write(vrs, values, "Boolean")
 
     def set_string(self, vrs, values):
         self._report(Fmi2Status.error, f"setString(valueReference = {list(vrs)!r}): this FMU has no String variables")
@@ -872,7 +601,7 @@ class AcrobatSlave(Fmi2Slave):
         """Everything: parameters, inputs, internal state, the error; plus the derived cache (in memory only)."""
         try:
             return {
-                "format": _STATE_FORMAT,
+                "format": fmu_state.STATE_FORMAT,
                 "model": self.modelName,
                 "values": dict(self._values),
                 "internal": dict(self._internal),
@@ -881,11 +610,11 @@ class AcrobatSlave(Fmi2Slave):
             }
         except Exception as exc:
             self._report(Fmi2Status.error, f"getFMUstate failed: {exc}")
-            return {"format": _STATE_FORMAT, "model": self.modelName, "broken": str(exc)}
+            return {"format": fmu_state.STATE_FORMAT, "model": self.modelName, "broken": str(exc)}
 
     def _set_fmu_state(self, state) -> None:
         try:
-            if not isinstance(state, dict) or state.get("format") != _STATE_FORMAT:
+            if not isinstance(state, dict) or state.get("format") != fmu_state.STATE_FORMAT:
                 raise ValueError(f"not a state of this FMU (format {getattr(state, 'get', lambda k: None)('format')!r})")
             if state.get("model") != self.modelName:
                 raise ValueError(f"a state of {state.get('model')!r}, not of {self.modelName!r}")
@@ -905,40 +634,16 @@ class AcrobatSlave(Fmi2Slave):
 
     @staticmethod
     def _fmu_state_to_bytes(state) -> bytes:
-        try:
-            plain = {k: _plain(state[k], k) for k in ("format", "model", "values", "internal", "error") if k in state}
-            if "broken" in state:
-                plain["broken"] = str(state["broken"])
-            return pickle.dumps(plain, protocol=4)
-        except Exception as exc:
-            return pickle.dumps({"format": _STATE_FORMAT, "model": None, "broken": f"serialization failed: {exc}"}, protocol=4)
+        return fmu_state.to_bytes(state)
 
     @staticmethod
     def _fmu_state_from_bytes(data: bytes) -> dict:
-        try:
-            state = _PlainUnpickler(io.BytesIO(bytes(data))).load()
-            if not isinstance(state, dict):
-                raise ValueError("not a dict")
-            state.setdefault("derived", None)
-            return state
-        except Exception as exc:
-            return {"format": _STATE_FORMAT, "model": None, "broken": f"deserialization failed: {exc}"}
+        return fmu_state.from_bytes(data)
 
     # ---- modelDescription.xml -------------------------------------------------------------
     def to_xml(self, model_options: Mapping[str, Any] = {}) -> Element:  # noqa: B006  (pythonfmu's signature)
-        """pythonfmu's root and ``<CoSimulation>``, then everything else from the variable table by the
-        project's one model-description writer (``build_scripts.model_description``; the build's,
-        never imported inside the FMU): units, log categories, the default experiment, variables with
-        unit/min/max/exact start, and a ModelStructure with output dependencies and InitialUnknowns."""
-        from build_scripts.model_description import append_model_parts  # noqa: PLC0415  (build time only)
-
+        """pythonfmu's root and ``<CoSimulation>`` with :data:`CAPABILITY_FLAGS`, completed from the
+        variable table (:func:`acrobat_fmu_description.complete_model_description`)."""
         options = dict(CAPABILITY_FLAGS)
         options.update(model_options)
-        root = super().to_xml(options)
-        for child in list(root):
-            if child.tag != "CoSimulation":
-                root.remove(child)
-        return append_model_parts(
-            root, self.VARIABLES, self.UNIT_DEFINITIONS, log_categories=self.log_categories,
-            default_experiment=self.DEFAULT_EXPERIMENT, feedthrough=self.FEEDTHROUGH, starts=self._values,
-        )
+        return complete_model_description(super().to_xml(options), self)

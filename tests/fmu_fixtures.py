@@ -35,11 +35,13 @@ def built_fmus(tmp_path_factory) -> dict[str, Path]:
 
 
 _SLAVE_MODULES: dict = {}
-_SCRIPT_NAMES = ("acrobat_fmu_support", "acrobat_controller_fmu")
+#: the slave core's helpers, the core and the script, as the builder bundles them (build.SUPPORT)
+_SCRIPT_NAMES = ("acrobat_fmu_workarounds", "acrobat_fmu_state", "acrobat_fmu_description", "acrobat_fmu_support",
+                 "acrobat_controller_fmu")
 
 
 def slave_modules() -> dict:
-    """The helper and the two slave scripts, imported from fmu_src/ as top-level modules (as the
+    """The slave core, its helpers and the slave script, imported from fmu_src/ as top-level modules (as the
     builder does), then taken out of ``sys.modules`` and ``sys.path`` again: an FMU binary loaded
     later in this process (another test module's importer tests) must import its own copy from
     its ``resources/``, not find these."""

@@ -12,7 +12,7 @@ References and bounds:
   from ``/proc/self/statm`` after a ``gc.collect()``, from the end of run 1 on. Measured here
   (2 shared cores): about 1.5 MB in the first ~10 runs (allocator and caches warming up), then a
   slope of about 5-11 KB/run. ``PER_RUN_KB = 25``: bound on the slope over the second half of
-  the runs (before the pythonfmu work-around in fmu_src/acrobat_fmu_support.py it was 45-56 KB/run;
+  the runs (before the pythonfmu work-around in fmu_src/acrobat_fmu_workarounds.py it was 45-56 KB/run;
   the issue's 50 MB / 1000 runs is 50 KB/run). ``TOTAL_MB = 50`` (the issue): growth measured
   over RUNS runs plus that slope for the remaining runs up to 1000.
 - ``sys.path`` and ``sys.modules``: exactly the counts after run 1, at every later run (the issue).

@@ -31,6 +31,7 @@ from fmu_fixtures import ROOT, PlantFMU, Slave, built_fmus, same, slave_classes,
 
 import controller
 import plant
+from build_scripts import build
 
 PI = math.pi
 (AcrobatController,) = slave_classes()
@@ -76,7 +77,8 @@ def test_build_writes_both_fmus_with_bundled_sources(built_fmus):
             script = {"AcrobatController": "acrobat_controller_fmu"}[name]
             assert z.read("resources/slavemodule.txt").decode() == script
             assert f"resources/{script}.py" in names
-            assert "resources/acrobat_fmu_support.py" in names
+            for module in build.SUPPORT:  # the slave core and its helpers, beside the script
+                assert z.read(f"resources/{module.name}") == module.read_bytes(), module.name
             assert f"binaries/linux64/{name}.so" in names
             assert not [n for n in names if "__pycache__" in n or n.endswith(".pyc")]
             # the bundled packages are byte-identical copies of the sources the tests use; the
@@ -91,7 +93,6 @@ def test_build_writes_both_fmus_with_bundled_sources(built_fmus):
                         assert z.read(entry) == src.read_bytes(), src
                     else:
                         assert entry not in names, entry
-            assert z.read("resources/acrobat_fmu_support.py") == (ROOT / "fmu_src/acrobat_fmu_support.py").read_bytes()
             requirements = z.read("resources/requirements.txt").decode()
             if name == "AcrobatController":  # nothing to install: every line is a comment
                 assert requirements.strip() and all(line.startswith("#") for line in requirements.splitlines())
@@ -115,7 +116,7 @@ def test_build_cli_is_quick_and_leaves_no_trace(tmp_path):
     path_before, had = list(sys.path), set(sys.modules)
     build_fmus(tmp_path / "again")
     assert sys.path == path_before
-    assert not ({"acrobat_controller_fmu", "acrobat_fmu_support"} & (set(sys.modules) - had))
+    assert not ({"acrobat_controller_fmu", *(m.stem for m in build.SUPPORT)} & (set(sys.modules) - had))
 
 
 def test_fmus_are_stale(tmp_path, built_fmus):
@@ -133,15 +134,6 @@ def test_fmus_are_stale(tmp_path, built_fmus):
     finally:
         os.utime(plant_fmu, (stat.st_atime, stat.st_mtime))
     assert not fmus_are_stale(out)
-
-
-def test_bundle_dir_names_agree():
-    from build_scripts import build
-
-    acrobat_fmu_support = slave_modules()["acrobat_fmu_support"]
-
-    assert build.BUNDLE_DIR == acrobat_fmu_support.BUNDLE_DIR
-    assert build.capability_flags() == acrobat_fmu_support.CAPABILITY_FLAGS
 
 
 # ---------------------------------------------------------------------------------------------
@@ -757,7 +749,7 @@ def test_process_exit_writes_no_freed_memory(tmp_path, built_fmus, third_fmu, fe
     paths = {paths!r}
     res = {{"pair1": pair(paths, "1"), "third": third({str(third_fmu)!r}, "m"), "pair2": pair(paths, "2", h=0.037, n=41)}}
     if not {guarded!r}:
-        sys.modules["acrobat_fmu_support"]._RUNTIMES.clear()
+        sys.modules["acrobat_fmu_workarounds"]._RUNTIMES.clear()
     print(json.dumps(res), flush=True)
     """
     done = _run_child(tmp_path, body, LD_PRELOAD=str(fence))

@@ -1,0 +1,181 @@
+"""What pythonfmu 0.7.0 needs worked around in the controller FMU (measured, docs/fmi-findings.md).
+
+* All pythonfmu FMUs of a process share one interpreter and one ``sys.modules``: the bundled
+  ``controller`` package (``resources/acrobat_bundle``, :data:`BUNDLE_DIR`) is imported by
+  :func:`isolated_import` and never left in ``sys.modules``; these modules and the script carry
+  names no other FMU is likely to use.
+* pythonfmu re-runs the script's text at every instantiation and leaks each run's classes:
+  :func:`keep_first_definitions`, the script's last line.
+* Its runtime writes to freed memory at process exit: :func:`guard_runtime_exit`, at each
+  instantiation.
+
+Standard library only (the builder imports :data:`BUNDLE_DIR` from here).
+"""
+from __future__ import annotations
+
+import atexit
+import ctypes
+import importlib
+import os
+import sys
+import threading
+from pathlib import Path
+from types import ModuleType
+from typing import Iterable
+
+__all__ = ["BUNDLE_DIR", "bundle_root", "isolated_import", "keep_first_definitions", "guard_runtime_exit"]
+
+#: Name of the folder under ``resources/`` holding copies of the repository's pure packages.
+BUNDLE_DIR = "acrobat_bundle"
+
+
+def bundle_root(script_file: str | Path) -> Path:
+    """Where ``controller/`` and ``plant/`` are: ``resources/acrobat_bundle`` inside an FMU, the
+    repository root when the script runs from ``fmu_src/`` (unit tests, the builder's first import)."""
+    here = Path(script_file).resolve().parent
+    bundled = here / BUNDLE_DIR
+    return bundled if bundled.is_dir() else here.parent
+
+
+def _owned(name: str, packages: Iterable[str]) -> bool:
+    return any(name == p or name.startswith(p + ".") for p in packages)
+
+
+#: One isolated import at a time in the process: the two FMUs' first instantiations in two threads
+#: (two masters at once) stashed each other's half-imported packages (ImportError, fmi2Fatal; reproduced).
+_IMPORT_LOCK = threading.RLock()
+
+
+def isolated_import(root: str | Path, packages: Iterable[str]) -> dict[str, ModuleType]:
+    """Import ``packages`` (and their submodules) from ``root`` without touching anyone else's modules.
+
+    Any ``sys.modules`` entries with those names (another FMU's ``controller``, the host's own
+    ``plant``...) are stashed, ``root`` goes to ``sys.path[0]``, the packages are imported, and then
+    ``sys.modules`` and ``sys.path`` are put back exactly as they were (only the entry added here is
+    removed, so another thread's change to ``sys.path`` meanwhile stays). The returned module objects
+    keep working because every import inside the packages is at module top (checked by a test).
+    Returns ``{dotted name: module}`` for the packages and all submodules they loaded. Serialized by
+    a process-wide lock; a host thread importing its own ``controller`` or ``plant`` lazily while an
+    FMU's first instantiation runs may get the bundled copy (the same code).
+    """
+    with _IMPORT_LOCK:
+        return _isolated_import(root, packages)
+
+
+def _isolated_import(root: str | Path, packages: Iterable[str]) -> dict[str, ModuleType]:
+    packages = tuple(packages)
+    root = str(root)
+    stashed = {name: sys.modules.pop(name) for name in list(sys.modules) if _owned(name, packages)}
+    sys.path.insert(0, root)
+    importlib.invalidate_caches()
+    try:
+        for name in packages:
+            importlib.import_module(name)
+        loaded = {name: mod for name, mod in sys.modules.items() if _owned(name, packages)}
+    finally:
+        for name in [n for n in sys.modules if _owned(n, packages)]:
+            del sys.modules[name]
+        sys.modules.update(stashed)
+        try:
+            sys.path.remove(root)
+        except ValueError:  # pragma: no cover - someone removed it already
+            pass
+        sys.path_importer_cache.pop(root, None)
+    for name in packages:
+        module_file = getattr(loaded[name], "__file__", None) or ""
+        if not Path(module_file).resolve().is_relative_to(Path(root).resolve()):
+            raise ImportError(f"`{name}` was imported from {module_file!r}, not from {root!r}")
+    return loaded
+
+
+def keep_first_definitions() -> None:
+    """The last line of each slave script: undo what pythonfmu leaks when it re-runs the script.
+
+    pythonfmu 0.7.0 runs the script's text again at every fmi2Instantiate, in the cached module's
+    globals with a fresh locals dict, and its C++ class finder keeps a never-released list of the
+    MRO of every class that run defines: each run's classes, their methods and code objects stay
+    alive, about 40 KB per instantiation (measured, tests/test_endurance.py). In such a re-run
+    (locals are not the globals) every class the run defined again is replaced in the run's
+    namespace by the module's first definition, so the new copies are freed; the class finder
+    then names the first class, which is the one it uses anyway (it reads it from the module).
+
+    The same class finder also releases a reference it does not own: the module's globals dict
+    (``PyModule_GetDict`` is borrowed), one per run. The leaked methods (each holding the dict as
+    ``__globals__``) used to cover that; freeing them without giving the reference back frees the
+    module's globals after a few instantiations (segfault, reproduced). So each re-run gives one
+    reference back (``Py_IncRef``). A normal import (the builder, tests) is left alone.
+    """
+    frame = sys._getframe(1)
+    try:
+        local, glob = frame.f_locals, frame.f_globals
+        if local is glob:
+            return
+        ctypes.pythonapi.Py_IncRef(ctypes.py_object(glob))
+        module = glob.get("__name__")
+        for name, value in list(local.items()):
+            first = glob.get(name)
+            if (isinstance(value, type) and isinstance(first, type) and value is not first
+                    and value.__module__ == module):
+                local[name] = first
+    finally:
+        del frame
+
+
+#: pythonfmu runtimes (``binaries/linux64/*.so``) of the instances created in this process.
+_RUNTIMES: set[str] = set()
+_RUNTIMES_LOCK = threading.Lock()
+_RUNTIMES_GUARDED = False
+
+
+def guard_runtime_exit(resources: str | os.PathLike | None) -> None:
+    """Called at each instantiation: make the process exit safe from pythonfmu's runtime.
+
+    pythonfmu 0.7.0's binary writes to freed memory at process exit (valgrind, reproduced): its
+    static ``std::shared_ptr`` to the interpreter state is destroyed by the C exit handlers, then
+    its ELF destructor ``finalizePythonInterpreter`` resets that same, already destroyed pointer
+    and decrements a 32-bit count inside the freed 128-byte block. Depending on where malloc put
+    the block, nothing happens (tcache) or a bin's back pointer is off by one and the process
+    dies after its last line with "corrupted double-linked list" (SIGABRT). It concerns the
+    runtime copies still loaded at exit: the first pythonfmu FMU loaded in the process (it owns
+    the C++ unique symbols, so ``dlclose`` leaves it mapped) and any never freed; a copy unloaded
+    by ``dlclose`` runs the two in the safe order. When the host is a Python program, each runtime
+    of these FMUs still loaded at the interpreter's exit is given its ``finalizePythonInterpreter``
+    call then, while the pointer is alive, so the later C destructors find it empty (in 0.7.0 it
+    only resets that pointer: a Python host's interpreter was not started by pythonfmu). A native
+    host (pythonfmu started the interpreter: ``sys.orig_argv`` empty), another pythonfmu version
+    (``resources/pythonfmu/_version.py``) and other FMUs' runtimes are left alone. Never raises.
+    """
+    global _RUNTIMES_GUARDED
+    try:
+        if not resources or not sys.platform.startswith("linux") or not sys.orig_argv:
+            return
+        # the runtime measured; another version's finalizePythonInterpreter may do more
+        if '"0.7.0"' not in (Path(resources) / "pythonfmu" / "_version.py").read_text():
+            return
+        # pythonfmu's runtime: beside the FMU's own binary, or behind the project's loader in pythonfmu/
+        linux64 = Path(resources).parent / "binaries" / "linux64"
+        libraries = {str(p) for p in (*linux64.glob("*.so"), *linux64.glob("pythonfmu/*.so"))}
+        with _RUNTIMES_LOCK:
+            _RUNTIMES.update(libraries)
+            if not _RUNTIMES_GUARDED:
+                atexit.register(_release_runtimes)
+                _RUNTIMES_GUARDED = True
+    except Exception:  # pragma: no cover - a missing guard is no reason to fail an instantiation
+        pass
+
+
+def _release_runtimes() -> None:
+    with _RUNTIMES_LOCK:
+        paths = sorted(_RUNTIMES)
+        _RUNTIMES.clear()
+    for path in paths:
+        try:  # RTLD_NOLOAD: only a runtime still loaded (the others already ran their destructors)
+            release = ctypes.CDLL(path, mode=os.RTLD_NOLOAD).finalizePythonInterpreter
+        except (OSError, AttributeError):
+            continue
+        try:
+            release.restype = None
+            release.argtypes = []
+            release()
+        except Exception:  # pragma: no cover - exiting anyway
+            pass
