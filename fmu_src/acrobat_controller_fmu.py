@@ -154,9 +154,8 @@ _VARIABLES = (
         "announced; a false at a later step is not used", True),
 )
 
-#: how many upcoming changes of u the controller announces (t_next_switch/u_next, t_switch_2/u_after_2,
-#: t_switch_3/u_after_3): the most a time-optimal motion has left (switch, switch, arrival)
-N_ANNOUNCED = _MODULES["controller.law"].N_CHANGES
+#: the upcoming changes of u announced (t_next_switch/u_next, t_switch_2/u_after_2, t_switch_3/u_after_3):
+#: controller.law.N_CHANGES of them, the most a time-optimal motion has left (switch, switch, arrival)
 _padded = _MODULES["controller.law"].padded_changes
 _noise = _MODULES["controller.noise"].sensor_noise
 
