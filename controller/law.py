@@ -137,6 +137,13 @@ def shift_for(c: Canonical, x1: float, x2: float, target: str) -> int:
     return int(m) * int(c.sign)
 
 
+def coast(body: Body, P0: float, q, h: float) -> tuple[float, float]:
+    """The posture after ``h`` seconds of ``u = 0`` from ``q = (psi, theta)``: psi held, theta
+    advanced by ``P0 h/(M1 + A1 cos psi)`` (the exact flow of (3) for u = 0, with (8))."""
+    psi, theta = q
+    return psi, theta + P0 * (h / body.inertia.total(psi))
+
+
 #: The most changes of u a time-optimal motion has left (switch, switch, arrival): how many an
 #: announcement lists (:meth:`Solution.upcoming_changes`, :meth:`FeedbackLaw.upcoming_changes`).
 N_CHANGES = 3

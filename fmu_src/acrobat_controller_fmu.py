@@ -158,6 +158,7 @@ _VARIABLES = (
 #: controller.law.N_CHANGES of them, the most a time-optimal motion has left (switch, switch, arrival)
 _padded = _MODULES["controller.law"].padded_changes
 _noise = _MODULES["controller.noise"].sensor_noise
+_coast = _MODULES["controller.law"].coast
 
 _BODY = ("M", "L", "J_L", "m", "l", "J_l")
 _PROBLEM = _BODY + ("P0", "u_max", "psi_r", "theta_r", "fold_margin", "target_modulo", "feedback", "robust_margin",
@@ -395,7 +396,7 @@ class AcrobatController(AcrobatSlave):
             if internal["waited"] and not values["feedback"]:
                 # a Jacobi master without a start-up exchange: the plant flies the u = 0 read before
                 # this step over [t, t + h]; the schedule starts where its first command arrives
-                q_start, t_start = self._after_waiting_step(values, q_start, h), t + h
+                q_start, t_start = _coast(self._problem(values)[0], values["P0"], q_start, h), t + h
                 solution = self._plan(values, q_start)[0]
             new["q_start"], new["t_start"] = q_start, t_start
             self.event(
@@ -422,14 +423,6 @@ class AcrobatController(AcrobatSlave):
                     self.event(f"t = {t_start + ts!r} s: scheduled switch inside the step [{t!r}, {t + h!r}] s "
                                "(the command changes at the next communication point)")
         return new
-
-
-    def _after_waiting_step(self, values, q, h):
-        """The posture after ``h`` seconds of ``u = 0`` from ``q``: psi held, theta advanced by
-        ``P0 h/(M1 + A1 cos psi)`` (the exact flow of (3) for u = 0, (8))."""
-        body, _ = self._problem(values)
-        psi, theta = q
-        return psi, theta + values["P0"] * (h / body.inertia.total(psi))
 
 
 workarounds.keep_first_definitions()  # pythonfmu re-runs this file per instance: free the copies

@@ -339,3 +339,15 @@ def test_padded_changes_cut_and_pad():
     assert N_CHANGES == 3  # switch, switch, arrival: the most a time-optimal motion has left
     assert padded_changes([(1.0, 5.0)]) == [(1.0, 5.0)] * 3
     assert padded_changes([(1.0, 5.0), (2.0, 0.0), (3.0, 1.0), (4.0, 2.0)]) == [(1.0, 5.0), (2.0, 0.0), (3.0, 1.0)]
+
+
+def test_coast_is_the_exact_flow_for_u_zero():
+    """The posture after h of u = 0 equals plant.flow's exact flow of (3) (an independent closed
+    form: F_increment_rate at delta = 0) to 1e-12 rad."""
+    from controller.law import coast
+    from plant import flow
+
+    for q, h in (((0.0, PI / 2), 0.01), ((-2.5, 1.0), 0.3), ((PI, -4.0), 1e-6)):
+        psi, theta = coast(DIVER, P0, q, h)
+        expected = flow(q, 0.0, h, DIVER, P0)
+        assert psi == q[0] and abs(theta - float(expected[1])) < 1e-12, (q, h)
