@@ -205,7 +205,8 @@ def test_a_full_disk_names_the_file_and_leaves_the_earlier_results(fmu_dir, smal
     before = {p.name: p.read_bytes() for p in out.iterdir() if p.is_file()}
     res = run("simulate", "--fmu-dir", fmu_dir, "--out", out, "--step", "1e-4")  # ~7 MB of rows
     assert res.returncode == 1, res.stderr
-    lines = res.stderr.strip().splitlines()
+    # on a loaded machine the run may first announce its time to go (cosim.cli.Watch), a line of its own
+    lines = [line for line in res.stderr.strip().splitlines() if "steps/s measured over the first" not in line]
     assert len(lines) == 1 and "Traceback" not in res.stderr
     assert "cannot write " in lines[0] and "results.csv" in lines[0] and "[Errno 28] No space left on device" in lines[0]
     assert {p.name: p.read_bytes() for p in out.iterdir() if p.is_file()} == before  # untouched, byte for byte
