@@ -49,7 +49,7 @@ from pathlib import Path
 
 import pytest
 from fmpy import read_model_description
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, given, seed, settings
 from hypothesis import strategies as st
 
 from fmu_fixtures import built_fmus  # noqa: F401  (fixture)
@@ -61,6 +61,9 @@ TIMEOUT = 60.0  # s for one sequence (they take milliseconds; a hang is a failur
 # sequences per FMU (20-45 ms each on the 2 shared cores: 12-25 s per FMU); more when hunting bugs:
 # ACROBAT_FUZZ_EXAMPLES=5000 HYPOTHESIS_PROFILE=explore python -m pytest tests/test_fmi_fuzz.py
 MAX_EXAMPLES = int(os.environ.get("ACROBAT_FUZZ_EXAMPLES", "600"))
+#: the sequences of one FMU in this many independent parts (each its own random stream and children),
+#: so that pytest-xdist spreads them over the cores instead of one long test ending the run
+SHARDS = 4
 FMUS = ("AcrobatController", "AcrobatPlant")
 #: pythonfmu's semantics (Discard at doStep, messages prefixed with the instance) vs compiled C (fmi2Error
 #: where the FMU learns the problem, then the error state): the regression tests below take each in turn
@@ -295,18 +298,20 @@ def sequences(md) -> st.SearchStrategy:
 
 
 # ----------------------------------------------------------------------------------- the fuzz
-_TALLY: dict[str, dict] = {}
+_TALLY: dict[tuple[str, int], dict] = {}
 
 
+@pytest.mark.parametrize("shard", range(SHARDS))
 @pytest.mark.parametrize("name", FMUS)
-def test_random_fmi_call_sequences_never_crash_and_explain_every_refusal(built_fmus, name):  # noqa: F811
+def test_random_fmi_call_sequences_never_crash_and_explain_every_refusal(built_fmus, name, shard):  # noqa: F811
     fmu = built_fmus[name]
     md = read_model_description(str(fmu))
     worker = Worker(fmu)
-    tally = _TALLY.setdefault(name, {"sequences": 0, "calls": 0, "children": 0, "statuses": {}})
+    tally = _TALLY.setdefault((name, shard), {"sequences": 0, "calls": 0, "children": 0, "statuses": {}})
     started = time.perf_counter()
+    examples = -(-MAX_EXAMPLES // SHARDS)
 
-    @settings(max_examples=MAX_EXAMPLES, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+    @settings(max_examples=examples, deadline=None, suppress_health_check=[HealthCheck.too_slow])
     @given(ops=sequences(md))
     def one_sequence(ops):
         if worker.proc is None or worker.served >= RECYCLE:
@@ -331,6 +336,8 @@ def test_random_fmi_call_sequences_never_crash_and_explain_every_refusal(built_f
         found = problems(result) + roundtrip_problems(result)
         assert not found, f"{name}: " + "\n".join(found) + f"\nsequence: {json.dumps(ops)}"
 
+    if settings.default.derandomize:  # the "ci" profile: each part its own fixed stream (not the same one 4 times)
+        one_sequence = seed(shard)(one_sequence)
     try:
         one_sequence()
     finally:
@@ -339,8 +346,8 @@ def test_random_fmi_call_sequences_never_crash_and_explain_every_refusal(built_f
         except ChildDied as died:
             pytest.fail(f"{name}: {died.args[0]}")
     tally["seconds"] = time.perf_counter() - started
-    print(f"\n{name}: {json.dumps(tally)}")
-    assert tally["sequences"] >= MAX_EXAMPLES // 2  # the fuzz really ran (hypothesis may stop early on a small space)
+    print(f"\n{name} part {shard + 1} of {SHARDS}: {json.dumps(tally)}")
+    assert tally["sequences"] >= examples // 2  # the fuzz really ran (hypothesis may stop early on a small space)
 
 
 def test_the_harness_sees_a_crash_and_a_hang(built_fmus):  # noqa: F811
