@@ -14,6 +14,7 @@ from pathlib import Path
 import pytest
 from fmpy.util import read_csv
 
+import run_shared
 from fmu_fixtures import build_folder
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -30,8 +31,26 @@ def acrobat(*args, cwd=ROOT):
     return subprocess.run([*ACROBAT, *map(str, args)], cwd=cwd, capture_output=True, text=True, timeout=300)
 
 
-def test_simulate_the_diver_writes_results_summary_and_pictures(tmp_path, fmu_dir):
-    res = acrobat("simulate", "--out", tmp_path, "--plot", "--fmu-dir", fmu_dir)
+def _run_main_job(folder: Path) -> None:
+    folder.mkdir(parents=True)
+    res = acrobat("simulate", "--out", "results", "--plot", "--animate", "--fmu-dir", build_folder(), cwd=folder)
+    (folder / "stdout").write_text(res.stdout)
+    (folder / "stderr").write_text(res.stderr)
+    (folder / "returncode").write_text(str(res.returncode))
+
+
+@pytest.fixture(scope="module")
+def main_job():
+    """``python3 dev.py run``'s command (``acrobat simulate --out results --plot --animate``), run once
+    per test run for the tests of its files and of its output: (the finished process, its results folder)."""
+    folder = run_shared.folder_once_per_run("main-job", _run_main_job)
+    res = subprocess.CompletedProcess(ACROBAT, int((folder / "returncode").read_text()),
+                                      (folder / "stdout").read_text(), (folder / "stderr").read_text())
+    return res, folder / "results"
+
+
+def test_simulate_the_diver_writes_results_summary_and_pictures(main_job):
+    res, tmp_path = main_job
     assert res.returncode == 0, res.stderr
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert SUMMARY_KEYS <= set(summary)
@@ -51,21 +70,21 @@ def test_simulate_the_diver_writes_results_summary_and_pictures(tmp_path, fmu_di
     assert list(u[same_time + 1]) == [5.0, 0.0]
     for name in ("time_responses.png", "phase_plane.png", "strobe.png"):
         assert (tmp_path / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    assert "paper (III-B)" in res.stdout and str(tmp_path / "phase_plane.png") in res.stdout
+    assert "paper (III-B)" in res.stdout and "results/phase_plane.png" in res.stdout
 
 
-def test_readme_shows_the_real_simulate_output(tmp_path, fmu_dir):
+def test_readme_shows_the_real_simulate_output(main_job):
     readme = (ROOT / "README.md").read_text()
     block = re.search(r"<!-- acrobat simulate output -->\n```text\n(.*?)```", readme, re.S)
     assert block, "README lost its pasted `acrobat simulate` output"
-    res = acrobat("simulate", "--out", "results", "--plot", "--animate", "--fmu-dir", fmu_dir, cwd=tmp_path)
+    res, results = main_job
     assert res.returncode == 0, res.stderr
 
     def stable(text):  # the wall time varies from run to run
         return [line for line in text.strip().splitlines() if not line.startswith("master:")]
 
     assert stable(res.stdout) == stable(block.group(1))
-    assert (tmp_path / "results" / "flight.gif").read_bytes()[:6] == b"GIF89a"
+    assert (results / "flight.gif").read_bytes()[:6] == b"GIF89a"
 
 
 @pytest.mark.parametrize(
