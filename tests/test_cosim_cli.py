@@ -59,6 +59,8 @@ def test_python_m_cosim_writes_what_the_acrobat_alias_writes(fmus, tmp_path):
 
 
 def test_refusals_are_the_same_line_and_exit_status_2(fmus, tmp_path):
+    """Every door of tests/test_reliability_doors.py on the command line, for both commands: exit 2, one
+    line naming the field and what is allowed, nothing written, the same line from both."""
     files = bad_files(fmus, tmp_path)
     for name, extra, field, allowed in CLI_DOORS:
         lines = {}
@@ -72,6 +74,7 @@ def test_refusals_are_the_same_line_and_exit_status_2(fmus, tmp_path):
             # the SSP's extraction folder is a fresh temporary one (its name random) for each run
             lines[which] = re.sub(r'"[^"]*/resources/', '"<tmp>/resources/', line.removeprefix(f"{prog}: "))
         assert lines["cosim"] == lines["acrobat"], name
+    assert not (tmp_path / "slipped.txt").exists() and not (tmp_path.parent / "slipped.txt").exists()  # the '..' entry
 
 
 def test_a_failed_run_is_exit_status_1_with_its_results_kept(fmus, tmp_path):

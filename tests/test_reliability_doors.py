@@ -351,19 +351,6 @@ CLI_DOORS = [  # (file, extra args, the field named, a piece of what is allowed)
 ]
 
 
-def test_every_door_refuses_on_the_command_line_with_one_line_and_exit_2(fmus, tmp_path):
-    files = bad_files(fmus, tmp_path)
-    for name, extra, field, allowed in CLI_DOORS:
-        out = tmp_path / "out" / name.replace(" ", "_")
-        res = acrobat("cosim", files[name], "--out", out, *extra)
-        lines = res.stderr.strip().splitlines()
-        assert res.returncode == 2, (name, res.stderr)
-        assert len(lines) == 1 and "Traceback" not in res.stderr, (name, res.stderr)
-        assert lines[0].startswith(f"acrobat cosim: error: `{field}` = ") and allowed in lines[0], (name, lines[0])
-        assert not out.exists(), name  # refused before anything ran or was written
-    assert not (tmp_path / "slipped.txt").exists() and not (tmp_path.parent / "slipped.txt").exists()
-
-
 def test_the_good_file_runs_on_the_command_line(fmus, tmp_path):
     """The pulse: schedule v = 1 from t_on = 0.3 s to its default t_off = 0.75 s into the integrator:
     y(1) = 0.45 (both instants on the 0.01 grid, so the generic command, which declares no time
