@@ -85,6 +85,23 @@ def _ensure_venv() -> None:
     _ensure_debian_packages()
 
 
+#: the wine prefix the tests run Windows programs in (tests/test_plant_fmu.py), one per machine like Zig's cache
+WINE_PREFIX = Path.home() / ".cache" / "acrobat" / "wine-prefix"
+
+
+def _ensure_wine_prefix() -> None:
+    """Wine's first start in a new prefix writes the prefix (seconds to a minute): done here, once, not
+    inside a test."""
+    if (WINE_PREFIX / "system.reg").exists():
+        return
+    wine = shutil.which("wine64") or "/usr/lib/wine/wine64"
+    wineserver = shutil.which("wineserver") or "/usr/lib/wine/wineserver"
+    WINE_PREFIX.parent.mkdir(parents=True, exist_ok=True)
+    env = dict(os.environ, WINEPREFIX=str(WINE_PREFIX), WINEDEBUG="-all")
+    _run([wine, "wineboot", "--init"], env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    _run([wineserver, "-w"], env=env)  # wineboot returns before the prefix is written
+
+
 def main(argv: list[str]) -> int:
     if not argv or argv[0] not in {"run", "test"}:
         print(__doc__)
@@ -98,6 +115,12 @@ def main(argv: list[str]) -> int:
         print(f"dev.py: error: {err}", file=sys.stderr)
         return 1
     env = dict(os.environ, PATH=f"{BIN}{os.pathsep}{os.environ.get('PATH', '')}", MPLBACKEND="Agg")
+    if argv[0] == "test":
+        try:
+            _ensure_wine_prefix()
+        except SetupError as err:
+            print(f"dev.py: error: {err}", file=sys.stderr)
+            return 1
     if argv[0] == "run":
         cmd = [str(BIN / "acrobat"), *(argv[1:] or MAIN_JOB)]
     else:

@@ -438,8 +438,8 @@ def test_windows_binary_runs_under_wine(tmp_path):
     args = [wine, str(host), "Z:" + str(folder), "AcrobatPlant", md.guid, "0.01", "150",
             "-i", f"{vr['u']}=-5", "-o", f"psi={vr['psi']}", "-o", f"theta={vr['theta']}"]
     run = subprocess.run(args, capture_output=True, text=True, timeout=300,
-                         # one wine prefix per machine (like Zig's cache): wine's first start in a new
-                         # prefix takes about a minute
+                         # one wine prefix per machine (like Zig's cache), made by dev.py's set-up: wine's
+                         # first start in a new prefix takes seconds to a minute
                          env={"WINEDEBUG": "-all", "HOME": str(tmp_path), "PATH": "/usr/bin:/bin",
                               "WINEPREFIX": str(prefix)})
     assert run.returncode == 0, run.stderr[-2000:]
