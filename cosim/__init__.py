@@ -12,8 +12,10 @@ It knows FMI and nothing of the models it runs::
 ``simulate_isolated`` runs the same in a child process (a hung or crashing FMU is killed or
 reported, the rows so far kept). ``simulate(sink=CsvSink(path, columns), keep_samples=False)``
 streams the rows to disk as they are made (bounded memory); ``stop=StopRequest()`` ends a run at
-the next step boundary (from a signal handler). Systems can also be read from and written to SSP files (:func:`read_ssp`, :func:`write_ssp`).
+the next step boundary (from a signal handler); ``reuse_instances()`` keeps FMU instances
+between runs (fmi2Reset) for sweeps of many short runs. Systems can also be read from and written to SSP files (:func:`read_ssp`, :func:`write_ssp`).
 """
+from .fmu import reuse_instances
 from .errors import AlgebraicLoopError, ConfigurationError, MasterError
 from .isolated import simulate_isolated
 from .master import Master, StopRequest, simulate
@@ -23,4 +25,4 @@ from .system import Component, Connection, System
 
 __all__ = ["AlgebraicLoopError", "ConfigurationError", "MasterError", "Master", "StopRequest", "simulate",
            "simulate_isolated", "CsvSink", "Event", "OutputError", "Result",
-           "read_ssp", "write_ssp", "Component", "Connection", "System"]
+           "read_ssp", "write_ssp", "reuse_instances", "Component", "Connection", "System"]

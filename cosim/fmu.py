@@ -19,6 +19,15 @@ Repeated runs in one process (measured with the acrobat FMUs, tests/test_enduran
     a freed callback once the other master is gone. fmpy's ``FMU2Slave`` changes the process's
     working directory around ``dlopen``; loading is serialized by a lock so that masters in
     several threads cannot leave the process in another (or a removed) directory.
+
+Instances reused across runs (:func:`reuse_instances`, for sweeps of many short runs)
+    Loading the binary's functions and fmi2Instantiate are about half of a 150-step run of the
+    acrobat pair (8 of 18 ms). With reuse on, closing a healthy instance (every call returned OK
+    or Warning) resets it (fmi2Reset: back to the state after fmi2Instantiate, FMI 2.0 section
+    4.2.1) and keeps it; the next instance of the same FMU file under the same instance name
+    takes it and runs fmi2SetupExperiment and the parameters again. An instance whose run saw
+    Discard, Error or Fatal, or whose fmi2Reset fails, is closed as without reuse, so the next run
+    instantiates anew. Results are the same bit for bit (tests/test_sweep.py).
 """
 from __future__ import annotations
 
@@ -173,6 +182,29 @@ def clear_cache(*, only_own: bool = False) -> None:
 atexit.register(clear_cache, only_own=True)
 
 
+#: (FMU file key, instance name) -> [(slave, componentEnvironment, callbacks, functions)] reset, free
+_POOL: dict[tuple, list] = {}
+_POOL_LOCK = threading.Lock()
+_REUSE = False
+
+
+def reuse_instances(enabled: bool = True) -> bool:
+    """Turn reuse of FMU instances across runs on or off for this process (see the module
+    docstring); off frees the kept instances. Returns the previous setting."""
+    global _REUSE
+    with _POOL_LOCK:
+        previous, _REUSE = _REUSE, bool(enabled)
+        kept = [] if enabled else [entry for entries in _POOL.values() for entry in entries]
+        if not enabled:
+            _POOL.clear()
+    for slave, *_ in kept:
+        try:
+            slave.freeInstance()
+        except Exception:  # pragma: no cover - a reset instance frees cleanly
+            pass
+    return previous
+
+
 def _route_log(env, instance_name, status, category, message):
     unit = _UNITS.get(env or 0)
     if unit is not None:
@@ -285,6 +317,16 @@ class Unit:
     def instantiate(self, start_time: float, stop_time: float | None, parameters: dict) -> None:
         self.unzipdir = _extract(self._prepared, self.name)
         self._holding = True
+        kept = self._take_kept()
+        if kept is not None:  # reset by its last user: set up as a fresh instance is
+            self.slave, self._env, self._callbacks, self._fn = kept
+            _UNITS[self._env] = self
+            self.instantiated = True
+            self.component = self.slave.component
+            self.call("fmi2SetupExperiment", lambda: self.slave.setupExperiment(startTime=start_time, stopTime=stop_time))
+            for var, value in parameters.items():
+                self.set_value(var, value, field=f"{self.name}.parameters")
+            return
         with _LOAD_LOCK:
             self.slave = FMU2Slave(guid=self.md.guid, unzipDirectory=self.unzipdir,
                                    modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=self.name)
@@ -361,12 +403,35 @@ class Unit:
         except Exception:
             return None
 
+    def _pool_key(self) -> tuple:
+        return (_file_key(self.path, True), self.name)
+
+    def _take_kept(self):
+        if not _REUSE:
+            return None
+        with _POOL_LOCK:
+            kept = _POOL.get(self._pool_key())
+            return kept.pop() if kept else None
+
     def close(self) -> None:
-        """Terminate and free as the FMI 2.0 state machine allows after the worst status seen."""
+        """Terminate and free as the FMI 2.0 state machine allows after the worst status seen
+        (with :func:`reuse_instances` on, a healthy instance is reset and kept instead)."""
         if not self.instantiated:
             self._release()
             return
         self.instantiated = False
+        if _REUSE and self.status <= 1:
+            try:
+                self.slave.reset()
+            except Exception as e:
+                self.log.append(f"[fmi2Reset] {e}")
+                self.status = max(self.status, 3)
+            else:
+                _UNITS.pop(self._env, None)
+                with _POOL_LOCK:
+                    _POOL.setdefault(self._pool_key(), []).append((self.slave, self._env, self._callbacks, self._fn))
+                self._release()
+                return
         if self.status >= 4:  # Fatal: no further call, not even fmi2FreeInstance
             self.logger.warning("instance `%s` left allocated after fmi2Fatal (not safe to free)", self.name)
             return

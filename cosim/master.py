@@ -92,6 +92,8 @@ ProgressCallback = Callable[[float, float], object]
 #: steps are refused (start_time = 1e16 with h = 0.01 would give one time for every row).
 GRID_RESOLUTION = 2 ** 20
 _log = logging.getLogger("cosim")
+#: generated step code by source text (names only, no values: a repeated run reuses the code object)
+_COMPILED: dict[str, object] = {}
 
 
 def simulate(system: System, *, stop_time: float, step_size: float, start_time: float = 0.0,
@@ -554,7 +556,13 @@ class Master:
         # advance(t, h): step_all then xplan, inlined into one function (one Python call per step)
         xplan_body = src[0].split("\n")[2:]  # without the def line and the global statement
         src.append("def advance(t, h):\n    global FORCE\n" + "\n".join(lines[1:]) + "\n" + "\n".join(xplan_body))
-        exec(compile("\n\n".join(src) + "\n", "<cosim-generated>", "exec"), env)
+        text = "\n\n".join(src) + "\n"
+        code = _COMPILED.get(text)
+        if code is None:  # the same system compiles to the same text: compiled once per process
+            code = _COMPILED[text] = compile(text, "<cosim-generated>", "exec")
+            if len(_COMPILED) > 64:
+                _COMPILED.pop(next(iter(_COMPILED)))
+        exec(code, env)
         self._env = env  # env["FORCE"] = True makes the next exchange set every input (after a rollback)
         self._xplan, self._xgets, self._row_fn = env["xplan"], env["xgets"], env["row"]
         self._read_s, self._step_all, self._advance = env["read_s"], env["step_all"], env["advance"]
