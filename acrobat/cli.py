@@ -38,6 +38,7 @@ from controller.body import ParameterError
 from .output import EXIT_SIGNAL
 from .problem import ProblemError, load_problem, solve_problem
 from .report import solution_json, solution_table
+from .sweep import cli as sweep_cli
 
 __all__ = ["main", "build_parser"]
 
@@ -514,7 +515,7 @@ def _number_or_none(x):
 
 #: subcommand name -> function adding its parser (in the order of ``acrobat --help``).
 COMMANDS: dict[str, Callable] = {"solve": _add_solve, "simulate": _add_simulate, "cosim": _add_cosim,
-                                 "build": _add_build, "compare": _add_compare}
+                                 "build": _add_build, "compare": _add_compare, "sweep": sweep_cli.add_parser}
 
 
 def build_parser() -> argparse.ArgumentParser:

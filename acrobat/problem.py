@@ -57,6 +57,7 @@ __all__ = [
     "solve_problem",
     "schema_markdown",
     "check_document",
+    "problem_from_document",
     "make_body",
     "controller_field",
 ]
@@ -409,6 +410,15 @@ def parse_problem(text: str, source: str = "<string>") -> Problem:
         return _build(check_document(doc))
     except RecursionError:  # a deeply nested value under a known key, shown in the message
         raise ProblemError("FILE", source, "is not a problem file: values nested too deeply") from None
+
+
+def problem_from_document(doc: Mapping[str, Any]) -> Problem:
+    """The :class:`Problem` of a parsed problem file (``tomllib``'s dict, or one built in code: a
+    sweep's run), checked as :func:`parse_problem` checks the text."""
+    try:
+        return _build(check_document(doc))
+    except RecursionError:
+        raise ProblemError("FILE", "<document>", "is not a problem file: values nested too deeply") from None
 
 
 def check_document(doc: Mapping[str, Any], schema: Mapping[str, Section] = SCHEMA) -> dict[str, Any]:

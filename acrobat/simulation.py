@@ -280,7 +280,7 @@ def simulate_problem(problem: Problem, fmus: dict[str, Path], *, step: float | N
                      announce_switch: bool = False, controller_parameters: dict | None = None,
                      progress: Callable[[float, float], object] | None = None,
                      max_wall_time: float | None = None, state_saving: str = "predict", sink=None,
-                     keep_samples: bool = True, stop=None) -> SimulationRun:
+                     keep_samples: bool = True, stop=None, isolated: bool = False) -> SimulationRun:
     """Co-simulate ``problem`` through the two FMUs under :mod:`cosim` and summarize the run.
 
     Arguments left ``None`` come from the problem's ``[simulation]`` section. A run that the master
@@ -288,8 +288,10 @@ def simulate_problem(problem: Problem, fmus: dict[str, Path], *, step: float | N
     ``.result`` holds the rows computed so far and ``.run`` the summarized run. ``sink`` gets the
     rows as they are made (``cosim.simulate(sink=...)``, e.g. a :class:`cosim.CsvSink`); with
     ``keep_samples=False`` they are not also kept in memory (a long run in bounded memory).
+    ``isolated``: the master runs in a child process (:func:`cosim.simulate_isolated`: a hung or
+    crashing FMU is killed or reported; ``sink`` and ``keep_samples`` do not apply).
     """
-    from cosim import MasterError, simulate
+    from cosim import MasterError, simulate, simulate_isolated
 
     solution = solve_problem(problem)
     step = float(step if step is not None else problem.step)
@@ -303,15 +305,16 @@ def simulate_problem(problem: Problem, fmus: dict[str, Path], *, step: float | N
     events = master == "event"
     wall = time.perf_counter()
     failure = None
-    tracker = RunTracker(record, downstream=sink)
+    tracker = None if isolated else RunTracker(record, downstream=sink)
+    options = dict(start_time=problem.start_time, stop_time=stop_time, step_size=step, record=record, events=events,
+                   time_event_outputs={"controller": ["t_next_switch", "t_arrival"]} if events else None,
+                   state_event_outputs={"controller": {"switching_function": +1}},
+                   progress=progress, max_wall_time=max_wall_time, state_saving=state_saving, stop=stop)
     try:
-        result = simulate(
-            system, start_time=problem.start_time, stop_time=stop_time, step_size=step, record=record, events=events,
-            time_event_outputs={"controller": ["t_next_switch", "t_arrival"]} if events else None,
-            state_event_outputs={"controller": {"switching_function": +1}},
-            progress=progress, max_wall_time=max_wall_time, state_saving=state_saving,
-            sink=tracker, keep_samples=keep_samples, stop=stop,
-        )
+        if isolated:
+            result = simulate_isolated(system, **options)
+        else:
+            result = simulate(system, **options, sink=tracker, keep_samples=keep_samples)
     except MasterError as err:  # keep what was computed: the caller may write it
         failure, result = err, err.result
     run = SimulationRun(problem, solution, result, mode, master, step)

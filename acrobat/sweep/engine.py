@@ -1,0 +1,191 @@
+"""The engine: chunks of runs as Dask tasks, rows to disk as each chunk finishes.
+
+* Cluster: an embedded :class:`distributed.LocalCluster` (``--workers N`` worker processes, one
+  thread each; default one per core), started and stopped here; or ``--scheduler ADDRESS``, an
+  existing cluster (``dask scheduler`` + ``dask worker``), used as it is and left running.
+* Work: the sweep is cut into chunks of ``[sweep] chunk`` consecutive runs (the cut depends on the
+  sweep alone, never on the workers); each chunk is one task, :func:`acrobat.sweep.work.run_chunk`.
+  The sweep and the FMU files are sent to every worker once (``Client.scatter(broadcast=True)``);
+  at most a few tasks per worker are in flight, so the scheduler holds thousands of tasks at
+  most and the command can stop at once.
+* Nothing lost: a finished chunk's rows are written to its Parquet part at once
+  (:class:`~acrobat.sweep.store.PartStore`); a worker that dies (SIGKILL) has its chunks
+  rescheduled by the scheduler on the others; a chunk whose worker died
+  ``distributed.scheduler.allowed-failures`` + 1 times (a run that crashes its process) is run
+  once more with every run in a child process (``cosim.simulate_isolated``), so the crashing run
+  becomes a row with status ``crash``. SIGINT / SIGTERM stop the sweep after the chunks in flight
+  are dropped; the parts on disk stay for ``--resume``.
+"""
+from __future__ import annotations
+
+import logging
+import os
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from .spec import SweepSpec
+from .store import PartStore, to_table
+from .work import RESULT_COLUMNS, run_chunk
+
+__all__ = ["Engine", "SweepProgress"]
+
+#: tasks in flight per worker: enough to keep each busy while a result travels back
+IN_FLIGHT_PER_WORKER = 3
+CONNECT_TIMEOUT_S = 30
+
+
+@dataclass
+class SweepProgress:
+    """What the sweep did: runs done now and before, failed rows, wall time."""
+
+    runs: int
+    done_before: int = 0
+    done: int = 0
+    failed: int = 0
+    wall_time_s: float = 0.0
+    workers: int = 0
+    interrupted: str | None = None
+    by_status: dict = field(default_factory=dict)
+
+
+class Engine:
+    """A Dask client on a local or an existing cluster. Use as a context manager."""
+
+    def __init__(self, scheduler: str | None = None, workers: int | None = None):
+        self.scheduler, self.n_workers = scheduler, workers
+        self.cluster = self.client = None
+
+    def __enter__(self) -> "Engine":
+        import dask
+        from distributed import Client, LocalCluster
+
+        # a task holds its worker's thread for a chunk (seconds): not an unresponsive event loop
+        dask.config.set({"distributed.admin.tick.limit": "60s"})
+        if self.scheduler is None:
+            n = self.n_workers or os.cpu_count() or 1
+            self.cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
+                                        silence_logs=logging.ERROR, host="127.0.0.1", memory_limit=0)
+            self.client = Client(self.cluster, timeout=CONNECT_TIMEOUT_S)
+        else:
+            self.client = Client(self.scheduler, timeout=CONNECT_TIMEOUT_S)
+            if self.n_workers:
+                self.client.wait_for_workers(self.n_workers, timeout=CONNECT_TIMEOUT_S)
+        return self
+
+    def __exit__(self, *exc) -> None:
+        for thing in (self.client, self.cluster):
+            if thing is not None:
+                try:
+                    thing.close()
+                except Exception:  # pragma: no cover - a cluster already gone
+                    pass
+
+    @property
+    def description(self) -> str:
+        return f"dask.distributed {'LocalCluster' if self.scheduler is None else self.scheduler}"
+
+    def workers(self) -> int:
+        return len(self.client.scheduler_info(n_workers=-1).get("workers", {}))
+
+    def run(self, spec: SweepSpec, store: PartStore, todo: list[int], bundle, stop, on_chunk=None) -> SweepProgress:
+        """Run the chunks ``todo``; each finished one goes to ``store`` and to ``on_chunk(rows,
+        failed)``. Returns when all are on disk or ``stop.requested``."""
+        from distributed import wait
+        from distributed.client import FutureCancelledError
+
+        try:
+            from distributed.scheduler import KilledWorker
+        except ImportError:  # pragma: no cover
+            from distributed import KilledWorker
+
+        progress = SweepProgress(runs=spec.runs)
+        wall = time.perf_counter()
+        client = self.client
+        if self.workers() == 0:
+            client.wait_for_workers(1, timeout=CONNECT_TIMEOUT_S)
+        progress.workers = self.workers()
+        spec_f = client.scatter(spec, broadcast=True, hash=False)
+        bundle_f = client.scatter(bundle, broadcast=True, hash=False) if bundle is not None else None
+        queue = list(reversed(todo))
+        running: dict = {}
+        retried: set[int] = set()
+        tag = spec.digest[:12]
+
+        def submit(cid: int, isolated=None) -> None:
+            start, end = store.chunk_range(cid)
+            key = f"acrobat-sweep-{tag}-{cid}" + ("-isolated" if isolated else "")
+            running[client.submit(run_chunk, spec_f, bundle_f, start, end, isolated, key=key, pure=False,
+                                  retries=0)] = cid
+
+        def fill() -> None:
+            limit = max(2, IN_FLIGHT_PER_WORKER * max(progress.workers, 1))
+            while queue and len(running) < limit and not stop.requested:
+                submit(queue.pop())
+
+        fill()
+        while running and not stop.requested:
+            try:
+                done, _ = wait(list(running), timeout=0.25, return_when="FIRST_COMPLETED")
+            except TimeoutError:
+                continue
+            for future in done:
+                cid = running.pop(future)
+                try:
+                    columns = future.result()
+                except (KilledWorker, FutureCancelledError) as err:
+                    if stop.requested:
+                        break
+                    if cid not in retried and spec.kind == "cosim":
+                        retried.add(cid)  # every run of the chunk alone in a child process: the crash is a row
+                        submit(cid, isolated=True)
+                        continue
+                    columns = _failed_chunk(spec, store, cid, "crash", f"the worker running this chunk died ({err})")
+                except Exception as err:  # a bug in the task: the chunk's rows say so, the sweep goes on
+                    columns = _failed_chunk(spec, store, cid, "exception", f"{type(err).__name__}: {err}")
+                table = to_table(spec, columns)
+                store.write(cid, table)
+                statuses = table.column("status").to_pylist()
+                failed = sum(s != "ok" for s in statuses)
+                progress.done += len(statuses)
+                progress.failed += failed
+                if on_chunk is not None:
+                    on_chunk(len(statuses), failed)
+                future.release()
+            fill()
+        if stop.requested:
+            progress.interrupted = stop.reason
+            for future in running:
+                future.cancel()
+        progress.wall_time_s = time.perf_counter() - wall
+        return progress
+
+
+def _failed_chunk(spec: SweepSpec, store: PartStore, cid: int, status: str, message: str) -> dict:
+    """The rows of a chunk that could not run: its varied values, the status and one line each."""
+    from .runs import varied_columns
+
+    import numpy as np
+
+    start, end = store.chunk_range(cid)
+    n = end - start
+    rows = {c: [None] * n for c in RESULT_COLUMNS}
+    rows["status"], rows["message"] = [status] * n, [" ".join(message.split())] * n
+    return {"run": np.arange(start, end, dtype=np.int64), **varied_columns(spec, start, end), **rows}
+
+
+def run_local(spec: SweepSpec, bundle, start: int, stop: int) -> dict:
+    """The rows of runs ``start .. stop - 1`` made in this process (no cluster): ``--run`` and the
+    tests' serial references."""
+    return run_chunk(spec, bundle, start, stop)
+
+
+def _stderr_is_terminal() -> bool:
+    try:
+        return sys.stderr.isatty()
+    except (AttributeError, ValueError):  # pragma: no cover
+        return False
+
+
+__all__ += ["run_local", "Path"]
