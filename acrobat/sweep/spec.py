@@ -103,8 +103,8 @@ def sweep_schema_markdown() -> str:
            "out and write the problem's sections ([body], [motion], ...) in the sweep file |"]
     forms = ["| form | written | gives |", "| --- | --- | --- |"]
     for name, form in VARY_FORMS.items():
-        only = "" if form.numeric else ""
-        forms.append(f"| {name} | `{form.example}` | {form.gives}{only} |")
+        gives = form.gives.replace("|", "\\|")
+        forms.append(f"| {name} | `{form.example}` | {gives} |")
     keys = ", ".join(f"`{s}.{k}`" + ("[i]" if f"{s}.{k}" in PAIR_KEYS else "")
                      for s, sec in SCHEMA.items() for k in sec.keys)
     return "\n".join([*top, "", schema_markdown({"sweep": SWEEP_SECTION}), "", *forms, "",
@@ -347,14 +347,15 @@ def apply_value(doc: dict, section: str, key: str, index: int | None, value) -> 
         table[key] = value
 
 
-def _checked(base: dict, section: str, key: str, index: int | None, value, field_name: str):
-    """``value`` checked as the problem file would check it in its place (the one line names the sweep's key)."""
+def _checked(base: dict, section: str, key: str, index: int | None, value, field_name: str, what: str = ""):
+    """``value`` checked as the problem file would check it in its place (the one line names the
+    sweep's key; ``what`` says which value of a form it is)."""
     doc = {s: dict(t) if isinstance(t, dict) else t for s, t in base.items()}
     apply_value(doc, section, key, index, value)
     try:
         problem_from_document(doc)
     except ProblemError as err:
-        raise ProblemError(field_name, value, f"{err.field}: {err.allowed}") from None
+        raise ProblemError(field_name, value, f"{what}{err.field} {err.allowed}") from None
     return value
 
 
@@ -437,8 +438,8 @@ def _draw(base, section, key, index, form, arg, base_value, field_name, name, i)
         if form == "relative_normal":
             return Draw(name, "normal", b, r * abs(b), i)
         low, high = b - r * abs(b), b + r * abs(b)
-        _checked(base, section, key, index, low, f"{field_name} (low end {low!r})")
-        _checked(base, section, key, index, high, f"{field_name} (high end {high!r})")
+        _checked(base, section, key, index, low, field_name, f"its low end {low!r} is out of range: ")
+        _checked(base, section, key, index, high, field_name, f"its high end {high!r} is out of range: ")
         return Draw(name, "uniform", low, high, i)
     if form == "normal":
         mean, std = _numbers(field_name, arg, 2, "[mean, std]: two finite numbers, std >= 0")

@@ -1,0 +1,398 @@
+"""`acrobat sweep` on a real engine: a local Dask cluster, a real `dask scheduler` with two real
+`dask worker` processes on 127.0.0.1, real SIGKILLs; rows checked against single runs.
+
+References: every row of a sweep against the same run made serially in this process
+(``acrobat.sweep.work.run_chunk``, no Dask): bit for bit but ``wall_time_s``; cosim rows against
+``acrobat simulate``'s summary.json of the row's problem file (``--run ID --problem-out``): bit
+for bit (same FMUs, same master, same step); closed-form rows against ``acrobat solve --json``
+(the scalar solver; ``solve_batch`` agrees with it to 1e-12 s on T, tests/test_controller.py).
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+
+from fmu_fixtures import built_fmus  # noqa: F401  (fixture)
+
+ROOT = Path(__file__).resolve().parents[1]
+ACROBAT = [sys.executable, "-m", "acrobat.cli"]
+ENV = {**os.environ, "PYTHONPATH": str(ROOT)}
+DIVER = (ROOT / "examples" / "diver.toml").resolve()
+SKIP_COMPARE = {"wall_time_s"}  # the only column that differs between two makings of a row
+
+
+def acrobat(*args, cwd=ROOT, timeout=300):
+    return subprocess.run([*ACROBAT, *map(str, args)], cwd=cwd, capture_output=True, text=True, timeout=timeout,
+                          env=ENV)
+
+
+def write(path: Path, text: str) -> Path:
+    path.write_text(text)
+    return path
+
+
+def serial_rows(sweep: Path, fmus) -> list[dict]:
+    """Every row of the sweep made here, one chunk after the other, without Dask."""
+    from acrobat.sweep.spec import load_sweep
+    from acrobat.sweep.store import PartStore, to_table
+    from acrobat.sweep.work import bundle_fmus, run_chunk
+
+    spec = load_sweep(sweep)
+    store = PartStore(sweep.parent, spec)
+    bundle = bundle_fmus(fmus) if spec.kind == "cosim" else None
+    rows = []
+    for cid in range(store.n_chunks):
+        rows += to_table(spec, run_chunk(spec, bundle, *store.chunk_range(cid))).to_pylist()
+    return rows
+
+
+def same_rows(a: list[dict], b: list[dict]) -> None:
+    assert len(a) == len(b)
+    for x, y in zip(a, b):
+        assert {k: v for k, v in x.items() if k not in SKIP_COMPARE} == {k: v for k, v in y.items() if k not in SKIP_COMPARE}
+
+
+def read_rows(out: Path) -> list[dict]:
+    return pq.read_table(out / "runs.parquet").to_pylist()
+
+
+# --- the format -------------------------------------------------------------------------------
+
+def test_docs_hold_the_generated_schema_table():
+    from acrobat.sweep.spec import sweep_schema_markdown
+
+    assert sweep_schema_markdown() in (ROOT / "docs" / "sweeps.md").read_text()
+
+
+def test_the_issue_example_expands_to_grid_times_samples(tmp_path):
+    from acrobat.sweep.runs import run_values, varied_columns
+    from acrobat.sweep.spec import load_sweep
+
+    sweep = write(tmp_path / "s.toml", f'''problem = "{DIVER}"
+[sweep]
+kind = "cosim"
+samples = 200
+seed = 1
+[vary]
+"plant_body.M" = {{ relative_normal = 0.05 }}
+"motion.P0" = {{ uniform = [160.0, 180.0] }}
+"motion.q0[1]" = {{ grid = [0.0, 3.14, 9] }}
+"simulation.step" = [0.05, 0.01, 0.001]
+''')
+    spec = load_sweep(sweep)
+    assert spec.runs == 9 * 3 * 200
+    cols = varied_columns(spec, 0, spec.runs)
+    # the grid is numpy.linspace, the last factor fastest, the samples innermost
+    assert np.array_equal(np.unique(cols["motion.q0[1]"]), np.linspace(0.0, 3.14, 9))
+    assert list(cols["simulation.step"][:600:200]) == [0.05, 0.01, 0.001]
+    # uniform draws inside [160, 180); relative normal around the base M = 30 with std 1.5:
+    # the sample mean within 4 standard errors (1.5 / sqrt(200) * 4 = 0.42)
+    P0 = cols["motion.P0"]
+    assert 160.0 <= P0.min() and P0.max() < 180.0
+    assert abs(cols["plant_body.M"][:200].mean() - 30.0) < 0.42
+    # common random numbers: sample s draws the same values at every grid point
+    assert np.array_equal(cols["plant_body.M"][:200], cols["plant_body.M"][200:400])
+    # a run's values depend on its id alone, not on the range it is made in
+    assert run_values(spec, 4321) == {k: (v[4321].item()) for k, v in cols.items()}
+
+
+@pytest.mark.parametrize("text, field", [
+    ('problem = 3\n[vary]\n"motion.P0" = [170.0]\n', "problem"),
+    ('problem = "nope.toml"\n[vary]\n"motion.P0" = [170.0]\n', "problem"),
+    ('problem = "DIVER"\n[body]\nM = 30.0\n[vary]\n"motion.P0" = [170.0]\n', "problem"),
+    ('[vary]\n"motion.P0" = [170.0]\n', "problem"),
+    ('problem = "DIVER"\nsurprise = 1\n[vary]\n"motion.P0" = [170.0]\n', "surprise"),
+    ('problem = "DIVER"\n', "vary"),
+    ('problem = "DIVER"\n[vary]\n', "vary"),
+    ('problem = "DIVER"\n[sweep]\nkind = "montecarlo"\n[vary]\n"motion.P0" = [170.0]\n', "sweep.kind"),
+    ('problem = "DIVER"\n[sweep]\nsamples = 0\n[vary]\n"motion.P0" = [170.0]\n', "sweep.samples"),
+    ('problem = "DIVER"\n[sweep]\nsamples = 2.5\n[vary]\n"motion.P0" = [170.0]\n', "sweep.samples"),
+    ('problem = "DIVER"\n[sweep]\nseed = -1\n[vary]\n"motion.P0" = [170.0]\n', "sweep.seed"),
+    ('problem = "DIVER"\n[sweep]\nchunk = -5\n[vary]\n"motion.P0" = [170.0]\n', "sweep.chunk"),
+    ('problem = "DIVER"\n[sweep]\nmax_wall_time = 0\n[vary]\n"motion.P0" = [170.0]\n', "sweep.max_wall_time"),
+    ('problem = "DIVER"\n[sweep]\nisolated = "yes"\n[vary]\n"motion.P0" = [170.0]\n', "sweep.isolated"),
+    ('problem = "DIVER"\n[sweep]\nworkers = 3\n[vary]\n"motion.P0" = [170.0]\n', "sweep.workers"),
+    ('problem = "DIVER"\n[vary]\n"motion.P0" = [0.0]\n', 'vary."motion.P0"[0]'),
+    ('problem = "DIVER"\n[vary]\n"motion.P0" = []\n', 'vary."motion.P0"'),
+    ('problem = "DIVER"\n[vary]\n"motion.P0" = 170.0\n', 'vary."motion.P0"'),
+    ('problem = "DIVER"\n[vary]\n"motion.Q" = [1.0]\n', 'vary."motion.Q"'),
+    ('problem = "DIVER"\n[vary]\n"motoin.P0" = [1.0]\n', 'vary."motoin.P0"'),
+    ('problem = "DIVER"\n[vary]\n"P0" = [1.0]\n', 'vary."P0"'),
+    ('problem = "DIVER"\n[vary]\n"motion.P0[0]" = [1.0]\n', 'vary."motion.P0[0]"'),
+    ('problem = "DIVER"\n[vary]\n"motion.q0[2]" = [1.0]\n', 'vary."motion.q0[2]"'),
+    ('problem = "DIVER"\n[vary]\n"motion.q0[0]" = [4.0]\n', 'vary."motion.q0[0]"[0]'),
+    ('problem = "DIVER"\n[vary]\n"motion.q0" = { uniform = [0.0, 1.0] }\n', 'vary."motion.q0".uniform'),
+    ('problem = "DIVER"\n[vary]\n"motion.q0" = [[0.0, 1.0]]\n"motion.q0[1]" = [1.0]\n', 'vary."motion.q0[1]"'),
+    ('problem = "DIVER"\n[vary]\n"motion.P0" = { grid = [160.0, 180.0] }\n', 'vary."motion.P0".grid'),
+    ('problem = "DIVER"\n[vary]\n"motion.P0" = { grid = [160.0, 180.0, 0] }\n', 'vary."motion.P0".grid'),
+    ('problem = "DIVER"\n[vary]\n"motion.P0" = { grid = [-10.0, 10.0, 3] }\n', 'vary."motion.P0".grid[point 1]'),
+    ('problem = "DIVER"\n[vary]\n"body.M" = { grid = [0.0, 30.0, 3] }\n', 'vary."body.M".grid[start]'),
+    ('problem = "DIVER"\n[vary]\n"motion.P0" = { normal = [170.0] }\n', 'vary."motion.P0".normal'),
+    ('problem = "DIVER"\n[vary]\n"motion.P0" = { normal = [170.0, -1.0] }\n', 'vary."motion.P0".normal'),
+    ('problem = "DIVER"\n[vary]\n"motion.P0" = { normal = [0.0, 1.0] }\n', 'vary."motion.P0".normal[mean]'),
+    ('problem = "DIVER"\n[vary]\n"motion.P0" = { uniform = [180.0, 160.0] }\n', 'vary."motion.P0".uniform'),
+    ('problem = "DIVER"\n[vary]\n"body.M" = { uniform = [-1.0, 3.0] }\n', 'vary."body.M".uniform[low]'),
+    ('problem = "DIVER"\n[vary]\n"body.M" = { relative_normal = -0.1 }\n', 'vary."body.M".relative_normal'),
+    ('problem = "DIVER"\n[vary]\n"body.M" = { relative_uniform = 2.0 }\n', 'vary."body.M".relative_uniform'),
+    ('problem = "DIVER"\n[vary]\n"body.M" = { poisson = 2.0 }\n', 'vary."body.M"'),
+    ('problem = "DIVER"\n[vary]\n"body.M" = { normal = [30.0, 1.0], uniform = [1.0, 2.0] }\n', 'vary."body.M"'),
+    ('problem = "DIVER"\n[vary]\n"simulation.mode" = { uniform = [0.0, 1.0] }\n', 'vary."simulation.mode".uniform'),
+    ('problem = "DIVER"\n[vary]\n"simulation.mode" = ["schedule", "both"]\n', 'vary."simulation.mode"[1]'),
+    ('problem = "DIVER"\n[vary]\n"robustness.noise_seed" = { grid = [0, 4, 5] }\n',
+     'vary."robustness.noise_seed".grid'),
+    ('problem = "DIVER"\n[sweep]\nkind = "closed_form"\n[vary]\n"simulation.step" = [0.01]\n',
+     'vary."simulation.step"'),
+    ('problem = "DIVER"\n[sweep]\nsamples = 1000000000\n[vary]\n"simulation.step" = [0.01, 0.02]\n', "sweep.samples"),
+])
+def test_a_bad_sweep_file_is_one_line_naming_the_key_and_exit_2(tmp_path, text, field):
+    sweep = write(tmp_path / "bad.toml", text.replace("DIVER", str(DIVER)))
+    res = acrobat("sweep", sweep, "--out", tmp_path / "out")
+    assert res.returncode == 2, res.stderr
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1, res.stderr
+    assert f"`{field}`" in lines[0], lines[0]
+    assert not (tmp_path / "out" / "runs.parquet").exists()
+
+
+def test_bad_options_are_one_line_and_exit_2(tmp_path):
+    sweep = write(tmp_path / "s.toml", f'problem = "{DIVER}"\n[sweep]\nkind = "closed_form"\n[vary]\n"motion.P0" = [170.0]\n')
+    for args, field in ((["--workers", "0"], "--workers"), (["--run", "1"], "--run"), (["--run", "x"], "--run"),
+                        (["--json"], "--json")):
+        res = acrobat("sweep", sweep, "--out", tmp_path / "out", *args)
+        assert res.returncode == 2 and f"`{field}`" in res.stderr and len(res.stderr.strip().splitlines()) == 1, res.stderr
+
+
+# --- local sweeps against single runs ----------------------------------------------------------
+
+def test_local_cosim_sweep_equals_serial_runs_and_acrobat_simulate(tmp_path, built_fmus):
+    fmu_dir = Path(built_fmus["AcrobatPlant"]).parent
+    sweep = write(tmp_path / "s.toml", f'''problem = "{DIVER}"
+[sweep]
+samples = 3
+seed = 7
+chunk = 2
+[vary]
+"plant_body.m" = {{ relative_uniform = 0.1 }}
+"simulation.mode" = ["schedule", "feedback"]
+''')
+    res = acrobat("sweep", sweep, "--out", tmp_path / "out", "--workers", "2", "--fmu-dir", fmu_dir, "--plot")
+    assert res.returncode == 0, res.stderr
+    rows = read_rows(tmp_path / "out")
+    same_rows(rows, serial_rows(sweep, built_fmus))
+    assert [r["run"] for r in rows] == list(range(6)) and {r["status"] for r in rows} == {"ok"}
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert summary["runs"] == 6 and summary["by_status"] == {"ok": 6} and summary["workers"] == 2
+    errors = sorted(r["arrival_error"] for r in rows)
+    assert summary["arrival_error"]["max"] == errors[-1]
+    assert summary["arrival_error"]["p50"] == pytest.approx(np.percentile(errors, 50), rel=1e-15)
+    assert [w["run"] for w in summary["worst"]][0] == max(rows, key=lambda r: r["arrival_error"])["run"]
+    for name in ("distribution.png", "by_parameter.png"):
+        assert (tmp_path / "out" / name).stat().st_size > 10_000
+    # a row again alone, and as a problem file through `acrobat simulate`: the same numbers
+    for run in (1, 4):
+        one = acrobat("sweep", sweep, "--run", run, "--json", "--problem-out", tmp_path / f"p{run}.toml",
+                      "--fmu-dir", fmu_dir)
+        assert one.returncode == 0, one.stderr
+        again = json.loads(one.stdout)
+        same_rows([again], [rows[run]])
+        sim = acrobat("simulate", tmp_path / f"p{run}.toml", "--out", tmp_path / f"sim{run}", "--fmu-dir", fmu_dir)
+        assert sim.returncode == 0, sim.stderr
+        s = json.loads((tmp_path / f"sim{run}" / "summary.json").read_text())
+        assert (s["arrival_error"], s["steps"], s["rollbacks"], s["arrival_time"]) == (
+            rows[run]["arrival_error"], rows[run]["steps"], rows[run]["rollbacks"], rows[run]["arrival_time"])
+        assert (s["closed_form"]["case"], s["closed_form"]["k_shift"], s["closed_form"]["T"]) == (
+            rows[run]["case"], rows[run]["k_shift"], rows[run]["T"])
+
+
+def test_closed_form_sweep_equals_acrobat_solve(tmp_path):
+    sweep = write(tmp_path / "s.toml", f'''problem = "{DIVER}"
+[sweep]
+kind = "closed_form"
+chunk = 7
+[vary]
+"motion.q0[0]" = {{ grid = [-3.0, 3.0, 5] }}
+"motion.q0[1]" = {{ grid = [-6.0, 6.0, 4] }}
+''')
+    res = acrobat("sweep", sweep, "--out", tmp_path / "out", "--workers", "1", "--plot")
+    assert res.returncode == 0, res.stderr
+    rows = read_rows(tmp_path / "out")
+    same_rows(rows, serial_rows(sweep, None))
+    assert len(rows) == 20 and {r["status"] for r in rows} == {"ok"}
+    assert (tmp_path / "out" / "region.png").is_file() and (tmp_path / "out" / "map.png").is_file()
+    for run in (0, 9, 19):
+        one = acrobat("sweep", sweep, "--run", run, "--problem-out", tmp_path / "p.toml", "--json")
+        assert one.returncode == 0, one.stderr
+        assert json.loads(one.stdout) == {**rows[run], "wall_time_s": json.loads(one.stdout)["wall_time_s"]}
+        solved = json.loads(acrobat("solve", tmp_path / "p.toml", "--json").stdout)
+        assert solved["case"] == rows[run]["case"] and solved["k_shift"] == rows[run]["k_shift"]
+        assert rows[run]["T"] == pytest.approx(solved["T"], abs=1e-12)  # batch vs scalar solver
+
+
+def test_partly_failing_sweep_marks_the_failed_rows(tmp_path, built_fmus):
+    fmu_dir = Path(built_fmus["AcrobatPlant"]).parent
+    problem = write(tmp_path / "p.toml", DIVER.read_text().replace("fold_margin = 0.0", "fold_margin = 0.5"))
+    assert "fold_margin = 0.5" in problem.read_text()
+    sweep = write(tmp_path / "s.toml", '''problem = "p.toml"
+[sweep]
+chunk = 3
+max_wall_time = 20
+[vary]
+"motion.q_r[0]" = [0.0, 3.0]
+"plant_body.L" = [0.75, 1e9]
+"simulation.stop_time" = [0.0, 0.5]
+''')
+    res = acrobat("sweep", sweep, "--out", tmp_path / "out", "--workers", "2", "--fmu-dir", fmu_dir)
+    assert res.returncode == 0, res.stderr
+    rows = read_rows(tmp_path / "out")
+    same_rows(rows, serial_rows(sweep, built_fmus))
+    by = {(r["motion.q_r[0]"], r["plant_body.L"], r["simulation.stop_time"]): r for r in rows}
+    assert by[(0.0, 0.75, 0.0)]["status"] == "ok"
+    # psi_r = 3.0 lies beyond the fold line pi - 0.5: the law refuses the target, for every plant
+    for key, row in by.items():
+        if key[0] == 3.0:
+            assert row["status"] == "bad-input" and "q_r[0]" in row["message"], row
+    # a plant 10^9 m long: the plant FMU (or the problem check) refuses it; a row, not a lost sweep
+    assert by[(0.0, 1e9, 0.0)]["status"] not in ("ok", None) and by[(0.0, 1e9, 0.0)]["message"]
+    # stopped at 0.5 s, before the arrival at T = 1.19 s
+    assert by[(0.0, 0.75, 0.5)]["status"] == "no-arrival"
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert summary["runs"] == 8 and sum(summary["by_status"].values()) == 8 and summary["by_status"]["ok"] == 1
+    assert summary["worst"][0]["status"] != "ok"
+    assert problem.is_file()
+
+
+# --- a real cluster: a worker killed, the command killed, --resume --------------------------------
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _parts(out: Path) -> list[Path]:
+    return sorted((out / "parts").glob("chunk-*.parquet"))
+
+
+def _wait_for(predicate, timeout: float, what: str):
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if predicate():
+            return
+        time.sleep(0.05)
+    raise AssertionError(f"timed out waiting for {what}")
+
+
+@pytest.fixture
+def cluster(tmp_path):
+    """A `dask scheduler` and two `dask worker` processes (no nanny: a killed worker stays dead)."""
+    port = _free_port()
+    dask = str(Path(sys.executable).with_name("dask"))
+    procs = [subprocess.Popen([dask, "scheduler", "--host", "127.0.0.1", "--port", str(port), "--no-dashboard"],
+                              env=ENV, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=tmp_path)]
+    address = f"tcp://127.0.0.1:{port}"
+    workers = [subprocess.Popen([dask, "worker", address, "--nthreads", "1", "--no-nanny", "--no-dashboard",
+                                 "--local-directory", str(tmp_path / f"w{i}"), "--name", f"w{i}"],
+                                env=ENV, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=tmp_path)
+               for i in range(2)]
+    try:
+        yield address, workers
+    finally:
+        for p in [*workers, *procs]:
+            if p.poll() is None:
+                p.kill()
+            p.wait(timeout=30)
+
+
+def test_cluster_sweep_survives_a_killed_worker_and_a_killed_command(tmp_path, built_fmus, cluster):
+    address, workers = cluster
+    fmu_dir = Path(built_fmus["AcrobatPlant"]).parent
+    sweep = write(tmp_path / "s.toml", f'''problem = "{DIVER}"
+[sweep]
+samples = 120
+seed = 3
+chunk = 6
+[vary]
+"plant_body.M" = {{ relative_normal = 0.05 }}
+"robustness.noise_std" = {{ uniform = [0.0, 0.001] }}
+"simulation.mode" = ["feedback"]
+''')
+    reference = serial_rows(sweep, built_fmus)
+
+    # 1. one of the two workers SIGKILLed mid-sweep: its chunks are redone by the other
+    out = tmp_path / "out"
+    cmd = subprocess.Popen([*ACROBAT, "sweep", str(sweep), "--out", str(out), "--scheduler", address, "--workers", "2",
+                            "--fmu-dir", str(fmu_dir)], env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                           text=True)
+    _wait_for(lambda: len(_parts(out)) >= 3 or cmd.poll() is not None, 120, "three chunks on disk")
+    assert cmd.poll() is None, "the sweep finished before the worker could be killed"
+    workers[0].send_signal(signal.SIGKILL)
+    stdout, stderr = cmd.communicate(timeout=120)
+    assert cmd.returncode == 0, stderr
+    assert workers[0].wait(timeout=10) == -signal.SIGKILL
+    rows = read_rows(out)
+    assert [r["run"] for r in rows] == list(range(120))  # every run once
+    same_rows(rows, reference)
+
+    # 2. the command itself SIGKILLed mid-sweep (one worker left), then --resume
+    out2 = tmp_path / "out2"
+    args = [*ACROBAT, "sweep", str(sweep), "--out", str(out2), "--scheduler", address, "--fmu-dir", str(fmu_dir)]
+    cmd = subprocess.Popen(args, env=ENV, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    _wait_for(lambda: len(_parts(out2)) >= 4 or cmd.poll() is not None, 120, "four chunks on disk")
+    assert cmd.poll() is None, "the sweep finished before the command could be killed"
+    cmd.send_signal(signal.SIGKILL)
+    cmd.wait(timeout=10)
+    before = {p.name: pq.read_table(p).to_pylist() for p in _parts(out2)}
+    assert not (out2 / "runs.parquet").exists()
+    again = acrobat("sweep", sweep, "--out", out2, "--scheduler", address, "--fmu-dir", fmu_dir)
+    assert again.returncode == 2 and "--resume" in again.stderr  # unfinished parts are not thrown away unasked
+    res = acrobat("sweep", sweep, "--out", out2, "--scheduler", address, "--fmu-dir", fmu_dir, "--resume")
+    assert res.returncode == 0, res.stderr
+    rows2 = read_rows(out2)
+    assert [r["run"] for r in rows2] == list(range(120))
+    same_rows(rows2, reference)
+    # the chunks on disk before the resume were not run again: their wall times are the ones written then
+    kept = [row for part in before.values() for row in part]
+    assert kept and all(rows2[r["run"]]["wall_time_s"] == r["wall_time_s"] for r in kept)
+    assert not _parts(out2)  # merged: the parts are gone, the manifest says complete
+    done = acrobat("sweep", sweep, "--out", out2, "--scheduler", address, "--fmu-dir", fmu_dir, "--resume")
+    assert done.returncode == 0 and "nothing to run" in done.stderr
+
+
+def test_sigterm_stops_a_local_sweep_and_resume_finishes_it(tmp_path):
+    sweep = write(tmp_path / "s.toml", f'''problem = "{DIVER}"
+[sweep]
+kind = "closed_form"
+samples = 400000
+chunk = 20000
+[vary]
+"motion.q0[1]" = {{ uniform = [-6.0, 6.0] }}
+"motion.q0[0]" = {{ uniform = [-3.0, 3.0] }}
+''')
+    out = tmp_path / "out"
+    cmd = subprocess.Popen([*ACROBAT, "sweep", str(sweep), "--out", str(out), "--workers", "1"], env=ENV,
+                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    _wait_for(lambda: len(_parts(out)) >= 2 or cmd.poll() is not None, 120, "two chunks on disk")
+    cmd.send_signal(signal.SIGTERM)
+    _, stderr = cmd.communicate(timeout=60)
+    if cmd.returncode == 0:
+        pytest.fail("the sweep finished before SIGTERM arrived; make it longer")
+    assert cmd.returncode == 143 and "--resume" in stderr and len(stderr.strip().splitlines()) == 1, stderr
+    on_disk = len(_parts(out))
+    assert 2 <= on_disk < 20
+    res = acrobat("sweep", sweep, "--out", out, "--workers", "1", "--resume")
+    assert res.returncode == 0, res.stderr
+    table = pq.read_table(out / "runs.parquet", columns=["run", "status", "T"])
+    assert table.num_rows == 400000 and np.array_equal(table.column("run").to_numpy(), np.arange(400000))
+    assert table.column("status").unique().to_pylist() == ["ok"]
+    assert math.isfinite(float(np.max(table.column("T").to_numpy())))
