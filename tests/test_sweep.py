@@ -45,7 +45,7 @@ def write(path: Path, text: str) -> Path:
 def serial_rows(sweep: Path, fmus) -> list[dict]:
     """Every row of the sweep made here, one chunk after the other, without Dask."""
     from acrobat.sweep.spec import load_sweep
-    from acrobat.sweep.store import PartStore, to_table
+    from acrobat.sweep.store import PartStore
     from acrobat.sweep.work import bundle_fmus, run_chunk
 
     spec = load_sweep(sweep)
@@ -53,7 +53,7 @@ def serial_rows(sweep: Path, fmus) -> list[dict]:
     bundle = bundle_fmus(fmus) if spec.kind == "cosim" else None
     rows = []
     for cid in range(store.n_chunks):
-        rows += to_table(spec, run_chunk(spec, bundle, *store.chunk_range(cid))).to_pylist()
+        rows += run_chunk(spec, bundle, *store.chunk_range(cid)).to_pylist()
     return rows
 
 
@@ -243,33 +243,34 @@ def test_partly_failing_sweep_marks_the_failed_rows(tmp_path, built_fmus):
     fmu_dir = Path(built_fmus["AcrobatPlant"]).parent
     problem = write(tmp_path / "p.toml", DIVER.read_text().replace("fold_margin = 0.0", "fold_margin = 0.5"))
     assert "fold_margin = 0.5" in problem.read_text()
+    # seed 3: the plant's J_l draws are -0.694, 0.806, 0.921 kg m^2 (the first a bad plant body)
     sweep = write(tmp_path / "s.toml", '''problem = "p.toml"
 [sweep]
-chunk = 3
-max_wall_time = 20
+samples = 3
+seed = 3
+chunk = 5
 [vary]
 "motion.q_r[0]" = [0.0, 3.0]
-"plant_body.L" = [0.75, 1e9]
 "simulation.stop_time" = [0.0, 0.5]
+"plant_body.J_l" = { normal = [0.3, 1.0] }
 ''')
     res = acrobat("sweep", sweep, "--out", tmp_path / "out", "--workers", "2", "--fmu-dir", fmu_dir)
     assert res.returncode == 0, res.stderr
     rows = read_rows(tmp_path / "out")
     same_rows(rows, serial_rows(sweep, built_fmus))
-    by = {(r["motion.q_r[0]"], r["plant_body.L"], r["simulation.stop_time"]): r for r in rows}
-    assert by[(0.0, 0.75, 0.0)]["status"] == "ok"
-    # psi_r = 3.0 lies beyond the fold line pi - 0.5: the law refuses the target, for every plant
-    for key, row in by.items():
-        if key[0] == 3.0:
+    assert len(rows) == 12
+    for row in rows:
+        if row["plant_body.J_l"] <= 0.0:  # a bad plant body: refused as the problem file refuses it
+            assert row["status"] == "bad-input" and "plant_body.J_l" in row["message"], row
+        elif row["motion.q_r[0]"] == 3.0:  # psi_r beyond the fold line pi - 0.5: an unreachable target
             assert row["status"] == "bad-input" and "q_r[0]" in row["message"], row
-    # a plant 10^9 m long: the plant FMU (or the problem check) refuses it; a row, not a lost sweep
-    assert by[(0.0, 1e9, 0.0)]["status"] not in ("ok", None) and by[(0.0, 1e9, 0.0)]["message"]
-    # stopped at 0.5 s, before the arrival at T = 1.19 s
-    assert by[(0.0, 0.75, 0.5)]["status"] == "no-arrival"
+        elif row["simulation.stop_time"] == 0.5:  # stopped before the arrival at T = 1.19 s
+            assert row["status"] == "no-arrival" and row["arrival_error"] is None, row
+        else:
+            assert row["status"] == "ok" and math.isfinite(row["arrival_error"]), row  # the schedule, open loop
     summary = json.loads((tmp_path / "out" / "summary.json").read_text())
-    assert summary["runs"] == 8 and sum(summary["by_status"].values()) == 8 and summary["by_status"]["ok"] == 1
-    assert summary["worst"][0]["status"] != "ok"
-    assert problem.is_file()
+    assert summary["runs"] == 12 and summary["by_status"] == {"bad-input": 8, "no-arrival": 2, "ok": 2}
+    assert all(w["status"] != "ok" for w in summary["worst"][:10])
 
 
 # --- a real cluster: a worker killed, the command killed, --resume --------------------------------

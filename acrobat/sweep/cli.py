@@ -85,9 +85,7 @@ def _run_one(args, spec) -> int:
         start, stop = PartStore(Path("."), spec).chunk_range(run_id // spec.chunk_size)
     else:
         start, stop = run_id, run_id + 1
-    columns = run_chunk(spec, _fmus(args, spec), start, stop)
-    i = run_id - start
-    row = {name: _plain(values[i]) for name, values in columns.items()}
+    row = {name: _plain(value) for name, value in run_chunk(spec, _fmus(args, spec), start, stop).to_pylist()[run_id - start].items()}
     if args.problem_out is not None:
         from ..output import check_out_dir
 

@@ -20,10 +20,8 @@ from __future__ import annotations
 
 import logging
 import os
-import sys
 import time
 from dataclasses import dataclass, field
-from pathlib import Path
 
 from .spec import SweepSpec
 from .store import PartStore, to_table
@@ -133,7 +131,7 @@ class Engine:
             for future in done:
                 cid = running.pop(future)
                 try:
-                    columns = future.result()
+                    table = future.result()
                 except (KilledWorker, FutureCancelledError) as err:
                     if stop.requested:
                         break
@@ -141,10 +139,10 @@ class Engine:
                         retried.add(cid)  # every run of the chunk alone in a child process: the crash is a row
                         submit(cid, isolated=True)
                         continue
-                    columns = _failed_chunk(spec, store, cid, "crash", f"the worker running this chunk died ({err})")
+                    table = to_table(spec, _failed_chunk(spec, store, cid, "crash",
+                                                         f"the worker running this chunk died ({err})"))
                 except Exception as err:  # a bug in the task: the chunk's rows say so, the sweep goes on
-                    columns = _failed_chunk(spec, store, cid, "exception", f"{type(err).__name__}: {err}")
-                table = to_table(spec, columns)
+                    table = to_table(spec, _failed_chunk(spec, store, cid, "exception", f"{type(err).__name__}: {err}"))
                 store.write(cid, table)
                 statuses = table.column("status").to_pylist()
                 failed = sum(s != "ok" for s in statuses)
@@ -173,19 +171,3 @@ def _failed_chunk(spec: SweepSpec, store: PartStore, cid: int, status: str, mess
     rows = {c: [None] * n for c in RESULT_COLUMNS}
     rows["status"], rows["message"] = [status] * n, [" ".join(message.split())] * n
     return {"run": np.arange(start, end, dtype=np.int64), **varied_columns(spec, start, end), **rows}
-
-
-def run_local(spec: SweepSpec, bundle, start: int, stop: int) -> dict:
-    """The rows of runs ``start .. stop - 1`` made in this process (no cluster): ``--run`` and the
-    tests' serial references."""
-    return run_chunk(spec, bundle, start, stop)
-
-
-def _stderr_is_terminal() -> bool:
-    try:
-        return sys.stderr.isatty()
-    except (AttributeError, ValueError):  # pragma: no cover
-        return False
-
-
-__all__ += ["run_local", "Path"]

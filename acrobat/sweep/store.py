@@ -49,6 +49,9 @@ def to_table(spec: SweepSpec, columns: dict):
     arrays = []
     for f in schema:
         values = columns[f.name]
+        if isinstance(values, pa.Array):
+            arrays.append(values if values.type == f.type else values.cast(f.type))
+            continue
         if isinstance(values, np.ndarray) and values.ndim == 2:
             values = values.tolist()
         arrays.append(pa.array(values, type=f.type, from_pandas=True))

@@ -81,8 +81,8 @@ def _fmus_here(bundle: FmuBundle) -> dict[str, Path]:
 
 def run_chunk(spec: SweepSpec, bundle: FmuBundle | None, start: int, stop: int,
               isolated: bool | None = None) -> dict[str, Any]:
-    """Rows of runs ``start .. stop - 1``: ``{"run": ..., <varied key>: ..., <RESULT_COLUMNS>: ...}``,
-    each a list or array of ``stop - start`` values. ``isolated`` overrides ``[sweep] isolated``
+    """Rows of runs ``start .. stop - 1`` as an Arrow table (``run``, the varied keys,
+    :data:`RESULT_COLUMNS`; :func:`acrobat.sweep.store.arrow_schema`). ``isolated`` overrides ``[sweep] isolated``
     (the engine's second try of a chunk whose worker died)."""
     values = varied_columns(spec, start, stop)
     if spec.kind == "closed_form":
@@ -92,7 +92,9 @@ def run_chunk(spec: SweepSpec, bundle: FmuBundle | None, start: int, stop: int,
         iso = spec.isolated if isolated is None else isolated
         results = [_cosim_row(spec, {k: v[i] for k, v in values.items()}, fmus, iso) for i in range(stop - start)]
         results = {c: [r[c] for r in results] for c in RESULT_COLUMNS}
-    return {"run": np.arange(start, stop, dtype=np.int64), **values, **results}
+    from .store import to_table
+
+    return to_table(spec, {"run": np.arange(start, stop, dtype=np.int64), **values, **results})
 
 
 def _row(status: str, message: str = "", **numbers) -> dict:
@@ -147,7 +149,7 @@ def _closed_form(spec: SweepSpec, values: dict, n: int) -> dict[str, Any]:
     wall = time.perf_counter()
     out = {
         "status": np.full(n, "ok", dtype=object), "message": np.full(n, "", dtype=object),
-        "case": np.full(n, None, dtype=object), "k_shift": np.zeros(n, dtype=np.int64), "T": np.full(n, np.nan),
+        "case": np.full(n, -1, dtype=np.int64), "k_shift": np.zeros(n, dtype=np.int64), "T": np.full(n, np.nan),
     }
     posture = [k for k in values if k.startswith("motion.q0")]
     others = [k for k in values if k not in posture]
@@ -193,17 +195,23 @@ def _closed_form(spec: SweepSpec, values: dict, n: int) -> dict[str, Any]:
         except Exception as err:  # the law refuses the group's values
             out["status"][keep], out["message"][keep] = "bad-input", f"{type(err).__name__}: {err}"
             continue
-        out["case"][keep] = np.asarray(CASES, dtype=object)[sol.case]
+        out["case"][keep] = sol.case
         out["k_shift"][keep] = sol.k_shift
         out["T"][keep] = sol.T
-    per_run = (time.perf_counter() - wall) / max(n, 1)
+    import pyarrow as pa
+
     failed = out["status"] != "ok"
+    per_run = (time.perf_counter() - wall) / max(n, 1)
     return {
-        "status": out["status"].tolist(), "message": out["message"].tolist(), "case": out["case"].tolist(),
-        "k_shift": [None if f else int(k) for f, k in zip(failed, out["k_shift"])] if failed.any() else out["k_shift"],
-        "T": np.where(failed, np.nan, out["T"]),
-        "arrival_error": [None] * n, "arrival_time": [None] * n, "steps": [None] * n, "rollbacks": [None] * n,
-        "wall_time_s": np.full(n, per_run),
+        "status": pa.array(out["status"].astype(str), pa.string()),
+        "message": pa.array(out["message"].astype(str), pa.string()),
+        "case": pa.DictionaryArray.from_arrays(pa.array(out["case"], pa.int64(), mask=out["case"] < 0),
+                                               pa.array(list(CASES))).cast(pa.string()),
+        "k_shift": pa.array(out["k_shift"], pa.int64(), mask=failed),
+        "T": pa.array(out["T"], pa.float64(), mask=failed | ~np.isfinite(out["T"])),
+        "arrival_error": pa.nulls(n, pa.float64()), "arrival_time": pa.nulls(n, pa.float64()),
+        "steps": pa.nulls(n, pa.int64()), "rollbacks": pa.nulls(n, pa.int64()),
+        "wall_time_s": pa.array(np.full(n, per_run)),
     }
 
 
