@@ -9,7 +9,8 @@
   at most a few tasks per worker are in flight, so the scheduler holds thousands of tasks at
   most and the command can stop at once.
 * Nothing lost: a finished chunk's rows are written to its Parquet part at once
-  (:class:`~acrobat.sweep.store.PartStore`); a worker that dies (SIGKILL) has its chunks
+  (:class:`~acrobat.sweep.store.PartStore`): by the worker itself on the local cluster (the
+  rows do not travel), by this process for a remote cluster (the rows come back as Arrow tables); a worker that dies (SIGKILL) has its chunks
   rescheduled by the scheduler on the others; a chunk whose worker died
   ``distributed.scheduler.allowed-failures`` + 1 times (a run that crashes its process) is run
   once more with every run in a child process (``cosim.simulate_isolated``), so the crashing run
@@ -24,8 +25,8 @@ import time
 from dataclasses import dataclass, field
 
 from .spec import SweepSpec
-from .store import PartStore, to_table
-from .work import RESULT_COLUMNS, run_chunk
+from .store import PartStore, failed_rows, to_table
+from .work import RESULT_COLUMNS, run_chunk, run_chunk_to_part
 
 __all__ = ["Engine", "SweepProgress"]
 
@@ -70,6 +71,10 @@ class Engine:
             self.client = Client(self.scheduler, timeout=CONNECT_TIMEOUT_S)
             if self.n_workers:
                 self.client.wait_for_workers(self.n_workers, timeout=CONNECT_TIMEOUT_S)
+        self.client.run(_warm_up)  # every worker imports the numerics now, not inside its first chunk
+        # and sends a table back once: the first result's transfer set-up is not a chunk's (measured: ~2 s)
+        workers = list(self.client.scheduler_info(n_workers=-1).get("workers", {}))
+        self.client.gather([self.client.submit(_small_table, w, workers=[w], pure=False) for w in workers])
         return self
 
     def __exit__(self, *exc) -> None:
@@ -110,12 +115,17 @@ class Engine:
         running: dict = {}
         retried: set[int] = set()
         tag = spec.digest[:12]
+        local = self.cluster is not None
 
         def submit(cid: int, isolated=None) -> None:
             start, end = store.chunk_range(cid)
             key = f"acrobat-sweep-{tag}-{cid}" + ("-isolated" if isolated else "")
-            running[client.submit(run_chunk, spec_f, bundle_f, start, end, isolated, key=key, pure=False,
-                                  retries=0)] = cid
+            if local:  # the worker writes the part itself: on this machine, the rows need not travel
+                future = client.submit(run_chunk_to_part, spec_f, bundle_f, start, end, isolated,
+                                       str(store.part_path(cid)), key=key, pure=False, retries=0)
+            else:
+                future = client.submit(run_chunk, spec_f, bundle_f, start, end, isolated, key=key, pure=False, retries=0)
+            running[future] = cid
 
         def fill() -> None:
             limit = max(2, IN_FLIGHT_PER_WORKER * max(progress.workers, 1))
@@ -130,8 +140,13 @@ class Engine:
                 continue
             for future in done:
                 cid = running.pop(future)
+                table = None
                 try:
-                    table = future.result()
+                    result = future.result()
+                    if local:
+                        rows, failed = result
+                    else:
+                        table = result
                 except (KilledWorker, FutureCancelledError) as err:
                     if stop.requested:
                         break
@@ -143,13 +158,13 @@ class Engine:
                                                          f"the worker running this chunk died ({err})"))
                 except Exception as err:  # a bug in the task: the chunk's rows say so, the sweep goes on
                     table = to_table(spec, _failed_chunk(spec, store, cid, "exception", f"{type(err).__name__}: {err}"))
-                store.write(cid, table)
-                statuses = table.column("status").to_pylist()
-                failed = sum(s != "ok" for s in statuses)
-                progress.done += len(statuses)
+                if table is not None:
+                    store.write(cid, table)
+                    rows, failed = table.num_rows, failed_rows(table)
+                progress.done += rows
                 progress.failed += failed
                 if on_chunk is not None:
-                    on_chunk(len(statuses), failed)
+                    on_chunk(rows, failed)
                 future.release()
             fill()
         if stop.requested:
@@ -158,6 +173,21 @@ class Engine:
                 future.cancel()
         progress.wall_time_s = time.perf_counter() - wall
         return progress
+
+
+def _warm_up() -> None:
+    import pyarrow  # noqa: F401
+    import scipy.special  # noqa: F401
+
+    import controller  # noqa: F401
+
+    from . import work  # noqa: F401
+
+
+def _small_table(_worker: str):
+    import pyarrow as pa
+
+    return pa.table({"run": pa.array([0], pa.int64())})
 
 
 def _failed_chunk(spec: SweepSpec, store: PartStore, cid: int, status: str, message: str) -> dict:

@@ -23,7 +23,7 @@ from ..problem import ProblemError
 from .spec import SweepSpec, column_kind
 from .work import RESULT_COLUMNS
 
-__all__ = ["PartStore", "arrow_schema", "to_table"]
+__all__ = ["PartStore", "arrow_schema", "to_table", "write_part", "failed_rows"]
 
 _PART = re.compile(r"^chunk-(\d{6,})\.parquet$")
 MANIFEST_VERSION = 1
@@ -56,6 +56,25 @@ def to_table(spec: SweepSpec, columns: dict):
             values = values.tolist()
         arrays.append(pa.array(values, type=f.type, from_pandas=True))
     return pa.Table.from_arrays(arrays, schema=schema)
+
+
+def write_part(table, target: Path) -> Path:
+    """``table`` to ``target`` as a part is written: to ``.tmp``, synced, renamed (atomic)."""
+    import pyarrow.parquet as pq
+
+    target = Path(target)
+    scratch = target.with_name(target.name + ".tmp")
+    pq.write_table(table, scratch)
+    with open(scratch, "rb") as fh:
+        os.fsync(fh.fileno())
+    os.replace(scratch, target)
+    return target
+
+
+def failed_rows(table) -> int:
+    import pyarrow.compute as pc
+
+    return int(pc.sum(pc.not_equal(table.column("status"), "ok")).as_py() or 0)
 
 
 class PartStore:
@@ -126,17 +145,12 @@ class PartStore:
                     out[int(m.group(1))] = p
         return out
 
+    def part_path(self, cid: int) -> Path:
+        return self.parts / f"chunk-{cid:06d}.parquet"
+
     def write(self, cid: int, table) -> Path:
         """One finished chunk to disk: written, synced, renamed."""
-        import pyarrow.parquet as pq
-
-        target = self.parts / f"chunk-{cid:06d}.parquet"
-        scratch = target.with_name(target.name + ".tmp")
-        pq.write_table(table, scratch)
-        with open(scratch, "rb") as fh:
-            os.fsync(fh.fileno())
-        os.replace(scratch, target)
-        return target
+        return write_part(table, self.part_path(cid))
 
     def merge(self, target: Path) -> int:
         """Every part in chunk order into ``target`` (runs.parquet); returns the row count. Raises

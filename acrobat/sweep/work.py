@@ -25,7 +25,7 @@ import numpy as np
 from .runs import ProblemError, run_problem, varied_columns
 from .spec import SweepSpec
 
-__all__ = ["RESULT_COLUMNS", "FmuBundle", "run_chunk", "bundle_fmus"]
+__all__ = ["RESULT_COLUMNS", "FmuBundle", "run_chunk", "run_chunk_to_part", "bundle_fmus"]
 
 #: the columns after ``run`` and the varied keys, with their Arrow types (docs/sweeps.md)
 RESULT_COLUMNS = {
@@ -97,6 +97,17 @@ def run_chunk(spec: SweepSpec, bundle: FmuBundle | None, start: int, stop: int,
     return to_table(spec, {"run": np.arange(start, stop, dtype=np.int64), **values, **results})
 
 
+def run_chunk_to_part(spec: SweepSpec, bundle: FmuBundle | None, start: int, stop: int, isolated: bool | None,
+                      part: str) -> tuple[int, int]:
+    """:func:`run_chunk`, its rows written by the worker to the Parquet part ``part`` (a worker
+    on the machine of the output folder: the rows do not travel); returns (rows, failed rows)."""
+    from .store import failed_rows, write_part
+
+    table = run_chunk(spec, bundle, start, stop, isolated)
+    write_part(table, Path(part))
+    return table.num_rows, failed_rows(table)
+
+
 def _row(status: str, message: str = "", **numbers) -> dict:
     row = dict.fromkeys(RESULT_COLUMNS)
     row.update(status=status, message=" ".join(str(message).split()), **numbers)
@@ -136,10 +147,34 @@ def _cosim_row(spec: SweepSpec, values: dict, fmus: dict[str, Path], isolated: b
                 rollbacks=s["rollbacks"], wall_time_s=time.perf_counter() - wall)
 
 
+class _Failures:
+    """The failed rows of a chunk: row -> one line (most chunks have none: no Python object per row)."""
+
+    def __init__(self, n: int):
+        self.n, self.lines, self.code = n, [""], np.zeros(n, dtype=np.int32)
+
+    def mark(self, rows, message: str) -> None:
+        self.lines.append(" ".join(str(message).split()))
+        self.code[rows] = len(self.lines) - 1
+
+    @property
+    def failed(self) -> np.ndarray:
+        return self.code > 0
+
+    def columns(self):
+        import pyarrow as pa
+
+        status = pa.DictionaryArray.from_arrays(pa.array(np.minimum(self.code, 1)), pa.array(["ok", "bad-input"]))
+        message = pa.DictionaryArray.from_arrays(pa.array(self.code), pa.array(self.lines))
+        return status.cast(pa.string()), message.cast(pa.string())
+
+
 def _closed_form(spec: SweepSpec, values: dict, n: int) -> dict[str, Any]:
     """The law alone on every run: rows that share every value but the initial posture are solved
     together by ``controller.solve_batch`` (the runs of one chunk, so the arrays do not depend on
-    the number of workers)."""
+    the number of workers). A row the problem file or the law refuses is ``bad-input`` with its message."""
+    import pyarrow as pa
+
     from controller import CASES, solve_batch
 
     from ..problem import ProblemError as PE
@@ -147,17 +182,16 @@ def _closed_form(spec: SweepSpec, values: dict, n: int) -> dict[str, Any]:
     from .runs import run_document
 
     wall = time.perf_counter()
-    out = {
-        "status": np.full(n, "ok", dtype=object), "message": np.full(n, "", dtype=object),
-        "case": np.full(n, -1, dtype=np.int64), "k_shift": np.zeros(n, dtype=np.int64), "T": np.full(n, np.nan),
-    }
+    fails = _Failures(n)
+    case = np.full(n, -1, dtype=np.int64)
+    k_shift = np.zeros(n, dtype=np.int64)
+    T = np.full(n, np.nan)
     posture = [k for k in values if k.startswith("motion.q0")]
     others = [k for k in values if k not in posture]
     if others:
-        keys = [tuple(_hashable(values[k][i]) for k in others) for i in range(n)]
         groups: dict[tuple, list[int]] = {}
-        for i, key in enumerate(keys):
-            groups.setdefault(key, []).append(i)
+        for i in range(n):
+            groups.setdefault(tuple(_hashable(values[k][i]) for k in others), []).append(i)
         group_rows = [(dict(zip(others, key)), np.asarray(rows)) for key, rows in groups.items()]
     else:
         group_rows = [({}, np.arange(n))]
@@ -165,7 +199,7 @@ def _closed_form(spec: SweepSpec, values: dict, n: int) -> dict[str, Any]:
         try:
             problem = problem_from_document(run_document(spec, fixed))
         except PE as err:
-            out["status"][rows], out["message"][rows] = "bad-input", " ".join(str(err).split())
+            fails.mark(rows, str(err))
             continue
         psi0 = np.full(len(rows), problem.q0[0])
         theta0 = np.full(len(rows), problem.q0[1])
@@ -176,16 +210,15 @@ def _closed_form(spec: SweepSpec, values: dict, n: int) -> dict[str, Any]:
             psi0 = np.asarray(values["motion.q0[0]"], dtype=float)[rows]
         if "motion.q0[1]" in values:
             theta0 = np.asarray(values["motion.q0[1]"], dtype=float)[rows]
-        limit = np.pi - problem.fold_margin
-        good = np.isfinite(psi0) & np.isfinite(theta0) & (np.abs(psi0) <= min(limit, np.pi))
+        good = np.isfinite(psi0) & np.isfinite(theta0) & (np.abs(psi0) <= np.pi - problem.fold_margin)
         for j in np.flatnonzero(~good):  # the problem file's (or the law's) own message for each bad posture
             i = int(rows[j])
             try:
                 solve_problem(problem_from_document(run_document(spec, {**fixed, **{k: values[k][i] for k in posture}})))
                 message = f"motion.q0 = [{psi0[j]!r}, {theta0[j]!r}]: refused by the closed form"
             except PE as err:
-                message = " ".join(str(err).split())
-            out["status"][i], out["message"][i] = "bad-input", message
+                message = str(err)
+            fails.mark(i, message)
         keep = rows[good]
         if len(keep) == 0:
             continue
@@ -193,22 +226,17 @@ def _closed_form(spec: SweepSpec, values: dict, n: int) -> dict[str, Any]:
             sol = solve_batch(problem.body, problem.P0, problem.u_max, psi0[good], theta0[good], problem.q_r,
                               target=problem.target, fold_margin=problem.fold_margin)
         except Exception as err:  # the law refuses the group's values
-            out["status"][keep], out["message"][keep] = "bad-input", f"{type(err).__name__}: {err}"
+            fails.mark(keep, f"{type(err).__name__}: {err}")
             continue
-        out["case"][keep] = sol.case
-        out["k_shift"][keep] = sol.k_shift
-        out["T"][keep] = sol.T
-    import pyarrow as pa
-
-    failed = out["status"] != "ok"
+        case[keep], k_shift[keep], T[keep] = sol.case, sol.k_shift, sol.T
+    status, message = fails.columns()
+    failed = fails.failed
     per_run = (time.perf_counter() - wall) / max(n, 1)
     return {
-        "status": pa.array(out["status"].astype(str), pa.string()),
-        "message": pa.array(out["message"].astype(str), pa.string()),
-        "case": pa.DictionaryArray.from_arrays(pa.array(out["case"], pa.int64(), mask=out["case"] < 0),
-                                               pa.array(list(CASES))).cast(pa.string()),
-        "k_shift": pa.array(out["k_shift"], pa.int64(), mask=failed),
-        "T": pa.array(out["T"], pa.float64(), mask=failed | ~np.isfinite(out["T"])),
+        "status": status, "message": message,
+        "case": pa.DictionaryArray.from_arrays(pa.array(case, mask=case < 0), pa.array(list(CASES))).cast(pa.string()),
+        "k_shift": pa.array(k_shift, pa.int64(), mask=failed),
+        "T": pa.array(T, pa.float64(), mask=failed | ~np.isfinite(T)),
         "arrival_error": pa.nulls(n, pa.float64()), "arrival_time": pa.nulls(n, pa.float64()),
         "steps": pa.nulls(n, pa.int64()), "rollbacks": pa.nulls(n, pa.int64()),
         "wall_time_s": pa.array(np.full(n, per_run)),
