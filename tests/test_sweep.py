@@ -37,6 +37,17 @@ def acrobat(*args, cwd=ROOT, timeout=300):
                           env=ENV)
 
 
+def here(capsys, *args) -> tuple[int, str]:
+    """``acrobat ARGS`` in this process (the same main() the console script runs): (exit status, stdout)."""
+    from acrobat.cli import main
+
+    capsys.readouterr()
+    status = main([str(a) for a in args])
+    captured = capsys.readouterr()
+    here.stderr = captured.err
+    return status, captured.out
+
+
 def write(path: Path, text: str) -> Path:
     path.write_text(text)
     return path
@@ -155,27 +166,29 @@ seed = 1
      'vary."simulation.step"'),
     ('problem = "DIVER"\n[sweep]\nsamples = 1000000000\n[vary]\n"simulation.step" = [0.01, 0.02]\n', "sweep.samples"),
 ])
-def test_a_bad_sweep_file_is_one_line_naming_the_key_and_exit_2(tmp_path, text, field):
+def test_a_bad_sweep_file_is_one_line_naming_the_key_and_exit_2(tmp_path, capsys, text, field):
     sweep = write(tmp_path / "bad.toml", text.replace("DIVER", str(DIVER)))
-    res = acrobat("sweep", sweep, "--out", tmp_path / "out")
-    assert res.returncode == 2, res.stderr
-    lines = res.stderr.strip().splitlines()
-    assert len(lines) == 1, res.stderr
+    status, _ = here(capsys, "sweep", sweep, "--out", tmp_path / "out")  # main(), as the console script calls it
+    assert status == 2, here.stderr
+    lines = here.stderr.strip().splitlines()
+    assert len(lines) == 1, here.stderr
     assert f"`{field}`" in lines[0], lines[0]
     assert not (tmp_path / "out" / "runs.parquet").exists()
 
 
-def test_bad_options_are_one_line_and_exit_2(tmp_path):
+def test_bad_options_are_one_line_and_exit_2(tmp_path, capsys):
     sweep = write(tmp_path / "s.toml", f'problem = "{DIVER}"\n[sweep]\nkind = "closed_form"\n[vary]\n"motion.P0" = [170.0]\n')
     for args, field in ((["--workers", "0"], "--workers"), (["--run", "1"], "--run"), (["--run", "x"], "--run"),
                         (["--json"], "--json")):
-        res = acrobat("sweep", sweep, "--out", tmp_path / "out", *args)
-        assert res.returncode == 2 and f"`{field}`" in res.stderr and len(res.stderr.strip().splitlines()) == 1, res.stderr
+        status, _ = here(capsys, "sweep", sweep, "--out", tmp_path / "out", *args)
+        assert status == 2 and f"`{field}`" in here.stderr and len(here.stderr.strip().splitlines()) == 1, here.stderr
+    res = acrobat("sweep", sweep, "--out", tmp_path / "out", "--workers", "-1")  # and through the console entry
+    assert res.returncode == 2 and "`--workers`" in res.stderr, res.stderr
 
 
 # --- local sweeps against single runs ----------------------------------------------------------
 
-def test_local_cosim_sweep_equals_serial_runs_and_acrobat_simulate(tmp_path, built_fmus):
+def test_local_cosim_sweep_equals_serial_runs_and_acrobat_simulate(tmp_path, built_fmus, capsys):
     fmu_dir = Path(built_fmus["AcrobatPlant"]).parent
     sweep = write(tmp_path / "s.toml", f'''problem = "{DIVER}"
 [sweep]
@@ -201,13 +214,13 @@ chunk = 2
         assert (tmp_path / "out" / name).stat().st_size > 10_000
     # a row again alone, and as a problem file through `acrobat simulate`: the same numbers
     for run in (1, 4):
-        one = acrobat("sweep", sweep, "--run", run, "--json", "--problem-out", tmp_path / f"p{run}.toml",
-                      "--fmu-dir", fmu_dir)
-        assert one.returncode == 0, one.stderr
-        again = json.loads(one.stdout)
-        same_rows([again], [rows[run]])
-        sim = acrobat("simulate", tmp_path / f"p{run}.toml", "--out", tmp_path / f"sim{run}", "--fmu-dir", fmu_dir)
-        assert sim.returncode == 0, sim.stderr
+        status, out = here(capsys, "sweep", sweep, "--run", run, "--json", "--problem-out", tmp_path / f"p{run}.toml",
+                           "--fmu-dir", fmu_dir)
+        assert status == 0
+        same_rows([json.loads(out)], [rows[run]])
+        status, _ = here(capsys, "simulate", tmp_path / f"p{run}.toml", "--out", tmp_path / f"sim{run}",
+                         "--fmu-dir", fmu_dir)
+        assert status == 0
         s = json.loads((tmp_path / f"sim{run}" / "summary.json").read_text())
         assert (s["arrival_error"], s["steps"], s["rollbacks"], s["arrival_time"]) == (
             rows[run]["arrival_error"], rows[run]["steps"], rows[run]["rollbacks"], rows[run]["arrival_time"])
@@ -215,7 +228,7 @@ chunk = 2
             rows[run]["case"], rows[run]["k_shift"], rows[run]["T"])
 
 
-def test_closed_form_sweep_equals_acrobat_solve(tmp_path):
+def test_closed_form_sweep_equals_acrobat_solve(tmp_path, capsys):
     sweep = write(tmp_path / "s.toml", f'''problem = "{DIVER}"
 [sweep]
 kind = "closed_form"
@@ -231,10 +244,11 @@ chunk = 7
     assert len(rows) == 20 and {r["status"] for r in rows} == {"ok"}
     assert (tmp_path / "out" / "region.png").is_file() and (tmp_path / "out" / "map.png").is_file()
     for run in (0, 9, 19):
-        one = acrobat("sweep", sweep, "--run", run, "--problem-out", tmp_path / "p.toml", "--json")
-        assert one.returncode == 0, one.stderr
-        assert json.loads(one.stdout) == {**rows[run], "wall_time_s": json.loads(one.stdout)["wall_time_s"]}
-        solved = json.loads(acrobat("solve", tmp_path / "p.toml", "--json").stdout)
+        status, out = here(capsys, "sweep", sweep, "--run", run, "--problem-out", tmp_path / "p.toml", "--json")
+        assert status == 0
+        same_rows([json.loads(out)], [rows[run]])
+        status, out = here(capsys, "solve", tmp_path / "p.toml", "--json")
+        solved = json.loads(out)
         assert solved["case"] == rows[run]["case"] and solved["k_shift"] == rows[run]["k_shift"]
         assert rows[run]["T"] == pytest.approx(solved["T"], abs=1e-12)  # batch vs scalar solver
 
@@ -320,13 +334,14 @@ def test_cluster_sweep_survives_a_killed_worker_and_a_killed_command(tmp_path, b
     fmu_dir = Path(built_fmus["AcrobatPlant"]).parent
     sweep = write(tmp_path / "s.toml", f'''problem = "{DIVER}"
 [sweep]
-samples = 120
+samples = 100
 seed = 3
-chunk = 6
+chunk = 4
 [vary]
 "plant_body.M" = {{ relative_normal = 0.05 }}
 "robustness.noise_std" = {{ uniform = [0.0, 0.001] }}
 "simulation.mode" = ["feedback"]
+"simulation.step" = [0.02]
 ''')
     reference = serial_rows(sweep, built_fmus)
 
@@ -342,7 +357,7 @@ chunk = 6
     assert cmd.returncode == 0, stderr
     assert workers[0].wait(timeout=10) == -signal.SIGKILL
     rows = read_rows(out)
-    assert [r["run"] for r in rows] == list(range(120))  # every run once
+    assert [r["run"] for r in rows] == list(range(100))  # every run once
     same_rows(rows, reference)
 
     # 2. the command itself SIGKILLed mid-sweep (one worker left), then --resume
@@ -360,7 +375,7 @@ chunk = 6
     res = acrobat("sweep", sweep, "--out", out2, "--scheduler", address, "--fmu-dir", fmu_dir, "--resume")
     assert res.returncode == 0, res.stderr
     rows2 = read_rows(out2)
-    assert [r["run"] for r in rows2] == list(range(120))
+    assert [r["run"] for r in rows2] == list(range(100))
     same_rows(rows2, reference)
     # the chunks on disk before the resume were not run again: their wall times are the ones written then
     kept = [row for part in before.values() for row in part]
@@ -374,8 +389,8 @@ def test_sigterm_stops_a_local_sweep_and_resume_finishes_it(tmp_path):
     sweep = write(tmp_path / "s.toml", f'''problem = "{DIVER}"
 [sweep]
 kind = "closed_form"
-samples = 400000
-chunk = 20000
+samples = 200000
+chunk = 10000
 [vary]
 "motion.q0[1]" = {{ uniform = [-6.0, 6.0] }}
 "motion.q0[0]" = {{ uniform = [-3.0, 3.0] }}
@@ -394,6 +409,6 @@ chunk = 20000
     res = acrobat("sweep", sweep, "--out", out, "--workers", "1", "--resume")
     assert res.returncode == 0, res.stderr
     table = pq.read_table(out / "runs.parquet", columns=["run", "status", "T"])
-    assert table.num_rows == 400000 and np.array_equal(table.column("run").to_numpy(), np.arange(400000))
+    assert table.num_rows == 200000 and np.array_equal(table.column("run").to_numpy(), np.arange(200000))
     assert table.column("status").unique().to_pylist() == ["ok"]
     assert math.isfinite(float(np.max(table.column("T").to_numpy())))

@@ -39,24 +39,25 @@ def _plain(value):
 
 def summarize_runs(table, spec, *, engine: str, workers: int, wall_time_s: float) -> dict:
     """The summary of a sweep's rows (an Arrow table of runs.parquet's columns)."""
-    status = np.asarray(table.column("status").to_pylist(), dtype=object)
+    import pyarrow.compute as pc
+
+    counts = pc.value_counts(table.column("status")).to_pylist()  # no Python object per row: 10^7 rows fit
+    by_status = {str(c["values"]): int(c["counts"]) for c in sorted(counts, key=lambda c: (-c["counts"], str(c["values"])))}
     err = table.column("arrival_error").to_numpy(zero_copy_only=False).astype(float)
     T = table.column("T").to_numpy(zero_copy_only=False).astype(float)
-    names, counts = np.unique(status.astype(str), return_counts=True)
-    by_status = {str(n): int(c) for n, c in sorted(zip(names, counts), key=lambda nc: (-nc[1], nc[0]))}
+    failed = pc.not_equal(table.column("status"), "ok").to_numpy(zero_copy_only=False)
     key = err if spec.kind == "cosim" else T
-    failed = status != "ok"
     score = np.where(failed, np.inf, np.nan_to_num(key, nan=-np.inf))
     order = np.lexsort((table.column("run").to_numpy(), -score))[:WORST]  # worst first, then by run
     worst = []
     for i in order:
-        row = {"run": int(table.column("run")[int(i)].as_py()), "status": str(status[i])}
+        row = {"run": int(table.column("run")[int(i)].as_py()), "status": table.column("status")[int(i)].as_py()}
         row.update({name: _plain(table.column(name)[int(i)].as_py()) for name in spec.names})
         row.update(arrival_error=_plain(float(err[i])), T=_plain(float(T[i])),
                    message=table.column("message")[int(i)].as_py())
         worst.append(row)
     return {
-        "sweep": spec.source, "kind": spec.kind, "runs": int(len(status)), "by_status": by_status,
+        "sweep": spec.source, "kind": spec.kind, "runs": int(table.num_rows), "by_status": by_status,
         "arrival_error": _stats(err), "T": _stats(T), "worst": worst,
         "engine": engine, "workers": int(workers), "chunk": spec.chunk_size, "wall_time_s": float(wall_time_s),
     }
