@@ -329,7 +329,7 @@ def cluster(tmp_path):
             p.wait(timeout=30)
 
 
-def test_cluster_sweep_survives_a_killed_worker_and_a_killed_command(tmp_path, built_fmus, cluster):
+def test_cluster_sweep_survives_a_killed_worker_and_a_killed_command(tmp_path, built_fmus, cluster, capsys):
     address, workers = cluster
     fmu_dir = Path(built_fmus["AcrobatPlant"]).parent
     sweep = write(tmp_path / "s.toml", f'''problem = "{DIVER}"
@@ -370,8 +370,8 @@ chunk = 4
     cmd.wait(timeout=10)
     before = {p.name: pq.read_table(p).to_pylist() for p in _parts(out2)}
     assert not (out2 / "runs.parquet").exists()
-    again = acrobat("sweep", sweep, "--out", out2, "--scheduler", address, "--fmu-dir", fmu_dir)
-    assert again.returncode == 2 and "--resume" in again.stderr  # unfinished parts are not thrown away unasked
+    status, _ = here(capsys, "sweep", sweep, "--out", out2, "--scheduler", address, "--fmu-dir", fmu_dir)
+    assert status == 2 and "--resume" in here.stderr  # unfinished parts are not thrown away unasked
     res = acrobat("sweep", sweep, "--out", out2, "--scheduler", address, "--fmu-dir", fmu_dir, "--resume")
     assert res.returncode == 0, res.stderr
     rows2 = read_rows(out2)
@@ -381,8 +381,8 @@ chunk = 4
     kept = [row for part in before.values() for row in part]
     assert kept and all(rows2[r["run"]]["wall_time_s"] == r["wall_time_s"] for r in kept)
     assert not _parts(out2)  # merged: the parts are gone, the manifest says complete
-    done = acrobat("sweep", sweep, "--out", out2, "--scheduler", address, "--fmu-dir", fmu_dir, "--resume")
-    assert done.returncode == 0 and "nothing to run" in done.stderr
+    status, out = here(capsys, "sweep", sweep, "--out", out2, "--scheduler", address, "--fmu-dir", fmu_dir, "--resume")
+    assert status == 0 and "nothing to run" in here.stderr and out.startswith("100 runs")
 
 
 def test_sigterm_stops_a_local_sweep_and_resume_finishes_it(tmp_path):
