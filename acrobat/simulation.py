@@ -280,7 +280,8 @@ def simulate_problem(problem: Problem, fmus: dict[str, Path], *, step: float | N
                      announce_switch: bool = False, controller_parameters: dict | None = None,
                      progress: Callable[[float, float], object] | None = None,
                      max_wall_time: float | None = None, state_saving: str = "predict", sink=None,
-                     keep_samples: bool = True, stop=None, isolated: bool = False) -> SimulationRun:
+                     keep_samples: bool = True, stop=None, isolated: bool = False,
+                     record=None) -> SimulationRun:
     """Co-simulate ``problem`` through the two FMUs under :mod:`cosim` and summarize the run.
 
     Arguments left ``None`` come from the problem's ``[simulation]`` section. A run that the master
@@ -289,7 +290,9 @@ def simulate_problem(problem: Problem, fmus: dict[str, Path], *, step: float | N
     rows as they are made (``cosim.simulate(sink=...)``, e.g. a :class:`cosim.CsvSink`); with
     ``keep_samples=False`` they are not also kept in memory (a long run in bounded memory).
     ``isolated``: the master runs in a child process (:func:`cosim.simulate_isolated`: a hung or
-    crashing FMU is killed or reported; ``sink`` and ``keep_samples`` do not apply).
+    crashing FMU is killed or reported; ``sink`` and ``keep_samples`` do not apply). ``record``:
+    the columns to record (default every output of both FMUs; the summary needs ``plant.psi``,
+    ``plant.theta``, ``controller.u`` and ``controller.phase``): fewer columns, the same run.
     """
     from cosim import MasterError, simulate, simulate_isolated
 
@@ -301,7 +304,8 @@ def simulate_problem(problem: Problem, fmus: dict[str, Path], *, step: float | N
         stop_time = problem.stop_time or default_stop_time(solution, problem.start_time)
     system = acrobat_system(problem, fmus, mode=mode, plant_P0=plant_P0, announce_switch=announce_switch,
                             controller_parameters=controller_parameters)
-    record = [f"plant.{v}" for v in PLANT_OUTPUTS] + [f"controller.{v}" for v in CONTROLLER_OUTPUTS]
+    if record is None:
+        record = [f"plant.{v}" for v in PLANT_OUTPUTS] + [f"controller.{v}" for v in CONTROLLER_OUTPUTS]
     events = master == "event"
     wall = time.perf_counter()
     failure = None

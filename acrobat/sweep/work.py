@@ -41,6 +41,10 @@ RESULT_COLUMNS = {
     "wall_time_s": "float64",  # the run's own wall time (the only column that differs between two sweeps)
 }
 
+#: the columns a run records: what its summary reads (the arrival, the switches); every other
+#: output is left unread (the same run, about 7 % less work per step than recording all 22)
+SUMMARY_COLUMNS = ("plant.psi", "plant.theta", "controller.u", "controller.phase")
+
 #: name -> (sha256 hex, bytes): the FMU files as they travel to the workers
 FmuBundle = dict[str, tuple[str, bytes]]
 
@@ -123,7 +127,8 @@ def _cosim_row(spec: SweepSpec, values: dict, fmus: dict[str, Path], isolated: b
     wall = time.perf_counter()
     try:
         problem = run_problem(spec, values)
-        run = simulate_problem(problem, fmus, max_wall_time=spec.max_wall_time, keep_samples=False, isolated=isolated)
+        run = simulate_problem(problem, fmus, max_wall_time=spec.max_wall_time, keep_samples=False, isolated=isolated,
+                               record=SUMMARY_COLUMNS)
         failure = None
     except ProblemError as err:  # the run's values out of range, or the law refuses them
         return _row("bad-input", str(err), wall_time_s=time.perf_counter() - wall)
