@@ -15,7 +15,8 @@ the plant's M drawn around 30 kg (``relative_normal = 0.05``), one sweep file fo
 
 The engine's own cost per run is (dask 1 worker per run) - (serial, reused, per run). The
 closed_form row times 10^6 states on 2 workers, from the first task to runs.parquet written.
-Prints the table (ratios against the serial loop of the same process); asserts nothing: timings on
+Every row is measured ``--repeat`` times, interleaved, and the best kept (the load of a shared
+machine drifts between rows). Prints the table (ratios against the serial loop of the same process); asserts nothing: timings on
 a shared 2-core machine are not a test. docs/sweeps.md quotes a run of it.
 """
 from __future__ import annotations
@@ -70,12 +71,13 @@ def _plain_run(run: int) -> float:
     return result.summary["arrival_error"]
 
 
-def serial_loop(sweep: Path, fmus: dict, runs: int) -> float:
+def serial_loop(sweep: Path, fmus: dict, runs: int) -> dict:
     _pool_init(str(sweep), fmus)
-    t = time.perf_counter()
+    _plain_run(0)
+    t, cpu = time.perf_counter(), time.process_time()
     for r in range(runs):
         _plain_run(r)
-    return runs / (time.perf_counter() - t)
+    return {"runs_per_s": runs / (time.perf_counter() - t), "cpu_per_run_s": (time.process_time() - cpu) / runs}
 
 
 def serial_reused(sweep: Path, fmus: dict, runs: int) -> float:
@@ -84,10 +86,10 @@ def serial_reused(sweep: Path, fmus: dict, runs: int) -> float:
 
     spec, bundle = load_sweep(sweep), bundle_fmus(fmus)
     run_chunk(spec, bundle, 0, 1)  # the FMUs written, the instances made once
-    t = time.perf_counter()
+    t, cpu = time.perf_counter(), time.process_time()
     for start in range(0, runs, 50):
         run_chunk(spec, bundle, start, min(start + 50, runs))
-    return runs / (time.perf_counter() - t)
+    return {"runs_per_s": runs / (time.perf_counter() - t), "cpu_per_run_s": (time.process_time() - cpu) / runs}
 
 
 def pool(sweep: Path, fmus: dict, runs: int, processes: int = 2) -> float:
@@ -121,16 +123,22 @@ def engine(sweep: Path, fmus: dict | None, workers: int, merge: bool = False) ->
 
                 spec_one = spec
                 eng.client.run(run_chunk, spec_one, bundle, 0, 1)
-            t = time.perf_counter()
+            cpu_workers = eng.client.run(time.process_time)
+            t, cpu = time.perf_counter(), time.process_time()
             progress = eng.run(spec, store, list(range(store.n_chunks)), bundle, cosim.StopRequest())
             ran = time.perf_counter() - t
+            cpu_here = time.process_time() - cpu  # this process: the client and the local scheduler
+            after = eng.client.run(time.process_time)
+            cpu_work = sum(after[w] - cpu_workers[w] for w in after)
             part_bytes = sum(f.stat().st_size for f in store.parts.glob("chunk-*.parquet"))
             if merge:
                 store.merge(Path(out) / "runs.parquet")
             total = time.perf_counter() - t
     return {"workers": progress.workers, "runs": progress.done, "cluster_start_s": started, "run_s": ran,
             "with_output_s": total, "runs_per_s": progress.done / ran, "failed": progress.failed,
-            "part_bytes_per_run": part_bytes / max(progress.done, 1), "chunks": store.n_chunks}
+            "part_bytes_per_run": part_bytes / max(progress.done, 1), "chunks": store.n_chunks,
+            "cpu_per_run_s": (cpu_work + cpu_here) / max(progress.done, 1),
+            "worker_cpu_per_run_s": cpu_work / max(progress.done, 1)}
 
 
 def main(argv=None) -> int:
@@ -138,6 +146,7 @@ def main(argv=None) -> int:
     parser.add_argument("--runs", type=int, default=1000, help="cosim runs per engine row (default 1000)")
     parser.add_argument("--states", type=int, default=1_000_000, help="closed-form states (default 10^6)")
     parser.add_argument("--fmu-dir", type=Path, default=ROOT / "build" / "fmus")
+    parser.add_argument("--repeat", type=int, default=2, help="rounds of every row, the best kept (default 2)")
     parser.add_argument("--json", type=Path, help="also write the numbers here")
     args = parser.parse_args(argv)
 
@@ -147,32 +156,45 @@ def main(argv=None) -> int:
     folder = Path(tempfile.mkdtemp(prefix="bench_sweep_files_"))
     sweep = cosim_sweep(folder, args.runs)
     small = max(100, args.runs // 3)
-    rows = {}
-    rows["serial loop"] = serial_loop(sweep, fmus, small)
-    rows["serial, instances reused"] = serial_reused(sweep, fmus, small)
-    rows["multiprocessing.Pool(2)"] = pool(sweep, fmus, small)
-    one = engine(sweep, fmus, 1)
-    two = engine(sweep, fmus, 2)
-    rows["dask, 1 worker"] = one["runs_per_s"]
-    rows["dask, 2 workers"] = two["runs_per_s"]
+    rows: dict[str, float] = {}
+    runs: dict[str, dict] = {}
+    for _ in range(args.repeat):  # interleaved, the best of each kept: the load of a shared machine drifts
+        for name, measure in (("serial loop", lambda: serial_loop(sweep, fmus, small)),
+                              ("serial, instances reused", lambda: serial_reused(sweep, fmus, small)),
+                              ("multiprocessing.Pool(2)", lambda: pool(sweep, fmus, small)),
+                              ("dask, 1 worker", lambda: engine(sweep, fmus, 1)),
+                              ("dask, 2 workers", lambda: engine(sweep, fmus, 2))):
+            got = measure()
+            got = got if isinstance(got, dict) else {"runs_per_s": got}
+            if got["runs_per_s"] > rows.get(name, 0.0):
+                rows[name], runs[name] = got["runs_per_s"], got
+    one, two = runs["dask, 1 worker"], runs["dask, 2 workers"]
     base = rows["serial loop"]
-    print(f"diver co-simulations at 10 ms steps ({os.cpu_count()} cores; {small} runs serial and Pool, "
-          f"{args.runs} on dask)")
-    print(f"{'':28s} {'runs/s':>9s} {'x serial loop':>14s}")
+    print(f"diver co-simulations at 10 ms steps ({os.cpu_count()} cores, load average {os.getloadavg()[0]:.1f}; "
+          f"{small} runs serial and Pool, {args.runs} on dask; best of {args.repeat} interleaved rounds)")
+    print(f"{'':28s} {'runs/s':>9s} {'x serial loop':>14s} {'CPU ms/run':>11s}")
     for name, rate in rows.items():
-        print(f"{name:28s} {rate:9.1f} {rate / base:14.2f}")
+        cpu = runs[name].get("cpu_per_run_s")
+        print(f"{name:28s} {rate:9.1f} {rate / base:14.2f} {'-' if cpu is None else f'{cpu * 1e3:.2f}':>11s}")
     per_run = 1.0 / rows["serial, instances reused"]
     overhead = 1.0 / rows["dask, 1 worker"] - per_run
+    cpu_run = runs["serial, instances reused"]["cpu_per_run_s"]
+    cpu_engine = one["cpu_per_run_s"] - cpu_run
+    print(f"CPU per run (the machine's load does not count): a worker's run {one['worker_cpu_per_run_s'] * 1e3:.2f} ms "
+          f"(= {1.0 / one['worker_cpu_per_run_s']:.0f} runs/s on a core of its own); the engine's own CPU per run "
+          f"(workers + client + scheduler - serial reused) {cpu_engine * 1e3:.2f} ms = {100 * cpu_engine / cpu_run:.1f} % "
+          f"of a run")
     print(f"speed-up 1 -> 2 workers: {two['runs_per_s'] / one['runs_per_s']:.2f}x; engine's own cost per run: "
           f"{overhead * 1e3:.2f} ms = {100 * overhead / per_run:.1f} % of a run ({per_run * 1e3:.2f} ms); "
           f"cluster start {one['cluster_start_s']:.1f} s (1 worker), {two['cluster_start_s']:.1f} s (2 workers)")
-    cf = engine(closed_form_sweep(folder, args.states), None, 2, merge=True)
+    cf = max((engine(closed_form_sweep(folder, args.states), None, 2, merge=True) for _ in range(args.repeat)),
+             key=lambda r: -r["with_output_s"])
     print(f"closed_form: {cf['runs']} states on {cf['workers']} workers: {cf['run_s']:.2f} s to the last part, "
           f"{cf['with_output_s']:.2f} s with runs.parquet written ({cf['runs'] / cf['with_output_s']:,.0f} states/s); "
           f"cluster start {cf['cluster_start_s']:.1f} s")
     print(f"result bytes per run (Parquet parts): cosim {two['part_bytes_per_run']:.0f} B ({two['chunks']} chunks of "
           f"50), closed_form {cf['part_bytes_per_run']:.1f} B")
-    numbers = {"cosim": rows, "dask_1": one, "dask_2": two, "closed_form": cf, "per_run_s": per_run,
+    numbers = {"cosim": rows, "details": runs, "dask_1": one, "dask_2": two, "closed_form": cf, "per_run_s": per_run,
                "engine_overhead_s": overhead}
     if args.json:
         args.json.write_text(json.dumps(numbers, indent=2) + "\n")

@@ -170,7 +170,8 @@ def _publish(folder, store, spec, engine: str, workers: int, progress, plot: boo
     from .summary import summarize_runs
 
     store.merge(folder.file("runs.parquet"))
-    table = pq.read_table(folder.file("runs.parquet"))
+    needed = ["run", *spec.names, "status", "message", "case", "k_shift", "T", "arrival_error"]
+    table = pq.read_table(folder.file("runs.parquet"), columns=needed)  # not the counters: 10^7 rows stay small
     wall = progress.wall_time_s if progress is not None else 0.0
     summary = summarize_runs(table, spec, engine=engine, workers=workers, wall_time_s=wall)
     folder.file("summary.json").write_text(json.dumps(summary, indent=2, allow_nan=False) + "\n")
