@@ -40,6 +40,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Mapping
 
+from controller.errors import FieldError
 from controller.body import BODY_RANGE, DIVER, Body, ParameterError
 from controller.canonical import MOTION_RANGE
 
@@ -63,7 +64,7 @@ __all__ = [
 ]
 
 
-class ProblemError(ValueError):
+class ProblemError(FieldError):
     """A problem file (or problem value) that cannot be used.
 
     ``field`` is the dotted name in the file (``motion.u_max``) or ``FILE`` for the file itself,
@@ -72,8 +73,11 @@ class ProblemError(ValueError):
     """
 
     def __init__(self, field: str, value: object, allowed: str, source: str | None = None):
-        self.field, self.value, self.allowed, self.source = field, value, allowed, source
-        super().__init__(f"`{field}` = {_show(value)}: {allowed}")
+        self.source = source
+        super().__init__(field, value, allowed)
+
+    def message(self) -> str:
+        return f"`{self.field}` = {_show(self.value)}: {self.allowed}"  # the value as TOML spells it
 
     def with_source(self, source: str | None) -> "ProblemError":
         return ProblemError(self.field, self.value, self.allowed, source)
@@ -318,7 +322,7 @@ SCHEMA: dict[str, Section] = {
 
 
 def schema_markdown(schema: Mapping[str, Section] = SCHEMA) -> str:
-    """The file format as a Markdown table (pasted into README.md; a test keeps the two equal)."""
+    """The file format as a Markdown table (pasted into docs/problem-files.md; a test keeps the two equal)."""
     rows = ["| key | unit | default | allowed | meaning |", "| --- | --- | --- | --- | --- |"]
     for name, section in schema.items():
         need = "required" if section.required else "optional"

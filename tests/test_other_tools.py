@@ -28,6 +28,7 @@ import numpy as np
 import pytest
 
 from importer_helpers import ANNOUNCED_CONNECTIONS, DIVER_PROBLEM, diver_solution, run_isolated, run_stock_host
+from fmu_fixtures import build_folder
 
 H = 0.01  # s: the issue's communication step
 T_END = 1.5  # s: past the arrival (T = 1.1878 s)
@@ -36,12 +37,11 @@ OBSERVED = {"plant": ["psi", "theta"], "controller": ["u", "phase", "t_arrival"]
 
 
 @pytest.fixture(scope="module")
-def built(tmp_path_factory):
-    """Both FMUs and acrobat.ssp as `acrobat build` writes them (build_scripts.build.build_all)."""
-    from build_scripts.build import build_all
-
-    out = build_all(tmp_path_factory.mktemp("build"))
-    return {"controller": out["AcrobatController"], "plant": out["AcrobatPlant"], "ssp": out["acrobat (SSP system)"]}
+def built():
+    """Both FMUs and acrobat.ssp as `acrobat build` writes them (build_scripts.build.build_all, once per
+    run: tests/fmu_fixtures.py)."""
+    out = build_folder()
+    return {"controller": out / "AcrobatController.fmu", "plant": out / "AcrobatPlant.fmu", "ssp": out / "acrobat.ssp"}
 
 
 @pytest.fixture(scope="module")
@@ -170,7 +170,7 @@ def test_feedback_under_a_jacobi_master_arrives_within_the_lag(step, built, tmp_
     """Feedback mode (the SSP's parameter set says feedback = true) in libcosim, a Jacobi master:
     each decision of the law reaches the plant one step late, so the arrival error is O(h): psi at
     the reported arrival lies within 2 u_max h of psi_r (two steps of joint motion: the grid and
-    the lag). Measured numbers are printed (README table)."""
+    the lag). Measured numbers are printed (the table of docs/other-tools.md)."""
     from acrobat.problem import diver_problem
     from build_scripts.build import write_system_ssp
 

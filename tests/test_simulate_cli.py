@@ -14,18 +14,16 @@ from pathlib import Path
 import pytest
 from fmpy.util import read_csv
 
+from fmu_fixtures import build_folder
+
 ROOT = Path(__file__).resolve().parents[1]
 ACROBAT = [sys.executable, "-m", "acrobat.cli"]
 SUMMARY_KEYS = {"arrival_time", "q_arrival", "q_r", "arrival_error", "switch_times", "events", "steps", "rollbacks", "wall_time_s"}
 
 
 @pytest.fixture(scope="module")
-def fmu_dir(tmp_path_factory):
-    from build_scripts.build import build_all
-
-    out = tmp_path_factory.mktemp("fmus")
-    build_all(out)
-    return out
+def fmu_dir():
+    return build_folder()  # `acrobat build`'s folder, built once per run (tests/fmu_fixtures.py)
 
 
 def acrobat(*args, cwd=ROOT):
@@ -47,7 +45,7 @@ def test_simulate_the_diver_writes_results_summary_and_pictures(tmp_path, fmu_di
     u, psi = table["controller.u"], table["plant.psi"]
     # the state is continuous across an event; u changes there (in schedule mode the controller's
     # outputs at a time event are its right values in both rows: FMI 2.0 co-simulation has no left
-    # limit of a time-driven output, see README)
+    # limit of a time-driven output, see docs/command-line.md)
     assert all(psi[i] == psi[i + 1] for i in same_time)
     assert [u[i - 1] != u[i + 1] for i in same_time] == [True, True]
     assert list(u[same_time + 1]) == [5.0, 0.0]

@@ -7,18 +7,19 @@ import json
 import sys
 from pathlib import Path
 
+from ..commands._common import EXIT_FAILED, EXIT_OK, add_debug
 from ..problem import ProblemError
 
-__all__ = ["add_parser", "run"]
+__all__ = ["NAME", "add_parser", "run"]
 
-EXIT_OK, EXIT_FAILED = 0, 1
+NAME = "sweep"
 #: every file ``acrobat sweep`` may publish into its output folder (an earlier sweep's extra pictures go)
 OUTPUT_NAMES = ("runs.parquet", "summary.json", "distribution.png", "by_parameter.png", "map.png", "region.png")
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
     p = subparsers.add_parser(
-        "sweep",
+        NAME,
         help="run a Monte Carlo or grid study of the co-simulation (or of the closed form) on Dask",
         description="Run every run of SWEEPFILE (a base problem and what varies; docs/sweeps.md) on a Dask cluster: "
         "a local one (one worker process per core) or --scheduler's. Rows go to DIR/parts as chunks finish; at the "
@@ -38,7 +39,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="with --run: print the row as one JSON object")
     p.add_argument("--fmu-dir", metavar="DIR", type=Path, default=Path("build", "fmus"),
                    help="where the FMUs are (built if stale; default build/fmus)")
-    p.add_argument("--debug", action="store_true", help="on error, also print the Python traceback")
+    add_debug(p)
     p.set_defaults(run=run)
     return p
 
