@@ -412,3 +412,11 @@ chunk = 10000
     assert table.num_rows == 200000 and np.array_equal(table.column("run").to_numpy(), np.arange(200000))
     assert table.column("status").unique().to_pylist() == ["ok"]
     assert math.isfinite(float(np.max(table.column("T").to_numpy())))
+
+
+def test_the_example_sweep_files_load():
+    from acrobat.sweep.spec import load_sweep
+
+    robustness = load_sweep(ROOT / "examples" / "sweeps" / "robustness.toml")
+    assert robustness.runs == 2**6 * 2 * 2 * 2  # the 64 corners of the +-10 % box x mode x margin x step
+    assert load_sweep(ROOT / "examples" / "sweeps" / "noise.toml").runs == 3 * 10 * 2
