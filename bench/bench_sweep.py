@@ -72,6 +72,9 @@ def _plain_run(run: int) -> float:
 
 
 def serial_loop(sweep: Path, fmus: dict, runs: int) -> dict:
+    import cosim
+
+    cosim.reuse_instances(False)  # a user's loop: a new instance every run (serial_reused turns reuse on)
     _pool_init(str(sweep), fmus)
     _plain_run(0)
     t, cpu = time.perf_counter(), time.process_time()

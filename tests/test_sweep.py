@@ -385,7 +385,7 @@ chunk = 4
     assert status == 0 and "nothing to run" in here.stderr and out.startswith("100 runs")
 
 
-def test_sigterm_stops_a_local_sweep_and_resume_finishes_it(tmp_path):
+def test_sigterm_stops_a_local_sweep_and_resume_finishes_it(tmp_path, capsys):
     sweep = write(tmp_path / "s.toml", f'''problem = "{DIVER}"
 [sweep]
 kind = "closed_form"
@@ -406,6 +406,10 @@ chunk = 10000
     assert cmd.returncode == 143 and "--resume" in stderr and len(stderr.strip().splitlines()) == 1, stderr
     on_disk = len(_parts(out))
     assert 2 <= on_disk < 20
+    changed = write(tmp_path / "changed.toml", sweep.read_text().replace("chunk = 10000", "chunk = 10000\nseed = 5"))
+    status, _ = here(capsys, "sweep", changed, "--out", out, "--resume")  # other runs: the parts are not theirs
+    assert status == 2 and "`--resume`" in here.stderr and "another folder" in here.stderr, here.stderr
+    assert len(_parts(out)) == on_disk
     res = acrobat("sweep", sweep, "--out", out, "--workers", "1", "--resume")
     assert res.returncode == 0, res.stderr
     table = pq.read_table(out / "runs.parquet", columns=["run", "status", "T"])

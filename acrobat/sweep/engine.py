@@ -60,8 +60,12 @@ class Engine:
         import dask
         from distributed import Client, LocalCluster
 
-        # a task holds its worker's thread for a chunk (seconds): not an unresponsive event loop
-        dask.config.set({"distributed.admin.tick.limit": "60s"})
+        # a task holds its worker's thread for a chunk (seconds): not an unresponsive event loop; the
+        # workers' statistical profiler (a stack sample every 10 ms) and a twice-a-second system
+        # monitor are CPU a sweep's runs would rather have (the local cluster's workers take this
+        # configuration; a remote cluster's workers keep their own)
+        dask.config.set({"distributed.admin.tick.limit": "60s", "distributed.worker.profile.enabled": False,
+                         "distributed.admin.system-monitor.interval": "5s"})
         if self.scheduler is None:
             n = self.n_workers or os.cpu_count() or 1
             self.cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
