@@ -424,3 +424,30 @@ def test_the_example_sweep_files_load():
     robustness = load_sweep(ROOT / "examples" / "sweeps" / "robustness.toml")
     assert robustness.runs == 2**6 * 2 * 2 * 2  # the 64 corners of the +-10 % box x mode x margin x step
     assert load_sweep(ROOT / "examples" / "sweeps" / "noise.toml").runs == 3 * 10 * 2
+
+
+def test_reused_instances_give_the_fresh_instances_rows_also_after_a_failed_run(built_fmus):
+    """cosim.reuse_instances: fmi2Reset and set up again gives the rows of a new instance, bit for bit,
+    also after a run that failed (the controller refused its target: an error logged, NaN outputs)."""
+    import hashlib
+
+    import cosim
+    from acrobat.problem import diver_problem
+    from acrobat.simulation import simulate_problem
+
+    def digest(run):
+        return hashlib.sha256(run.result.samples.tobytes()).hexdigest()
+
+    problem = diver_problem()
+    previous = cosim.reuse_instances(False)
+    try:
+        fresh = digest(simulate_problem(problem, built_fmus))
+        assert cosim.reuse_instances(True) is False
+        assert [digest(simulate_problem(problem, built_fmus)) for _ in range(3)] == [fresh] * 3
+        # psi_r = 3.0 beyond the fold line pi - 0.5: the controller FMU refuses it at initialization
+        with pytest.raises(cosim.MasterError) as err:
+            simulate_problem(problem, built_fmus, controller_parameters={"psi_r": 3.0, "fold_margin": 0.5})
+        assert err.value.status == "non-finite" and err.value.component == "controller"
+        assert digest(simulate_problem(problem, built_fmus)) == fresh
+    finally:
+        cosim.reuse_instances(previous)
