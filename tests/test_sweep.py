@@ -451,3 +451,20 @@ def test_reused_instances_give_the_fresh_instances_rows_also_after_a_failed_run(
         assert digest(simulate_problem(problem, built_fmus)) == fresh
     finally:
         cosim.reuse_instances(previous)
+
+
+@pytest.mark.parametrize("isolated", ["false", "true"])
+def test_a_run_over_its_wall_time_is_a_timeout_row(tmp_path, built_fmus, isolated):
+    from acrobat.sweep.spec import load_sweep
+    from acrobat.sweep.work import bundle_fmus, run_chunk
+
+    sweep = write(tmp_path / "s.toml", f'''problem = "{DIVER}"
+[sweep]
+max_wall_time = 0.05
+isolated = {isolated}
+[vary]
+"simulation.step" = [1e-5]
+''')  # 1.2e5 steps: several seconds, far over 0.05 s
+    row = run_chunk(load_sweep(sweep), bundle_fmus(built_fmus), 0, 1).to_pylist()[0]
+    assert row["status"] == "timeout" and "wall" in row["message"], row
+    assert row["arrival_error"] is None and row["wall_time_s"] < 30
