@@ -40,8 +40,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Mapping
 
+from build_scripts.system import PairSetup
+from controller import example
+from controller.body import BODY_RANGE, Body, ParameterError
 from controller.errors import FieldError
-from controller.body import BODY_RANGE, DIVER, Body, ParameterError
 from controller.canonical import MOTION_RANGE
 
 __all__ = [
@@ -338,49 +340,28 @@ def schema_markdown(schema: Mapping[str, Section] = SCHEMA) -> str:
 # --- the record ------------------------------------------------------------------------------------
 
 @dataclass(frozen=True)
-class Problem:
+class Problem(PairSetup):
     """One posture-control problem: the body, ``P0`` and ``u_max`` of (1), (13), the postures
     ``q0 = (psi0, theta0)``, ``q_r = (psi_r, theta_r)`` of (6), the CM's initial velocity ``v0``,
-    and the controller's ``target`` rule and Remark 1 ``fold_margin``.
+    and the controller's ``target`` rule and Remark 1 ``fold_margin`` (the fields of
+    :class:`build_scripts.system.PairSetup`, the system of the pair made from them), and how to
+    simulate it.
 
     Build it with :func:`load_problem` (checked) or :func:`diver_problem`.
     """
 
-    body: Body
-    P0: float
-    u_max: float
-    q0: tuple[float, float]
-    q_r: tuple[float, float]
-    v0: tuple[float, float] = (0.0, 0.0)
-    target: str = "nearest"
-    fold_margin: float = 0.0
-    #: the plant FMU's body when it differs from the controller's (``[plant_body]``), else None
-    plant_body: Body | None = None
-    #: ``[simulation]``: communication step, start and stop time (0: automatic), mode, master
+    #: ``[simulation]``: communication step, stop time (0: automatic) and master (start time and
+    #: mode: PairSetup's)
     step: float = 0.01
-    start_time: float = 0.0
     stop_time: float = 0.0
-    mode: str = "schedule"
     master: str = "event"
-    #: ``[robustness]``: the controller FMU's robust_margin, robust_settle and sensor noise
-    robust_margin: float = 0.0
-    robust_settle: bool = False
-    noise_std: float = 0.0
-    noise_seed: int = 0
-    noise_period: float = 1e-3
 
 
 def diver_problem() -> Problem:
-    """The paper's example (section III-B): the diver, ``P0 = 170``, ``u_m = 5``,
-    ``q0 = (0, pi/2)``, ``q_r = (0, 7 pi/2)``, ``V_X = 1.5``, ``V_Y = 1.8`` m/s."""
-    return Problem(
-        body=DIVER,
-        P0=170.0,
-        u_max=5.0,
-        q0=(0.0, math.pi / 2),
-        q_r=(0.0, 7 * math.pi / 2),
-        v0=(1.5, 1.8),
-    )
+    """The paper's example (section III-B, :mod:`controller.example`): the diver, ``P0 = 170``,
+    ``u_m = 5``, ``q0 = (0, pi/2)``, ``q_r = (0, 7 pi/2)``, ``V_X = 1.5``, ``V_Y = 1.8`` m/s."""
+    return Problem(body=example.BODY, P0=example.P0, u_max=example.U_MAX, q0=example.Q0, q_r=example.Q_R,
+                   v0=example.V0)
 
 
 # --- reading ---------------------------------------------------------------------------------------

@@ -1,4 +1,8 @@
-"""The co-simulation master: FMI 2.0 co-simulation FMUs on fmpy, event-exact.
+"""The co-simulation master: FMI 2.0 and FMI 3.0 co-simulation FMUs on fmpy, event-exact.
+
+The run's loop lives here; its parts are their own modules: the options (:mod:`cosim.options`),
+the plan compiler and generated step code (:mod:`cosim.plan`), event location
+(:mod:`cosim.events`), the state-saving policies (:mod:`cosim.saving`). docs/master.md maps them.
 
 Time grid
     Communication points t_n = t0 + n*h from an integer counter (never a running sum), the last one
@@ -23,6 +27,14 @@ Event rows
     FMI 2.0 co-simulation has no event mode, so an output that an FMU switches inside its own
     doStep shows its new value in both rows.
 
+FMI 3.0
+    An FMU offering event mode (``hasEventMode``) runs with it: at every event instant every such
+    FMU iterates fmi3UpdateDiscreteStates with the exchange to a fixed point (between the two
+    rows), and its ``nextEventTime`` is a time event. An FMU offering early return
+    (``mightReturnEarlyFromDoStep``) steps first; where it returns early the other FMUs are
+    stepped to that instant (kind 'internal' events). ``terminateSimulation`` ends the run
+    (status 'terminated'). What is used and refused: docs/master.md.
+
 State events
     Outputs named in ``state_event_outputs`` are switching functions. Contract: read after the
     exchange at each communication point, continuous in time between events, and changing sign at
@@ -35,20 +47,17 @@ State events
     from the saved state at the left end, so the accepted step is bit-identical to a replay.
 
 State saving policy (``state_saving``)
-    'always': fmi2GetFMUstate of every FMU before every step (simple, costs one get+free per FMU
-    per step). 'predict' (default): a snapshot is taken before a step only when the linear
-    extrapolation of a switching function over twice the step predicts a sign change, or after an
-    event, plus a checkpoint every ``checkpoint_interval`` steps. If a crossing comes without a
-    snapshot at the step start, the master restores the last checkpoint and replays the logged
-    steps (deterministic, so bit-identical) up to the step start. Both policies give the same
-    result; 'predict' saves the state-saving cost on most steps. 'checkpoint': checkpoints only
-    (every crossing is found by restore + replay; for switching functions that extrapolate badly).
-    Measured with two pythonfmu FMUs at 1 ms steps (bench/bench_master.py): 'predict' about 99k
-    steps/s, 'always' about 67k (a get+free of a pythonfmu state is about 2.5 us per FMU, a JSON
-    dump of its variables, plus the extra call overhead), fixed step about 110k.
+    'predict' (default), 'always' or 'checkpoint': when a snapshot is taken before a step, one
+    class each in :mod:`cosim.saving`. Every policy gives the same result; a crossing met without a
+    snapshot at the step start is found by restoring the last checkpoint and replaying the logged
+    steps (deterministic, so bit-identical). Measured with two pythonfmu FMUs at 1 ms steps
+    (bench/bench_master.py): 'predict' about 99k steps/s, 'always' about 67k (a get+free of a
+    pythonfmu state is about 2.5 us per FMU, a JSON dump of its variables, plus the extra call
+    overhead), fixed step about 110k.
 
 Speed
-    The per-step work (exchange, step, record row, switching-function read) is generated as
+    The per-step work (exchange, step, record row, switching-function read) is compiled
+    (:mod:`cosim.plan`) and generated as
     straight-line Python over prebuilt ctypes arrays and fmpy's loaded C functions (no per-step
     allocation in fmpy's wrappers). Inputs whose value did not change are not set again
     (``skip_unchanged_inputs``; after every rollback all are set). One fmi2Get<kind> per FMU and
@@ -56,7 +65,7 @@ Speed
     buffer that the rows and the event checks read; a feedthrough output is read a second time,
     after the inputs it follows are set, only when an input of its FMU was set in this exchange
     (otherwise the FMU saw no call since the first read: same value). The acrobat pair at 1 ms:
-    6 FMI calls per step (was 7), about 48 us per step against 52 (bench/bench_cosim.py).
+    6 FMI calls per step, about 48 us per step (bench/bench_cosim.py).
 
 Failures
     fmi2Discard: roll back and retry with half the step, down to ``min_step``, then
@@ -73,41 +82,40 @@ Failures
 """
 from __future__ import annotations
 
-import ctypes
 import logging
 import math
 import time as _time
-from typing import Callable, Mapping, Sequence
+from typing import Mapping
 
 from .errors import ConfigurationError, MasterError
-from .fmu import STATUS, FmuCallFailed, Unit
+from .events import crossed as _crossed
+from .events import exact_step, locate
+from .fmu import DO_STEP, STATUS, EarlyReturn, FmuCallFailed, TerminateRequested, Unit
 from .graph import exchange_waves
+from .options import GRID_RESOLUTION, Options, ProgressCallback  # noqa: F401  (GRID_RESOLUTION: public here too)
+from .plan import BadOutput, NonFiniteInput, compile_plan, generate, step_order
 from .result import Event, OutputError, Result, make_samples
+from .saving import policy
 from .system import System
 
-ProgressCallback = Callable[[float, float], object]
+__all__ = ["simulate", "Master", "StopRequest", "exact_step", "Options"]
 
-#: The shortest step accepted, in spacings of doubles at the run's largest |time|: every grid point
-#: t0 + n*h distinct and every step exact to 2**-20 (1e-6) of itself. Larger times with shorter
-#: steps are refused (start_time = 1e16 with h = 0.01 would give one time for every row).
-GRID_RESOLUTION = 2 ** 20
 _log = logging.getLogger("cosim")
-#: generated step code by source text (names only, no values: a repeated run reuses the code object)
-_COMPILED: dict[str, object] = {}
+
+#: rounds of fmi3UpdateDiscreteStates + exchange at one event instant before the master gives up
+MAX_EVENT_ITERATIONS = 100
 
 
-def simulate(system: System, *, stop_time: float, step_size: float, start_time: float = 0.0,
-             output_interval: float | None = None, record: Sequence[str] | None = None,
-             events: bool = True,
-             time_event_outputs: Mapping[str, str | Sequence[str]] | None = None,
-             state_event_outputs: Mapping[str, str | Sequence[str] | Mapping[str, int]] | None = None,
-             event_tolerance: float | None = None, min_step: float | None = None,
-             state_saving: str = "predict", checkpoint_interval: int = 100,
-             respect_terminated: bool = False, max_wall_time: float | None = None,
-             progress: ProgressCallback | None = None, log_lines: int = 50,
-             skip_unchanged_inputs: bool = True, validate: bool = True,
-             sink=None, keep_samples: bool = True, flush_interval: float = 0.25, stop=None) -> Result:
+def simulate(system: System, **options) -> Result:
     """Run ``system`` from ``start_time`` to ``stop_time`` and return a :class:`Result`.
+
+    The options (keywords, checked as one :class:`cosim.options.Options`; an unknown one is a
+    TypeError naming it): ``stop_time`` and ``step_size`` (required), ``start_time`` (0.0),
+    ``output_interval``, ``record``, ``events`` (True), ``time_event_outputs``,
+    ``state_event_outputs``, ``event_tolerance``, ``min_step``, ``state_saving`` ('predict'),
+    ``checkpoint_interval`` (100), ``respect_terminated`` (False), ``max_wall_time``,
+    ``progress``, ``log_lines`` (50), ``skip_unchanged_inputs`` (True), ``validate`` (True),
+    ``sink``, ``keep_samples`` (True), ``flush_interval`` (0.25 s), ``stop``.
 
     ``step_size``: the communication grid step h, also the longest step taken. ``output_interval``:
     a multiple of h (default h). ``record``: 'comp.var' names to record (default: every output).
@@ -117,10 +125,12 @@ def simulate(system: System, *, stop_time: float, step_size: float, start_time: 
     with direction -1 (falling only), +1 (rising only) or 0 (either). ``event_tolerance``: width
     of the final bracket in seconds (default 1e-12 s, or 4 spacings of doubles at the largest time
     if that is wider; a smaller value is refused). ``min_step``: shortest retry after fmi2Discard (default
-    h / 2**20). ``respect_terminated``: stop on a Discard whose fmi2Terminated status is true (the
+    h / 2**20). ``state_saving``: 'predict', 'always' or 'checkpoint' (:mod:`cosim.saving`), with a
+    checkpoint every ``checkpoint_interval`` steps. ``respect_terminated``: stop on a Discard whose fmi2Terminated status is true (the
     FMI 2.0 reading; pythonfmu sets it on every Discard, so the default retries). ``max_wall_time``:
     seconds of wall clock after which the run stops with :class:`MasterError` (checked before
     every step). ``progress(t, stop_time)``: called about every 1 % of simulated time.
+    ``log_lines``: the FMU log lines kept per FMU (for error messages).
     ``skip_unchanged_inputs``: no fmi2Set call for inputs whose values equal the ones set last (an
     input keeps its value, FMI 2.0 section 4.2.1); set False for FMUs whose setters do more than
     store the value. After every rollback all inputs are set again. ``validate``: check each
@@ -136,24 +146,13 @@ def simulate(system: System, *, stop_time: float, step_size: float, start_time: 
     true, ends the run at the next step boundary with status 'interrupted' (set it from a signal
     handler: nothing is raised inside an FMU call).
     """
-    return Master(system, stop_time=stop_time, step_size=step_size, start_time=start_time,
-                  output_interval=output_interval, record=record, events=events,
-                  time_event_outputs=time_event_outputs, state_event_outputs=state_event_outputs,
-                  event_tolerance=event_tolerance, min_step=min_step, state_saving=state_saving,
-                  checkpoint_interval=checkpoint_interval, respect_terminated=respect_terminated,
-                  max_wall_time=max_wall_time, progress=progress, log_lines=log_lines,
-                  skip_unchanged_inputs=skip_unchanged_inputs, validate=validate, sink=sink,
-                  keep_samples=keep_samples, flush_interval=flush_interval, stop=stop).run()
+    _check_system(system)
+    return Master(system, Options.from_keywords("simulate", options)).run()
 
 
-def _number(field: str, value, *, positive=False, allow_none=False):
-    if value is None and allow_none:
-        return None
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(float(value)):
-        raise ConfigurationError(field, value, "must be a finite number")
-    if positive and value <= 0:
-        raise ConfigurationError(field, value, "must be > 0")
-    return float(value)
+def _check_system(system) -> None:
+    if not isinstance(system, System):
+        raise ConfigurationError("system", type(system).__name__, "must be a cosim.System")
 
 
 def _check_parameter(unit: Unit, var: str, value, field: str) -> None:
@@ -194,84 +193,28 @@ def _declared_bounds(v) -> tuple[float, float]:
     return bound("min", -math.inf), bound("max", math.inf)
 
 
-def exact_step(t: float, t_end: float) -> float:
-    """A step h > 0 with ``t + h == t_end`` in floating point whenever such an h exists."""
-    h = t_end - t
-    for _ in range(4):
-        s = t + h
-        if s == t_end:
-            break
-        h = math.nextafter(h, math.inf if s < t_end else -math.inf)
-    return h
-
-
 class Master:
     """A compiled co-simulation: see :func:`simulate` for the options. ``run()`` may be called once."""
 
-    def __init__(self, system: System, *, stop_time: float, step_size: float, start_time: float = 0.0,
-                 output_interval: float | None = None, record: Sequence[str] | None = None,
-                 events: bool = True, time_event_outputs=None, state_event_outputs=None,
-                 event_tolerance: float | None = None, min_step: float | None = None,
-                 state_saving: str = "predict", checkpoint_interval: int = 100,
-                 respect_terminated: bool = False, max_wall_time: float | None = None,
-                 progress: ProgressCallback | None = None, log_lines: int = 50,
-                 skip_unchanged_inputs: bool = True, validate: bool = True,
-                 sink=None, keep_samples: bool = True, flush_interval: float = 0.25, stop=None):
-        if not isinstance(system, System):
-            raise ConfigurationError("system", type(system).__name__, "must be a cosim.System")
+    def __init__(self, system: System, options: Options | None = None, **keywords):
+        _check_system(system)
+        if options is None:
+            options = Options.from_keywords("Master", keywords)
+        elif keywords or not isinstance(options, Options):
+            raise TypeError("Master(system, options) takes a cosim.options.Options and no further keywords")
         self.system = system
-        self.t0 = _number("start_time", start_time)
-        self.t_stop = _number("stop_time", stop_time)
-        if self.t_stop <= self.t0:
-            raise ConfigurationError("stop_time", stop_time, f"must be > start_time = {start_time}")
-        self.h = _number("step_size", step_size, positive=True)
-        t_big = max(abs(self.t0), abs(self.t_stop))
-        spacing = math.ulp(t_big)
-        if self.h < GRID_RESOLUTION * spacing:
-            raise ConfigurationError("step_size", step_size,
-                                     f"too short for times up to {t_big!r} s, where doubles are {spacing!r} s apart: "
-                                     f"the grid t0 + n*h needs h >= {GRID_RESOLUTION * spacing!r} s there ({GRID_RESOLUTION} "
-                                     "spacings, every step exact to 1e-6); use a longer step or a start time nearer 0")
-        span = self.t_stop - self.t0
-        n = span / self.h
-        self.n_steps = max(1, round(n)) if abs(n - round(n)) <= 1e-9 * max(1.0, n) else math.ceil(n)
-        oi = self.h if output_interval is None else _number("output_interval", output_interval, positive=True)
-        k = oi / self.h
-        if abs(k - round(k)) > 1e-9 * max(1.0, k) or round(k) < 1:
-            raise ConfigurationError("output_interval", output_interval, f"must be a whole multiple of step_size = {step_size}")
-        self.record_every = int(round(k))
-        self.events_on = bool(events)
-        tol_floor = 4.0 * spacing
-        if event_tolerance is None:
-            event_tolerance = max(1e-12, tol_floor)
-        self.tol = _number("event_tolerance", event_tolerance, positive=True)
-        if self.tol < tol_floor:
-            raise ConfigurationError("event_tolerance", event_tolerance,
-                                     f"smaller than 4 spacings of doubles at t = {t_big!r} s: needs >= {tol_floor!r} s "
-                                     "(an event cannot be bracketed closer than the time can be written)")
-        self.min_step = self.h / 2.0 ** 20 if min_step is None else _number("min_step", min_step, positive=True)
-        if state_saving not in ("predict", "always", "checkpoint"):
-            raise ConfigurationError("state_saving", state_saving, "must be 'predict', 'always' or 'checkpoint'")
-        self.state_saving = state_saving
-        if isinstance(checkpoint_interval, bool) or not isinstance(checkpoint_interval, int) or checkpoint_interval < 1:
-            raise ConfigurationError("checkpoint_interval", checkpoint_interval, "must be an int >= 1")
-        self.checkpoint_interval = checkpoint_interval
-        self.respect_terminated = bool(respect_terminated)
-        self.max_wall_time = _number("max_wall_time", max_wall_time, positive=True, allow_none=True)
-        if progress is not None and not callable(progress):
-            raise ConfigurationError("progress", progress, "must be callable(t, stop_time)")
-        self.progress = progress
-        self.skip_unchanged_inputs = bool(skip_unchanged_inputs)
-        if sink is not None and not callable(getattr(sink, "write", None)):
-            raise ConfigurationError("sink", sink, "must have a write(rows) method")
-        self.sink = sink
-        self.keep_samples = bool(keep_samples) or sink is None
-        self.flush_interval = _number("flush_interval", flush_interval, positive=True)
-        if stop is not None and not hasattr(stop, "requested"):
-            raise ConfigurationError("stop", stop, "must have a `requested` attribute (e.g. cosim.StopRequest())")
-        self.stop = stop
+        self.options = o = options
+        self.t0, self.t_stop, self.h = o.start_time, o.stop_time, o.step_size
+        self.n_steps, self.record_every = o.n_steps, o.record_every
+        self.events_on, self.tol, self.min_step = o.events, o.tolerance, o.shortest_step
+        self.state_saving, self.checkpoint_interval = o.state_saving, o.checkpoint_interval
+        self.respect_terminated, self.max_wall_time = o.respect_terminated, o.max_wall_time
+        self.progress, self.skip_unchanged_inputs = o.progress, o.skip_unchanged_inputs
+        self.sink, self.keep_samples, self.flush_interval, self.stop = o.sink, o.keep_samples, o.flush_interval, o.stop
         self._ran = False
         self._exchange_time = [self.t0]
+        log_lines, validate = o.log_lines, o.validate
+        time_event_outputs, state_event_outputs, record = o.time_event_outputs, o.state_event_outputs, o.record
 
         router: dict = {}
         self.units = [Unit(c.name, c.fmu_path, log_lines, router, validate) for c in system.components]
@@ -305,7 +248,7 @@ class Master:
         self.state_event_vars = self._event_names("state_event_outputs", state_event_outputs, directions=True)
 
         if record is None:
-            record = [f"{u.name}.{o}" for u in self.units for o in u.outputs if u.kind(o) in ("Real", "Integer", "Boolean")]
+            record = [f"{u.name}.{o}" for u in self.units for o in u.scalar_outputs]
         self.record_names = []
         for name in record:
             comp, _, var = str(name).partition(".")
@@ -329,7 +272,13 @@ class Master:
         can_vary = all(u.variable_step for u in self.units)
         can_save = all(u.can_save_state for u in self.units)
         self.notes: list[str] = []
-        self.time_events_on = self.events_on and bool(self.time_event_vars) and can_vary
+        # FMI 3.0: event mode and early return where offered, for a run with events on a grid that can vary
+        for u in self.units:
+            u.event_mode = self.events_on and can_vary and u.has_event_mode
+            u.early_return = self.events_on and can_vary and u.can_return_early
+        self.event_mode_units = [u for u in self.units if u.event_mode]
+        self.step_order = step_order(self.units)
+        self.time_events_on = self.events_on and bool(self.time_event_vars or self.event_mode_units) and can_vary
         self.locate_on = self.events_on and bool(self.state_event_vars) and can_vary and can_save
         self.discard_retry = can_save
         if self.events_on and self.time_event_vars and not can_vary:
@@ -339,6 +288,11 @@ class Master:
             self.notes.append("state events only seen at step ends: an FMU cannot vary its step or save its state ("
                               + ", ".join(u.name for u in self.units if not (u.variable_step and u.can_save_state))
                               + "; build pythonfmu FMUs with --handle-state)")
+        offered = [u.name for u in self.units if u.has_event_mode or u.can_return_early]
+        if self.events_on and offered and not can_vary:
+            self.notes.append("FMI 3.0 event mode and early return not used: an FMU cannot handle variable "
+                              "communication steps (" + ", ".join(u.name for u in self.units if not u.variable_step)
+                              + ")")
         for note in self.notes:
             _log.warning("%s", note)
 
@@ -361,7 +315,7 @@ class Master:
                 items = {n: 0 for n in names}
             for var, d in items.items():
                 v = self.by_name[comp].variable(var, field)
-                if v.causality != "output" or v.type != "Real":
+                if v.causality != "output" or self.by_name[comp].kind(var) != "Real":
                     raise ConfigurationError(field, f"{comp}.{var}", f"must be a Real output (is {v.type} {v.causality})")
                 if d not in (-1, 0, 1):
                     raise ConfigurationError(f"{field}[{comp!r}][{var!r}]", d, "direction must be -1, 0 or +1")
@@ -370,199 +324,18 @@ class Master:
 
     # ------------------------------------------------------------------------------------------
     def _compile(self):
-        """Prebuilt ctypes calls: exchange plan, left-value capture, record columns, event slots.
-
-        One fmi2Get<kind> per FMU and kind reads, in the first wave that reads that FMU's values of
-        that kind, also every output of that kind read in a later wave (the feedthrough outputs, into
-        the tail of the same buffer). A later wave reads them again (into that tail) only when an
-        input of the FMU was set since: an FMU left untouched between two reads returns the same
-        values (nothing but gets happens to it in between), so a step on which no input of the FMU
-        changed (``skip_unchanged_inputs``) saves the second call."""
-        slot = {}            # (comp, var) -> (buffer, index) of the latest value read
-        plan = []            # (is_set, fn, component, vr, n, buffer, copies, unit, reset flag, test flag)
-        gets_only = []
-        groups_in_order = []  # (is_get, comp, kind, names) per wave and group, in exchange order
-        for wave in self.waves:
-            groups: dict = {}
-            for kind_op, comp, var in wave:
-                u = self.by_name[comp]
-                groups.setdefault((comp, u.kind(var)), []).append(var)
-            for (comp, kind), names in groups.items():
-                groups_in_order.append((wave[0][0] == "get", comp, kind, names))
-        later: dict = {}     # (comp, kind) -> names read in later waves (appended to the first read)
-        first: dict = {}
-        for g, (is_get, comp, kind, names) in enumerate(groups_in_order):
-            if is_get:
-                if (comp, kind) in first:
-                    later[(comp, kind)] += names
-                else:
-                    first[(comp, kind)] = g
-                    later[(comp, kind)] = []
-        flags = {key: f"D{k}" for k, key in enumerate(first) if later[key]}  # "an input was set since the read"
-        offset: dict = {}    # (comp, kind) -> (buffer, next free index in its tail)
-        for g, (is_get, comp, kind, names) in enumerate(groups_in_order):
-            u = self.by_name[comp]
-            vrs = [u.variables[n].valueReference for n in names]
-            if is_get and first[(comp, kind)] == g:
-                tail = later[(comp, kind)]
-                fn, c, vr, n, buf = u.getter(kind, vrs + [u.variables[n_].valueReference for n_ in tail])
-                for i, name in enumerate(names + tail):
-                    slot[(comp, name)] = (buf, i)
-                offset[(comp, kind)] = (buf, len(names))
-                op = (False, fn, c, vr, n, buf, (), u, flags.get((comp, kind)), None)
-                plan.append(op)
-                gets_only.append(op)
-            elif is_get:
-                buf0, start = offset[(comp, kind)]
-                fn, c, vr, n, _own = u.getter(kind, vrs)
-                view = (buf0._type_ * n).from_buffer(buf0, start * ctypes.sizeof(buf0._type_))
-                offset[(comp, kind)] = (buf0, start + n)
-                plan.append((False, fn, c, vr, n, view, (), u, None, flags[(comp, kind)]))
-            else:
-                fn, c, vr, n, buf = u.setter(kind, vrs)
-                copies = []
-                for i, name in enumerate(names):
-                    sc, sv = next((a, b) for a, b, dc, dv in self.connections if dc == comp and dv == name)
-                    sbuf, si = slot[(sc, sv)]
-                    copies.append((i, sbuf, si) + self.transforms[(comp, name)])
-                marks = tuple(f for (fc, _k), f in flags.items() if fc == comp)
-                plan.append((True, fn, c, vr, n, buf, tuple(copies), u, marks, None))
-        self.plan = plan
-        self.gets_only = gets_only
-        extra: dict = {}
-        for name in self.record_names:
-            comp, var = name.split(".", 1)
-            if (comp, var) not in slot:
-                u = self.by_name[comp]
-                extra.setdefault((comp, u.kind(var)), []).append(var)
-        self.extra_gets = []
-        for (comp, kind), names in extra.items():
-            u = self.by_name[comp]
-            fn, c, vr, n, buf = u.getter(kind, [u.variables[n_].valueReference for n_ in names])
-            for i, name in enumerate(names):
-                slot[(comp, name)] = (buf, i)
-            self.extra_gets.append((False, fn, c, vr, n, buf, (), u, None, None))
-        self.record_slots = [slot[tuple(n.split(".", 1))] for n in self.record_names]
-        self.te_slots = [slot[(c, v)] + (c, v) for c, v in self.time_event_vars]
-        self.se_slots = [slot[(c, v)] + (c, v, d) for c, v, d in self.state_event_vars]
+        """The exchange plan and the read slots (:func:`cosim.plan.compile_plan`)."""
+        p = self._plan = compile_plan(self.by_name, self.waves, self.connections, self.transforms, self.record_names,
+                                      self.time_event_vars, self.state_event_vars)
+        self.plan, self.gets_only, self.extra_gets = p.exchange, p.gets_only, p.extra_gets
+        self.record_slots, self.te_slots, self.se_slots = p.record_slots, p.te_slots, p.se_slots
+        # FMI 3.0 event mode: the nextEventTime of fmi3UpdateDiscreteStates announces a time event
+        self.own_te_slots = [(u.next_event, 0, u.name, "nextEventTime") for u in self.event_mode_units]
 
     def _codegen(self):
-        """Straight-line Python for the per-step work (no loops, no tuple unpacking): the exchange
-        plan, the left-value capture, the record row, the switching-function read and the step of
-        every FMU, each a generated function over prebuilt ctypes objects."""
-        env = {"FmuCallFailed": FmuCallFailed}
-
-        def fail_fn(u):
-            def fail(name, st):
-                u.status = max(u.status, st)
-                raise FmuCallFailed(u, name, st)
-            return fail
-
-        skip = self.skip_unchanged_inputs
-        clock = self._exchange_time  # [t] of the values being exchanged (set by step_all/advance)
-        env["T"] = clock
-
-        def nonfinite_fn(dst_unit, vr):
-            names = {v.valueReference: v.name for v in dst_unit.md.modelVariables}
-
-            def nonfinite(i, value):
-                dst_var = names[vr[i]]
-                sc, sv = next((a, b) for a, b, dc, dv in self.connections if dc == dst_unit.name and dv == dst_var)
-                raise _NonFinite(sc, sv, dst_unit.name, dst_var, value, clock[0])
-            return nonfinite
-
-        vr_names = {u.name: {v.valueReference: v.name for v in u.md.modelVariables} for u in self.units}
-        time_event_vars = set(self.time_event_vars)
-        env["NEGINF"] = -math.inf
-
-        def bad_output_fn(unit, vr, n, buf, announcing):
-            names = vr_names[unit.name]
-
-            def bad_output():
-                i = next(i for i in range(n) if not (math.isfinite(buf[i]) or (i in announcing and buf[i] == math.inf)))
-                raise _BadOutput(unit.name, names[vr[i]], buf[i], clock[0])
-            return bad_output
-
-        def exchange_src(fname, ops):
-            lines = [f"def {fname}():", "    global FORCE"]
-            for k, (is_set, fn, c, vr, n, buf, copies, u, reset, test) in enumerate(ops):
-                key = f"{fname}_{k}"
-                env.update({f"f_{key}": fn, f"c_{key}": c, f"v_{key}": vr, f"b_{key}": buf, f"x_{key}": fail_fn(u)})
-                ind = "    "
-                if test is not None:  # a later read: only if an input of this FMU was set since the first
-                    if fname == "xgets":
-                        continue  # the first read of xgets got these too, with no set in between
-                    lines.append(f"    if {test}:")
-                    ind = "        "
-                if is_set:
-                    values = []
-                    for i, sbuf, si, factor, offset in copies:
-                        env[f"s_{key}_{i}"] = sbuf
-                        v = f"s_{key}_{i}[{si}]"
-                        if factor != 1.0:
-                            v = f"{factor!r} * {v}"
-                        if offset != 0.0:
-                            v = f"({v} + {offset!r})"
-                        values.append((i, v))
-                    if skip:  # the set buffer still holds the values set last time
-                        cond = " or ".join(f"b_{key}[{i}] != {v}" for i, v in values)
-                        lines.append(f"    if FORCE or {cond}:")
-                        ind = "        "
-                    for i, v in values:
-                        lines.append(f"{ind}b_{key}[{i}] = {v}")
-                    if fn.__name__ == "fmi2SetReal":  # x - x is 0.0 for every finite x, NaN for NaN and inf
-                        env[f"n_{key}"] = nonfinite_fn(u, vr)
-                        for i, _v in values:
-                            lines.append(f"{ind}if b_{key}[{i}] - b_{key}[{i}] != 0.0: n_{key}({i}, b_{key}[{i}])")
-                lines.append(f"{ind}st = f_{key}(c_{key}, v_{key}, {n}, b_{key})")
-                lines.append(f"{ind}if st > 1: x_{key}({fn.__name__!r}, st)")
-                if not is_set and fn.__name__ == "fmi2GetReal":  # x * 0.0 is 0.0 for finite x, NaN otherwise
-                    announcing = [i for i in range(n) if (u.name, vr_names[u.name][vr[i]]) in time_event_vars]
-                    env[f"o_{key}"] = bad_output_fn(u, vr, n, buf, announcing)
-                    probe = " + ".join(f"b_{key}[{i}] * 0.0" for i in range(n) if i not in announcing)
-                    tests = [f"{probe} != 0.0"] if probe else []
-                    tests += [f"not b_{key}[{i}] > NEGINF" for i in announcing]  # +inf: no event announced
-                    lines.append(f"{ind}if {' or '.join(tests)}: o_{key}()")
-                if is_set:
-                    lines.extend(f"{ind}{f} = True" for f in reset)
-                elif reset is not None and fname != "xgets":
-                    lines.append(f"{ind}{reset} = False")
-            if fname == "xplan":
-                lines.append("    FORCE = False")
-            lines.append("    return None")
-            return "\n".join(lines)
-
-        env["FORCE"] = True
-
-        src = [exchange_src("xplan", self.plan), exchange_src("xgets", self.gets_only),
-               exchange_src("xextra", self.extra_gets)]
-        cols = []
-        for j, (b, i) in enumerate(self.record_slots):
-            env[f"r_{j}"] = b
-            cols.append(f"r_{j}[{i}]")
-        src.append("def row(t):\n" + ("    xextra()\n" if self.extra_gets else "") +
-                   f"    return [t, {', '.join(cols)}]")
-        svals = []
-        for j, (b, i, *_rest) in enumerate(self.se_slots):
-            env[f"z_{j}"] = b
-            svals.append(f"z_{j}[{i}]")
-        src.append(f"def read_s():\n    return [{', '.join(svals)}]")
-        lines = ["def step_all(t, h):", "    T[0] = t + h"]
-        for k, u in enumerate(self.units):
-            env.update({f"d_{k}": u.do_step_fn, f"dc_{k}": u.component, f"dx_{k}": fail_fn(u)})
-            lines.append(f"    st = d_{k}(dc_{k}, t, h, {self._no_set_prior})")
-            lines.append(f"    if st > 1: dx_{k}('fmi2DoStep', st)")
-        src.append("\n".join(lines))
-        # advance(t, h): step_all then xplan, inlined into one function (one Python call per step)
-        xplan_body = src[0].split("\n")[2:]  # without the def line and the global statement
-        src.append("def advance(t, h):\n    global FORCE\n" + "\n".join(lines[1:]) + "\n" + "\n".join(xplan_body))
-        text = "\n\n".join(src) + "\n"
-        code = _COMPILED.get(text)
-        if code is None:  # the same system compiles to the same text: compiled once per process
-            code = _COMPILED[text] = compile(text, "<cosim-generated>", "exec")
-            if len(_COMPILED) > 64:
-                _COMPILED.pop(next(iter(_COMPILED)))
-        exec(code, env)
+        """The generated per-step functions (:func:`cosim.plan.generate`)."""
+        env = generate(self._plan, self.units, self.connections, self.time_event_vars, self.skip_unchanged_inputs,
+                       self._exchange_time, self._no_set_prior, self._pending)
         self._env = env  # env["FORCE"] = True makes the next exchange set every input (after a rollback)
         self._xplan, self._xgets, self._row_fn = env["xplan"], env["xgets"], env["row"]
         self._read_s, self._step_all, self._advance = env["read_s"], env["step_all"], env["advance"]
@@ -587,6 +360,7 @@ class Master:
 
     def _rollback_to_snapshot(self):
         self._env["FORCE"] = True  # the restored FMUs hold the inputs of the snapshot, not the last ones set
+        self._pending.clear()  # an FMU's request for event handling went with the step rolled back
         for k, u in enumerate(self.units):
             u.restore_state(self._snap[k])
         self.result.rollbacks += 1
@@ -603,67 +377,15 @@ class Master:
             self._step_all(tt, hh)
             self._xplan()
             self.result.replayed_steps += 1
+        self._pending.clear()
         self._snapshot(t)
 
     # -- stepping ---------------------------------------------------------------------------------
     def _locate(self, t_a, t_b, sa, sb, first_guess=None):
-        """Bracket the first sign change in (t_a, t_b] (Illinois regula falsi, bisection safeguard).
-
-        The FMUs are at t_b after the exchange on entry; on return they are at the right end b of a
-        bracket narrower than the tolerance, exchanged, and the left row at b is returned too.
-        ``first_guess``: the first trial time (used when the step ended at a time event: a
-        switching function that changes sign exactly there is settled by one trial at
-        ``t_b - tol`` instead of a bisection towards a root that is the step end itself)."""
+        """Bracket the first sign change in (t_a, t_b] (:func:`cosim.events.locate`), from a
+        snapshot at t_a (restored and replayed to if the last one is older)."""
         self._ensure_snapshot_at(t_a)
-        dirs = [d for *_, d in self.se_slots]
-        a, b, fa, fb = t_a, t_b, list(sa), list(sb)
-        wa = wb = 1.0
-        last_side = 0
-        widths = [b - a]
-        for _ in range(200):
-            if b - a <= self.tol:
-                break
-            c = None
-            for i, d in enumerate(dirs):
-                if _crossed(fa[i], fb[i], d):
-                    ya, yb = fa[i] * wa, fb[i] * wb
-                    ci = a + (b - a) * (ya / (ya - yb)) if ya != yb else 0.5 * (a + b)
-                    c = ci if c is None else min(c, ci)
-            if len(widths) >= 3 and widths[-1] > 0.5 * widths[-2]:
-                c = 0.5 * (a + b)  # the last step did not halve the bracket (a jump in s?): bisect
-            if c is None or not (c == c):
-                c = 0.5 * (a + b)
-            if first_guess is not None and len(widths) == 1:
-                c = first_guess
-            q = 0.25 * self.tol
-            c = min(max(c, a + q), b - q)
-            self._rollback_to_snapshot()
-            h = exact_step(t_a, c)
-            self._step_all(t_a, h)
-            c = t_a + h
-            self._xplan()
-            fc = self._s_values()
-            if any(_crossed(fa[i], fc[i], d) for i, d in enumerate(dirs)):
-                b, fb = c, fc
-                wb = 1.0
-                wa = wa * 0.5 if last_side == -1 else 1.0
-                last_side = -1
-            else:
-                a, fa = c, fc
-                wa = 1.0
-                wb = wb * 0.5 if last_side == 1 else 1.0
-                last_side = 1
-            widths.append(b - a)
-        # final: step from t_a to b once more, capture the left values, exchange
-        self._rollback_to_snapshot()
-        h = exact_step(t_a, b)
-        self._step_all(t_a, h)
-        b = t_a + h
-        left = self._left_row(b)
-        self._xplan()
-        fb = self._s_values()
-        crossed = [i for i, d in enumerate(dirs) if _crossed(sa[i], fb[i], d)]
-        return b, h, left, fb, crossed
+        return locate(_Stepper(self), t_a, t_b, sa, sb, [d for *_, d in self.se_slots], self.tol, first_guess)
 
     # ------------------------------------------------------------------------------------------
     def run(self) -> Result:
@@ -680,6 +402,7 @@ class Master:
         self._snap = None
         self._snap_t = None
         self._replay = []
+        self._pending = []          # FMI 3.0 FMUs that asked for event handling in the last step
         saving = self.locate_on or (self.events_on and self.discard_retry)
         self._no_set_prior = 0 if saving else 1
         t = self._t = self.t0
@@ -696,22 +419,35 @@ class Master:
                 for u in self.units:
                     u.exit_initialization()
                 self._xplan()
+                if self.event_mode_units:  # FMI 3.0 with event mode: out of initialization into event mode
+                    self._event_iteration(t, enter=False)
                 self.rows.append(self._row(t))
                 self._loop(wall0)
             except FmuCallFailed as e:
                 u = e.unit
                 u.status = max(u.status, e.status)
-                raise MasterError(f"{e.function} of `{u.name}` returned fmi2{STATUS[e.status]} at t = {self._t!r} s",
+                raise MasterError(f"{e.function} of `{u.name}` returned {u.prefix}{STATUS[e.status]} at t = {self._t!r} s",
                                   status=STATUS[e.status].lower(), component=u.name, function=e.function,
                                   time=self._t, log=list(u.log)) from None
-            except _BadOutput as e:
+            except TerminateRequested as e:
+                u = e.unit
+                raise MasterError(f"`{u.name}` set terminateSimulation in {e.function} at t = {e.time!r} s: the run "
+                                  "ends there (rows before are kept)", status="terminated", component=u.name,
+                                  function=e.function, time=e.time, log=list(u.log)) from None
+            except EarlyReturn as e:  # outside a step of the loop: while replaying, locating or retrying
+                u = e.unit
+                raise MasterError(f"`{u.name}` returned early from fmi3DoStep at t = {e.time!r} s in a step the master "
+                                  "was replaying, bracketing a state event or retrying after a Discard: not supported "
+                                  "(an early return is synchronised only in a step of the grid)", status="event",
+                                  component=u.name, function="fmi3DoStep", time=e.time, log=list(u.log)) from None
+            except BadOutput as e:
                 u = self.by_name[e.comp]
                 raise MasterError(f"output `{e.comp}.{e.var}` = {e.value!r} at t = {e.time!r} s: an error of `{e.comp}` "
                                   "(FMU outputs must be finite); the run stopped, rows before are kept",
                                   status="non-finite",
                                   component=e.comp, function="fmi2GetReal", time=e.time,
                                   log=list(u.log) or ["(the FMU logged nothing)"]) from None
-            except _NonFinite as e:
+            except NonFiniteInput as e:
                 src = self.by_name[e.src_comp]
                 raise MasterError(f"output `{e.src_comp}.{e.src_var}` = {e.value!r} at t = {e.time!r} s cannot drive "
                                   f"`{e.dst_comp}.{e.dst_var}`: connections carry finite values only (the run "
@@ -819,9 +555,9 @@ class Master:
         time_events = self.time_events_on
         locate = self.locate_on
         watch_s = bool(se)
-        always = self.state_saving == "always"
-        predict = locate and self.state_saving == "predict"
         snap_needed = locate or (self.events_on and self.discard_retry)
+        saving = policy(self.state_saving, self.checkpoint_interval, locate) if snap_needed else None
+        snapshot_before = None if saving is None else saving.snapshot_before
         record_every = self.record_every
         deadline = None if self.max_wall_time is None else wall0 + self.max_wall_time
         progress = self.progress
@@ -833,10 +569,17 @@ class Master:
         flush_dt = self.flush_interval
         next_flush = clock() + flush_dt
         stop = self.stop
-        K = self.checkpoint_interval
         replay = None
         best = math.inf
 
+        pending = self._pending
+        event_mode = bool(self.event_mode_units)
+        # FMI 3.0 FMUs with events of their own: the states are saved after each event instant (a replay
+        # never re-runs a step cut at an FMU's event, nor crosses an event iteration)
+        own_events = event_mode or any(u.early_return for u in self.units)
+        # an FMU's own announced event (FMI 3.0 nextEventTime) is hit exactly, also within tol of a grid point
+        own_te = self.own_te_slots
+        te_all = te + own_te
         t = t0
         n = 0
         s_cur = read_s()
@@ -864,34 +607,24 @@ class Master:
                         x = b[i]
                         if t + tol < x < best:
                             best, ev = x, (c, v)
+                    exact = False
+                    for b, i, c, v in own_te:  # an FMU's own announced event is hit exactly, however near
+                        x = b[i]
+                        if t < x < best:
+                            best, ev, exact = x, (c, v), True
                     if ev is not None:
-                        if best < t_grid - tol:
+                        if best < t_grid - tol or (exact and best < t_grid):
                             t_end = best
-                        elif best > t_grid + tol:
+                        elif best > t_grid + tol or (exact and best > t_grid):
                             ev = None
-                # state saving before the step (see the module docstring)
-                if snap_needed:
-                    if always or len(replay) >= K:
-                        self._snapshot(t)
-                        replay = self._replay
-                    elif predict:
-                        if s_prev is None:
-                            hit = True
-                        else:
-                            hit = False
-                            r2 = 2.0 * (t_end - t) / h_prev
-                            for k in ns:
-                                a = s_cur[k]
-                                p = a + r2 * (a - s_prev[k])
-                                if a == 0.0 or (a > 0.0) != (p > 0.0):
-                                    hit = True
-                                    break
-                        if hit:
-                            self._snapshot(t)
-                            replay = self._replay
+                # state saving before the step (the policy's answer, cosim.saving)
+                if snapshot_before is not None and snapshot_before(len(replay), t, t_end, s_cur, s_prev, h_prev):
+                    self._snapshot(t)
+                    replay = self._replay
                 h = t_end - t
                 if t + h != t_end:
                     h = exact_step(t, t_end)
+                early = None
                 try:
                     if ev is None:
                         advance(t, h)  # step every FMU, then exchange
@@ -901,15 +634,24 @@ class Master:
                         left = self._left_row(t + h)
                         xplan()
                     reached = t + h
+                except EarlyReturn as e:  # an FMI 3.0 FMU stopped at its own event: every FMU goes to it
+                    h_asked = h
+                    reached, h, early = self._synchronise(t, h, e)
+                    if reached != t_end:
+                        ev = None  # the FMU's event came first; the time event is still ahead
+                    replay = self._replay
+                    left = self._left_row(reached)
+                    xplan()
                 except FmuCallFailed as e:
-                    if e.status != 2 or e.function != "fmi2DoStep" or not snap_needed:
+                    if e.status != 2 or e.function not in DO_STEP or not snap_needed:
                         raise
                     self._ensure_snapshot_at(t)
-                    reached, h = self._advance_after_discard(t, h, e)
+                    h_asked = h
+                    reached, h, early = self._advance_after_discard(t, h, e)
                     if reached != t_end:
                         ev = None
                     replay = self._replay
-                    left = self._left_row(reached) if ev is not None else None
+                    left = self._left_row(reached) if ev is not None or early is not None else None
                     xplan()
                 steps += 1
                 event_rows = False
@@ -924,12 +666,13 @@ class Master:
                     if crossed:
                         kind = "state" if locate else "step-end"
                         if locate:
-                            t_ev = reached if ev is not None else None
+                            t_ev = reached if ev is not None or early is not None else None
                             guess = None if t_ev is None else max(t + 0.5 * (reached - t), reached - 0.5 * tol)
                             reached, h, left, s_new, crossed = self._locate(t, reached, s_cur, s_new, guess)
                             replay = self._replay
                             if reached != t_ev:
                                 ev = None  # the state event came first; the time event is still ahead
+                                early = None
                             event_rows = True
                             for k in crossed:  # exactly 0 at the right end: it has the new sign there
                                 if s_new[k] == 0.0:
@@ -943,8 +686,17 @@ class Master:
                     s_cur = s_new
                 if ev is not None:
                     c, v = ev
-                    b, i = next((b, i) for b, i, cc, vv in te if cc == c and vv == v)
+                    b, i = next((b, i) for b, i, cc, vv in te_all if cc == c and vv == v)
                     res.events.append(Event(reached, "time", c, v, best, b[i]))
+                    event_rows = True
+                    s_prev = None
+                if early is not None or pending:  # FMI 3.0: an FMU's own event (early return, event handling)
+                    if early is not None:
+                        res.events.append(Event(reached, "internal", early.name, "earlyReturn", t + h_asked, reached))
+                    for u in dict.fromkeys(pending):
+                        res.events.append(Event(reached, "internal", u.name, "eventHandlingNeeded"))
+                    if left is None:  # stepped and exchanged already: the row after the exchange
+                        left = row_fn(reached)
                     event_rows = True
                     s_prev = None
                 if replay is not None:
@@ -955,6 +707,15 @@ class Master:
                     n += 1
                 if event_rows:
                     rows.append(left)
+                    if own_events:
+                        if event_mode:  # every FMU in event mode iterates to a fixed point at the event
+                            self._event_iteration(t)
+                            if watch_s:
+                                s_cur = read_s()
+                            pending.clear()
+                        if snap_needed:
+                            self._snapshot(t)
+                            replay = self._replay
                     rows.append(row_fn(t))
                 elif t == t_grid and (n % record_every == 0 or n == N):
                     rows.append(row_fn(t))
@@ -974,30 +735,100 @@ class Master:
             self._t = t
             res.steps = steps
 
+    def _synchronise(self, t, h, err):
+        """An FMI 3.0 FMU returned early at ``err.time`` in the step from t over h: every FMU to that
+        instant; ``(reached, step, unit)``. The FMU stepped first (:func:`cosim.plan.step_order`):
+        the others are stepped from t to its time. Otherwise (another FMU had stepped the whole step,
+        or a second one returns earlier still) every FMU is rolled back to t and stepped to the
+        earliest time an FMU returned at."""
+        first = True
+        while True:
+            u, t_r = err.unit, err.time
+            if not t < t_r < t + h:
+                raise MasterError(f"fmi3DoStep of `{u.name}` returned early with lastSuccessfulTime = {t_r!r} s, "
+                                  f"outside the step ({t!r} s, {t + h!r} s)", status="error", component=u.name,
+                                  function="fmi3DoStep", time=t, log=list(u.log))
+            h_r = exact_step(t, t_r)
+            self._exchange_time[0] = t + h_r
+            if u.flags[0].value:  # it stopped at its event and asks for event handling there
+                self._pending.append(u)
+            if first and err.position == 0:
+                first = False
+                try:
+                    for position, other in enumerate(self.step_order[1:], 1):
+                        if other.do_step(t, h_r, self._no_set_prior, position):
+                            self._pending.append(other)
+                    return t + h_r, h_r, u
+                except EarlyReturn as e:  # one of them stopped earlier still: all back to t
+                    err, h = e, h_r
+                    continue
+            first = False
+            if self._snap is None:
+                raise MasterError(f"`{u.name}` returned early from fmi3DoStep at t = {t_r!r} s after other FMUs had "
+                                  "stepped further, and no FMU state is saved to step them back (every FMU needs "
+                                  "canGetAndSetFMUState)", status="event", component=u.name, function="fmi3DoStep",
+                                  time=t, log=list(u.log))
+            self._ensure_snapshot_at(t)
+            try:
+                self._step_all(t, h_r)
+                return t + h_r, h_r, u
+            except EarlyReturn as e:
+                err, h = e, h_r
+
+    def _event_iteration(self, t, enter=True):
+        """FMI 3.0 event mode at the event instant t: every FMU using it enters event mode (``enter``;
+        after initialization they are in it already), then fmi3UpdateDiscreteStates of each and the
+        exchange alternate until no FMU needs another update and the exchange changed no input (a
+        fixed point), then every one enters step mode. The nextEventTime each announces is a time
+        event for the master."""
+        units = self.event_mode_units
+        if enter:
+            for u in units:
+                u.enter_event_mode()
+        self._xplan()  # the inputs at the event instant
+        inputs = [op[5] for op in self.plan if op[0]]
+        for _ in range(MAX_EVENT_ITERATIONS):
+            need = [u.update_discrete_states(t) for u in units]
+            before = [list(b) for b in inputs]
+            self._xplan()
+            if not any(need) and before == [list(b) for b in inputs]:
+                break
+        else:
+            raise MasterError(f"the event iteration at t = {t!r} s did not reach a fixed point in "
+                              f"{MAX_EVENT_ITERATIONS} rounds of fmi3UpdateDiscreteStates (FMUs: "
+                              f"{', '.join(u.name for u in units)})", status="event", time=t)
+        for u in units:
+            u.enter_step_mode()
+
     def _advance_after_discard(self, t, h, err):
         u = err.unit
         term = u.terminated_flag()
-        if self.respect_terminated and term:
+        # FMI 2.0: fmi2Terminated only with respect_terminated (pythonfmu sets it on every Discard);
+        # FMI 3.0: terminateSimulation = true ends the run (the standard's reading)
+        if (self.respect_terminated or u.fmi3) and term:
             u.status = max(u.status, 2)
-            raise MasterError(f"fmi2DoStep of `{u.name}` returned fmi2Discard with fmi2Terminated = true at "
-                              f"t = {t!r} s", status="terminated", component=u.name, function="fmi2DoStep",
+            flag = "terminateSimulation" if u.fmi3 else "fmi2Terminated"
+            raise MasterError(f"{u.prefix}DoStep of `{u.name}` returned {u.prefix}Discard with {flag} = true at "
+                              f"t = {t!r} s", status="terminated", component=u.name, function=f"{u.prefix}DoStep",
                               time=t, log=list(u.log))
         h_new = h / 2.0
         first = True
         while True:
             if h_new < self.min_step:
-                raise MasterError(f"fmi2DoStep of `{u.name}` kept returning fmi2Discard at t = {t!r} s down to "
-                                  f"step {2 * h_new!r} s (min_step = {self.min_step!r} s)", status="discard",
-                                  component=u.name, function="fmi2DoStep", time=t, log=list(u.log))
+                raise MasterError(f"{u.prefix}DoStep of `{u.name}` kept returning {u.prefix}Discard at t = {t!r} s down "
+                                  f"to step {2 * h_new!r} s (min_step = {self.min_step!r} s)", status="discard",
+                                  component=u.name, function=f"{u.prefix}DoStep", time=t, log=list(u.log))
             self.result.events.append(Event(t, "discard", u.name, "", h_new * 2, h_new))
-            # one warning per refused step, the further halvings at debug level (20 lines for one refusal before)
+            # one warning per refused step, the further halvings at debug level
             u.logger.log(logging.WARNING if first else logging.DEBUG,
-                         "fmi2Discard for a step of %r s at t = %r s; retrying with %r s", 2 * h_new, t, h_new)
+                         "%sDiscard for a step of %r s at t = %r s; retrying with %r s", u.prefix, 2 * h_new, t, h_new)
             first = False
             hh = exact_step(t, t + h_new)
             try:
                 self._step_all(t, hh)
-                return t + hh, hh
+                return t + hh, hh, None
+            except EarlyReturn as e:  # the shorter step reaches an FMI 3.0 FMU's own event: all go there
+                return self._synchronise(t, hh, e)
             except FmuCallFailed as e:
                 if e.status != 2:
                     raise
@@ -1025,27 +856,26 @@ class _Stopped(Exception):
         super().__init__(reason)
 
 
-class _BadOutput(Exception):
-    """Internal: an FMU returned a NaN or infinite Real output (an error of that FMU)."""
+class _Stepper:
+    """The master as :func:`cosim.events.locate` steps it (its ``Stepper`` contract)."""
 
-    def __init__(self, comp, var, value, time):
-        self.comp, self.var, self.value, self.time = comp, var, float(value), float(time)
-        super().__init__(f"{comp}.{var} = {value!r}")
+    __slots__ = ("_m",)
 
+    def __init__(self, master: Master):
+        self._m = master
 
-class _NonFinite(Exception):
-    """Internal: a NaN or infinite output about to be set on a connected input."""
+    def rollback(self):
+        self._m._rollback_to_snapshot()
 
-    def __init__(self, src_comp, src_var, dst_comp, dst_var, value, time):
-        self.src_comp, self.src_var, self.dst_comp, self.dst_var = src_comp, src_var, dst_comp, dst_var
-        self.value, self.time = value, time
-        super().__init__(f"{src_comp}.{src_var} = {value!r}")
+    def step_all(self, t, h):
+        self._m._pending.clear()  # only the last trial's requests for event handling count
+        self._m._step_all(t, h)
 
+    def exchange(self):
+        self._m._xplan()
 
-def _crossed(sa: float, sb: float, direction: int) -> bool:
-    """A sign change from ``sa`` to ``sb`` in the given direction (a start at exactly 0 is none)."""
-    if sa > 0.0:
-        return sb <= 0.0 and direction <= 0
-    if sa < 0.0:
-        return sb >= 0.0 and direction >= 0
-    return False
+    def read_s(self):
+        return self._m._s_values()
+
+    def left_row(self, t):
+        return self._m._left_row(t)
