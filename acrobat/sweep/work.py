@@ -12,8 +12,10 @@ instance whose run failed is freed and the next run instantiates a fresh one.
 """
 from __future__ import annotations
 
+import atexit
 import hashlib
 import os
+import shutil
 import tempfile
 import threading
 import time
@@ -67,6 +69,8 @@ def _fmus_here(bundle: FmuBundle) -> dict[str, Path]:
     with _HERE_LOCK:
         if key not in _HERE:
             folder = Path(tempfile.gettempdir()) / f"acrobat-sweep-fmus-{os.getpid()}"
+            if not _HERE:  # the process's folder goes with it (a SIGKILLed worker's stays in the temp folder)
+                atexit.register(shutil.rmtree, folder, True)
             paths = {}
             for name, (sha, data) in bundle.items():
                 target = folder / sha[:16] / f"{name}.fmu"
