@@ -204,6 +204,13 @@ chunk = 2
     rows = read_rows(tmp_path / "out")
     same_rows(rows, serial_rows(sweep, built_fmus))
     assert [r["run"] for r in rows] == list(range(6)) and {r["status"] for r in rows} == {"ok"}
+    # runs.parquet as pandas and polars read it: the same columns and values as pyarrow's
+    import pandas as pd
+    import polars as pl
+
+    frame = pd.read_parquet(tmp_path / "out" / "runs.parquet")
+    assert list(frame.columns) == list(rows[0]) and frame["arrival_error"].tolist() == [r["arrival_error"] for r in rows]
+    assert pl.read_parquet(tmp_path / "out" / "runs.parquet").to_dicts() == rows
     summary = json.loads((tmp_path / "out" / "summary.json").read_text())
     assert summary["runs"] == 6 and summary["by_status"] == {"ok": 6} and summary["workers"] == 2
     errors = sorted(r["arrival_error"] for r in rows)
