@@ -392,7 +392,9 @@ chunk = 4
     assert status == 0 and "nothing to run" in here.stderr and out.startswith("100 runs")
 
 
-def test_sigterm_stops_a_local_sweep_and_resume_finishes_it(tmp_path, capsys):
+def test_ctrl_c_stops_a_local_sweep_and_resume_finishes_it(tmp_path, capsys):
+    """SIGINT to the command's whole process group, as Ctrl-C in a terminal sends it (the local
+    workers get it too): exit 130, one line, the chunks on disk; --resume finishes."""
     sweep = write(tmp_path / "s.toml", f'''problem = "{DIVER}"
 [sweep]
 kind = "closed_form"
@@ -403,14 +405,14 @@ chunk = 10000
 "motion.q0[0]" = {{ uniform = [-3.0, 3.0] }}
 ''')
     out = tmp_path / "out"
-    cmd = subprocess.Popen([*ACROBAT, "sweep", str(sweep), "--out", str(out), "--workers", "1"], env=ENV,
-                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    cmd = subprocess.Popen([*ACROBAT, "sweep", str(sweep), "--out", str(out), "--workers", "2"], env=ENV,
+                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
     _wait_for(lambda: len(_parts(out)) >= 2 or cmd.poll() is not None, 120, "two chunks on disk")
-    cmd.send_signal(signal.SIGTERM)
+    os.killpg(cmd.pid, signal.SIGINT)
     _, stderr = cmd.communicate(timeout=60)
     if cmd.returncode == 0:
-        pytest.fail("the sweep finished before SIGTERM arrived; make it longer")
-    assert cmd.returncode == 143 and "--resume" in stderr and len(stderr.strip().splitlines()) == 1, stderr
+        pytest.fail("the sweep finished before SIGINT arrived; make it longer")
+    assert cmd.returncode == 130 and "--resume" in stderr and len(stderr.strip().splitlines()) == 1, stderr
     on_disk = len(_parts(out))
     assert 2 <= on_disk < 20
     changed = write(tmp_path / "changed.toml", sweep.read_text().replace("chunk = 10000", "chunk = 10000\nseed = 5"))

@@ -156,7 +156,7 @@ def _run_sweep(args, spec, workers) -> int:
             if bar is not None:
                 bar.close()
         if stop.requested:
-            on_disk = before + (progress.done if progress is not None else 0)
+            on_disk = store.runs_on_disk()  # the local workers finish the chunks they hold as they stop
             print(f"acrobat sweep: interrupted by {stop.reason}: {on_disk} of {spec.runs} runs are on disk in "
                   f"{store.parts}; run the same command with --resume to finish", file=sys.stderr, flush=True)
             return EXIT_SIGNAL.get(stop.reason, EXIT_FAILED)

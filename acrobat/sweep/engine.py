@@ -19,8 +19,11 @@
 """
 from __future__ import annotations
 
+import contextlib
 import logging
 import os
+import signal
+import threading
 import time
 from dataclasses import dataclass, field
 
@@ -68,8 +71,9 @@ class Engine:
                          "distributed.admin.system-monitor.interval": "5s"})
         if self.scheduler is None:
             n = self.n_workers or os.cpu_count() or 1
-            self.cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
-                                        silence_logs=logging.ERROR, host="127.0.0.1", memory_limit=0)
+            with _children_ignore_terminal_signals():
+                self.cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
+                                            silence_logs=logging.ERROR, host="127.0.0.1", memory_limit=0)
             self.client = Client(self.cluster, timeout=CONNECT_TIMEOUT_S)
         else:
             self.client = Client(self.scheduler, timeout=CONNECT_TIMEOUT_S)
@@ -142,6 +146,14 @@ class Engine:
                 done, _ = wait(list(running), timeout=0.25, return_when="FIRST_COMPLETED")
             except TimeoutError:
                 continue
+            except Exception:  # futures cancelled under us (a stop, a scheduler that forgot them): redo those
+                if stop.requested:
+                    break
+                for future, cid in list(running.items()):
+                    if future.status == "cancelled":
+                        del running[future]
+                        submit(cid)
+                continue
             for future in done:
                 cid = running.pop(future)
                 table = None
@@ -177,6 +189,23 @@ class Engine:
                 future.cancel()
         progress.wall_time_s = time.perf_counter() - wall
         return progress
+
+
+@contextlib.contextmanager
+def _children_ignore_terminal_signals():
+    """SIGINT and SIGHUP ignored while the local workers start, so that they inherit "ignore":
+    Ctrl-C (or a closed terminal) reaches the whole process group, but only this command acts on
+    it; it then stops the sweep and closes the workers itself (otherwise each worker dies with a
+    traceback and its chunk in flight is reported as lost)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = {sig: signal.signal(sig, signal.SIG_IGN) for sig in (signal.SIGINT, signal.SIGHUP)}
+    try:
+        yield
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
 
 
 def _warm_up() -> None:

@@ -130,6 +130,10 @@ class PartStore:
         except (OSError, ValueError):
             return False
 
+    def runs_on_disk(self) -> int:
+        """Runs whose chunk has a part on disk now."""
+        return sum(b - a for a, b in map(self.chunk_range, self._part_files()))
+
     def _write_manifest(self, manifest: dict) -> None:
         path = self.parts / "manifest.json"
         scratch = path.with_suffix(".json.tmp")
