@@ -178,9 +178,11 @@ def test_a_bad_sweep_file_is_one_line_naming_the_key_and_exit_2(tmp_path, capsys
 
 def test_bad_options_are_one_line_and_exit_2(tmp_path, capsys):
     sweep = write(tmp_path / "s.toml", f'problem = "{DIVER}"\n[sweep]\nkind = "closed_form"\n[vary]\n"motion.P0" = [170.0]\n')
-    for args, field in ((["--workers", "0"], "--workers"), (["--run", "1"], "--run"), (["--run", "x"], "--run"),
-                        (["--json"], "--json")):
-        status, _ = here(capsys, "sweep", sweep, "--out", tmp_path / "out", *args)
+    out = str(tmp_path / "out")
+    for args, field in ((["--out", out, "--workers", "0"], "--workers"), (["--run", "1"], "--run"),
+                        (["--run", "x"], "--run"), (["--out", out, "--json"], "--json"),
+                        (["--run", "0", "--plot"], "--plot"), (["--run", "0", "--out", out], "--out")):
+        status, _ = here(capsys, "sweep", sweep, *args)
         assert status == 2 and f"`{field}`" in here.stderr and len(here.stderr.strip().splitlines()) == 1, here.stderr
     res = acrobat("sweep", sweep, "--out", tmp_path / "out", "--workers", "-1")  # and through the console entry
     assert res.returncode == 2 and "`--workers`" in res.stderr, res.stderr

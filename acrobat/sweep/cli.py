@@ -27,7 +27,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         "redoing a run; --run ID runs one row again here.",
     )
     p.add_argument("sweep", metavar="SWEEPFILE", type=Path, help="the TOML sweep file")
-    p.add_argument("--out", metavar="DIR", type=Path, default=Path("sweep"), help="output folder (default: sweep)")
+    p.add_argument("--out", metavar="DIR", type=Path, help="output folder (default: sweep)")
     p.add_argument("--scheduler", metavar="ADDRESS", help="an existing Dask scheduler (tcp://HOST:PORT) instead of a "
                    "local cluster")
     p.add_argument("--workers", metavar="N", help="worker processes of the local cluster (default: one per core); with "
@@ -63,7 +63,13 @@ def run(args: argparse.Namespace) -> int:
     spec = load_sweep(args.sweep)
     workers = _whole("--workers", args.workers, 1, 4096)
     if args.run_id is not None:
+        given = {"--out": args.out, "--scheduler": args.scheduler, "--workers": args.workers,
+                 "--resume": args.resume or None, "--plot": args.plot or None}
+        for option, value in given.items():
+            if value is not None:  # --run writes nothing into a folder and uses no cluster
+                raise ProblemError(option, str(value), "does not go with --run ID (one row, here, printed)")
         return _run_one(args, spec)
+    args.out = args.out if args.out is not None else Path("sweep")
     if args.problem_out is not None or args.json:
         raise ProblemError("--problem-out" if args.problem_out is not None else "--json", "given", "goes with --run ID")
     return _run_sweep(args, spec, workers)
