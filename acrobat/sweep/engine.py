@@ -72,8 +72,11 @@ class Engine:
         if self.scheduler is None:
             n = self.n_workers or os.cpu_count() or 1
             with _children_ignore_terminal_signals():
-                self.cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
-                                            silence_logs=logging.ERROR, host="127.0.0.1", memory_limit=0)
+                # the scheduler's HTTP server always starts (None means its default port 8787, with a
+                # warning on stderr when that is taken): a free port on this machine only
+                self.cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                                            dashboard_address="127.0.0.1:0", silence_logs=logging.ERROR,
+                                            host="127.0.0.1", memory_limit=0)
             self.client = Client(self.cluster, timeout=CONNECT_TIMEOUT_S)
         else:
             self.client = Client(self.scheduler, timeout=CONNECT_TIMEOUT_S)
