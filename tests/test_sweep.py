@@ -322,20 +322,27 @@ def cluster(tmp_path):
     """A `dask scheduler` and two `dask worker` processes (no nanny: a killed worker stays dead)."""
     port = _free_port()
     dask = str(Path(sys.executable).with_name("dask"))
+    (tmp_path / "tmp").mkdir()
+    env = {**ENV, "TMPDIR": str(tmp_path / "tmp")}  # the killed worker's FMU folder stays in the test's folder
     procs = [subprocess.Popen([dask, "scheduler", "--host", "127.0.0.1", "--port", str(port), "--no-dashboard"],
-                              env=ENV, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=tmp_path)]
+                              env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=tmp_path)]
     address = f"tcp://127.0.0.1:{port}"
     workers = [subprocess.Popen([dask, "worker", address, "--nthreads", "1", "--no-nanny", "--no-dashboard",
                                  "--local-directory", str(tmp_path / f"w{i}"), "--name", f"w{i}"],
-                                env=ENV, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=tmp_path)
+                                env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=tmp_path)
                for i in range(2)]
     try:
         yield address, workers
     finally:
         for p in [*workers, *procs]:
             if p.poll() is None:
+                p.terminate()  # a worker that closes itself removes its FMU folder
+        for p in [*workers, *procs]:
+            try:
+                p.wait(timeout=20)
+            except subprocess.TimeoutExpired:
                 p.kill()
-            p.wait(timeout=30)
+                p.wait(timeout=10)
 
 
 def test_cluster_sweep_survives_a_killed_worker_and_a_killed_command(tmp_path, built_fmus, cluster, capsys):
