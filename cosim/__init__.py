@@ -12,7 +12,8 @@ It knows FMI and nothing of the models it runs::
 ``simulate_isolated`` runs the same in a child process (a hung or crashing FMU is killed or
 reported, the rows so far kept). ``simulate(sink=CsvSink(path, columns), keep_samples=False)``
 streams the rows to disk as they are made (bounded memory); ``stop=StopRequest()`` ends a run at
-the next step boundary (from a signal handler). Systems can also be read from and written to SSP files (:func:`read_ssp`, :func:`write_ssp`).
+the next step boundary (from a signal handler); ``reuse_instances()`` keeps FMU instances
+between runs (fmi2Reset) for sweeps of many short runs. Systems can also be read from and written to SSP files (:func:`read_ssp`, :func:`write_ssp`).
 """
 import importlib
 
@@ -23,11 +24,12 @@ from .errors import AlgebraicLoopError, ConfigurationError, MasterError
 #: stays quick to start)
 _LAZY = {"Master": "master", "StopRequest": "master", "simulate": "master", "simulate_isolated": "isolated",
          "CsvSink": "result", "Event": "result", "OutputError": "result", "Result": "result",
-         "read_ssp": "ssp", "write_ssp": "ssp", "Component": "system", "Connection": "system", "System": "system"}
+         "read_ssp": "ssp", "write_ssp": "ssp", "reuse_instances": "fmu", "Component": "system",
+         "Connection": "system", "System": "system"}
 
 __all__ = ["AlgebraicLoopError", "ConfigurationError", "MasterError", "Master", "StopRequest", "simulate",
            "simulate_isolated", "CsvSink", "Event", "OutputError", "Result",
-           "read_ssp", "write_ssp", "Component", "Connection", "System"]
+           "read_ssp", "write_ssp", "reuse_instances", "Component", "Connection", "System"]
 
 
 def __getattr__(name: str):

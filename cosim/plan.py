@@ -33,6 +33,8 @@ from .fmu import FmuCallFailed
 #: the Real (FMI 3.0: Float64) get and set functions, whose values are checked for NaN and infinity
 REAL_GETTERS = ("fmi2GetReal", "fmi3GetFloat64")
 REAL_SETTERS = ("fmi2SetReal", "fmi3SetFloat64")
+#: generated step code by source text (names only, no values: a repeated run reuses the code object)
+_COMPILED: dict[str, object] = {}
 
 
 def step_order(units: list) -> list:
@@ -277,5 +279,11 @@ def generate(plan: Plan, units, connections, time_event_vars, skip_unchanged_inp
     # advance(t, h): step_all then xplan, inlined into one function (one Python call per step)
     xplan_body = src[0].split("\n")[2:]  # without the def line and the global statement
     src.append("def advance(t, h):\n    global FORCE\n" + "\n".join(lines[1:]) + "\n" + "\n".join(xplan_body))
-    exec(compile("\n\n".join(src) + "\n", "<cosim-generated>", "exec"), env)
+    text = "\n\n".join(src) + "\n"
+    code = _COMPILED.get(text)
+    if code is None:  # the same system compiles to the same text: compiled once per process
+        code = _COMPILED[text] = compile(text, "<cosim-generated>", "exec")
+        if len(_COMPILED) > 64:
+            _COMPILED.pop(next(iter(_COMPILED)))
+    exec(code, env)
     return env

@@ -16,7 +16,7 @@ from types import ModuleType
 __all__ = ["MODULES", "load"]
 
 #: the subcommand modules, in the order of ``acrobat --help``
-MODULES = ("solve", "simulate", "cosim", "build", "compare")
+MODULES = ("solve", "simulate", "cosim", "build", "compare", "sweep")
 
 
 def load() -> list[ModuleType]:
