@@ -252,6 +252,14 @@ chunk = 7
     same_rows(rows, serial_rows(sweep, None))
     assert len(rows) == 20 and {r["status"] for r in rows} == {"ok"}
     assert (tmp_path / "out" / "region.png").is_file() and (tmp_path / "out" / "map.png").is_file()
+    # --resume --plot on the finished sweep: the pictures drawn again from its runs, nothing else touched
+    runs_bytes = (tmp_path / "out" / "runs.parquet").read_bytes()
+    for picture in (tmp_path / "out").glob("*.png"):
+        picture.unlink()
+    status, out = here(capsys, "sweep", sweep, "--out", tmp_path / "out", "--resume", "--plot")
+    assert status == 0 and "nothing to run" in here.stderr and "map: " in out
+    assert (tmp_path / "out" / "region.png").is_file() and (tmp_path / "out" / "map.png").is_file()
+    assert (tmp_path / "out" / "runs.parquet").read_bytes() == runs_bytes
     for run in (0, 9, 19):
         status, out = here(capsys, "sweep", sweep, "--run", run, "--problem-out", tmp_path / "p.toml", "--json")
         assert status == 0

@@ -139,7 +139,9 @@ def _run_sweep(args, spec, workers) -> int:
         if args.resume and store.complete_before() and (folder.path / "runs.parquet").is_file():
             print(f"acrobat sweep: the sweep in {args.out} is complete ({spec.runs} runs); nothing to run",
                   file=sys.stderr)
-            return _report(json.loads((folder.path / "summary.json").read_text()), {})
+            names = _pictures(folder, spec) if args.plot else []  # --plot: from the runs on disk
+            return _report(json.loads((folder.path / "summary.json").read_text()),
+                           {name: args.out / name for name in names})
         done = store.open(args.resume)
         todo = [c for c in range(store.n_chunks) if c not in done]
         before = sum(b - a for a, b in map(store.chunk_range, done))
@@ -189,6 +191,19 @@ def _publish(folder, store, spec, engine: str, workers: int, progress, plot: boo
         names += [p.name for p in sweep_pictures(table, spec, folder.staging)]
     folder.publish(names, known=OUTPUT_NAMES)
     store.finish()
+    return names
+
+
+def _pictures(folder, spec) -> list[str]:
+    """The pictures of a finished sweep, drawn from its ``runs.parquet``."""
+    import pyarrow.parquet as pq
+
+    from .plots import sweep_pictures
+
+    needed = ["run", *spec.names, "status", "message", "case", "k_shift", "T", "arrival_error"]
+    table = pq.read_table(folder.path / "runs.parquet", columns=needed)
+    names = [p.name for p in sweep_pictures(table, spec, folder.staging)]
+    folder.publish(names)  # beside the runs and the summary, which stay
     return names
 
 

@@ -61,6 +61,8 @@ def sweep_pictures(table, spec, folder: Path) -> list[Path]:
                 ax.legend(loc="best", fontsize=8)
             if spec.kind == "cosim" and ok.any() and np.nanmin(y[ok]) > 0:
                 ax.set_yscale("log")
+            if len(x) and np.all(x > 0) and x.max() >= 100.0 * x.min():  # values over decades (noise levels, steps)
+                ax.set_xscale("log")
             ax.set_xlabel(name)
             ax.set_ylabel(label)
         fig.tight_layout()
@@ -77,8 +79,17 @@ def sweep_pictures(table, spec, folder: Path) -> list[Path]:
         grid = np.full((len(ys), len(xs)), np.nan)
         np.fmax.at(grid, (iy, ix), np.where(ok, y, np.nan))
         fig, ax = plt.subplots(figsize=(6, 4.8))
-        mesh = ax.pcolormesh(np.sort(xs), np.sort(ys), grid, shading="nearest")
+        finite = grid[np.isfinite(grid)]
+        norm = None
+        if spec.kind == "cosim" and len(finite) and finite.min() > 0 and finite.max() >= 100.0 * finite.min():
+            from matplotlib.colors import LogNorm
+
+            norm = LogNorm(finite.min(), finite.max())  # arrival errors over decades
+        # cells at the grid's points in order, labelled with their values: a grid need not be evenly spaced
+        mesh = ax.pcolormesh(np.arange(len(xs)), np.arange(len(ys)), grid, shading="nearest", norm=norm)
         fig.colorbar(mesh, ax=ax, label=label + (" (worst over samples)" if spec.samples > 1 else ""))
+        _label_cells(ax.set_xticks, np.sort(xs))
+        _label_cells(ax.set_yticks, np.sort(ys))
         ax.set_xlabel(gx.name)
         ax.set_ylabel(gy.name)
         fig.tight_layout()
@@ -94,8 +105,10 @@ def sweep_pictures(table, spec, folder: Path) -> list[Path]:
             region = np.full((len(ys), len(xs)), np.nan)
             region[iy, ix] = np.where(code >= 0, code + len(CASES) * np.minimum(np.nan_to_num(shift), 1), np.nan)
             fig, ax = plt.subplots(figsize=(6, 4.8))
-            mesh = ax.pcolormesh(np.sort(xs), np.sort(ys), region, shading="nearest", cmap="tab10",
+            mesh = ax.pcolormesh(np.arange(len(xs)), np.arange(len(ys)), region, shading="nearest", cmap="tab10",
                                  vmin=-0.5, vmax=2 * len(CASES) - 0.5)
+            _label_cells(ax.set_xticks, np.sort(xs))
+            _label_cells(ax.set_yticks, np.sort(ys))
             bar = fig.colorbar(mesh, ax=ax, ticks=range(2 * len(CASES)))
             bar.ax.set_yticklabels([*CASES, *(f"{c}, shifted" for c in CASES)], fontsize=7)
             ax.set_xlabel(gx.name)
@@ -106,6 +119,12 @@ def sweep_pictures(table, spec, folder: Path) -> list[Path]:
             fig.savefig(paths[-1], dpi=110)
             plt.close(fig)
     return paths
+
+
+def _label_cells(set_ticks, values, most: int = 9) -> None:
+    """Ticks at (at most ``most``) cells of a map, labelled with the grid values there."""
+    at = np.unique(np.linspace(0, len(values) - 1, min(most, len(values))).round().astype(int))
+    set_ticks(at, [f"{values[i]:.4g}" for i in at])
 
 
 def _numbers(table, name):
