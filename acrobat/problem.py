@@ -20,6 +20,9 @@ body goes through :func:`make_body` with its own section name, so its errors say
     q0 = [0.0, 1.5707963267948966]    # [psi, theta] at t = 0, rad
     q_r = [0.0, 10.995574287564276]   # [psi_r, theta_r], rad (7*pi/2)
 
+    [plant_motion]               # optional: the plant's own take-off momentum (mismatch studies)
+    P0 = 178.5                   # kg m^2/s  default: motion.P0
+
     [flight]                     # optional
     v0 = [1.5, 1.8]              # m/s  initial velocity of the common CM
 
@@ -278,6 +281,12 @@ SCHEMA: dict[str, Section] = {
         required=False,
         doc="optional: a different body for the plant FMU (model mismatch studies); default: [body]",
     ),
+    "plant_motion": Section(
+        {"P0": Key(momentum, unit="kg m^2/s", doc="the plant FMU's angular momentum (1) at take-off; the controller "
+                   "keeps motion.P0")},
+        required=False,
+        doc="optional: a different take-off momentum for the plant FMU (model mismatch studies); default: [motion] P0",
+    ),
     "simulation": Section(
         {
             "step": Key(positive, default=0.01, unit="s", doc="communication step h of the co-simulation"),
@@ -355,6 +364,9 @@ class Problem(PairSetup):
     step: float = 0.01
     stop_time: float = 0.0
     master: str = "event"
+    #: ``[plant_motion] P0``: the plant FMU's angular momentum when it differs from ``P0`` (the
+    #: controller's), else None; :func:`acrobat.simulation.simulate_problem` gives it to the plant
+    plant_P0: float | None = None
 
 
 def diver_problem() -> Problem:
@@ -470,6 +482,7 @@ def _build(values: Mapping[str, Any]) -> Problem:
     motion, flight, options, sim = values["motion"], values["flight"], values["options"], values["simulation"]
     rob = values["robustness"]
     plant_body = make_body(values["plant_body"], "plant_body") if values["plant_body"] is not None else None
+    plant_P0 = values["plant_motion"]["P0"] if values["plant_motion"] is not None else None
     if sim["stop_time"] != 0.0 and sim["stop_time"] <= sim["start_time"]:
         raise ProblemError("simulation.stop_time", sim["stop_time"], f"must be > simulation.start_time = {sim['start_time']!r} (or 0 for automatic)")
     return Problem(
@@ -487,6 +500,7 @@ def _build(values: Mapping[str, Any]) -> Problem:
         stop_time=sim["stop_time"],
         mode=sim["mode"],
         master=sim["master"],
+        plant_P0=plant_P0,
         robust_margin=rob["margin"],
         robust_settle=rob["settle"],
         noise_std=rob["noise_std"],

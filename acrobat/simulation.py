@@ -224,7 +224,8 @@ def simulate_problem(problem: Problem, fmus: dict[str, Path], *, step: float | N
                      record=None) -> SimulationRun:
     """Co-simulate ``problem`` through the two FMUs under :mod:`cosim` and summarize the run.
 
-    Arguments left ``None`` come from the problem's ``[simulation]`` section. A run that the master
+    Arguments left ``None`` come from the problem's ``[simulation]`` section (``plant_P0``: from
+    ``[plant_motion]``). A run that the master
     stops (an FMU error, a timeout, ``stop`` requested) raises :class:`cosim.MasterError`, whose
     ``.result`` holds the rows computed so far and ``.run`` the summarized run. ``sink`` gets the
     rows as they are made (``cosim.simulate(sink=...)``, e.g. a :class:`cosim.CsvSink`); with
@@ -237,6 +238,8 @@ def simulate_problem(problem: Problem, fmus: dict[str, Path], *, step: float | N
     from cosim import MasterError, simulate, simulate_isolated
 
     solution = solve_problem(problem)
+    if plant_P0 is None:  # [plant_motion] P0 (None: the plant turns with the controller's P0)
+        plant_P0 = getattr(problem, "plant_P0", None)
     step = float(step if step is not None else problem.step)
     mode = mode or problem.mode
     master = master or problem.master

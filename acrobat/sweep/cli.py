@@ -97,7 +97,7 @@ def _run_one(args, spec) -> int:
         from ..output import check_out_dir
 
         check_out_dir(args.problem_out.parent if str(args.problem_out.parent) else Path("."), "--problem-out")
-        doc = run_document(spec, {name: row[name] for name in spec.names})
+        doc = run_document(spec, {name: row[name] for name in spec.columns})
         args.problem_out.write_text(f"# run {run_id} of {spec.source}\n" + problem_toml(doc))
     if args.json:
         print(json.dumps(row, allow_nan=False))
@@ -177,7 +177,7 @@ def _publish(folder, store, spec, engine: str, workers: int, progress, plot: boo
     from .summary import summarize_runs
 
     store.merge(folder.file("runs.parquet"))
-    needed = ["run", *spec.names, "status", "message", "case", "k_shift", "T", "arrival_error"]
+    needed = ["run", *spec.columns, "status", "message", "case", "k_shift", "T", "arrival_error"]
     table = pq.read_table(folder.file("runs.parquet"), columns=needed)  # not the counters: 10^7 rows stay small
     wall = progress.wall_time_s if progress is not None else 0.0
     summary = summarize_runs(table, spec, engine=engine, workers=workers, wall_time_s=wall)

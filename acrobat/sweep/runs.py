@@ -1,7 +1,8 @@
 """The runs of a sweep: run id -> varied values -> problem, the same wherever and whenever it is made.
 
 Run ``r`` of a sweep with ``S`` samples is sample ``r % S`` of point ``r // S`` of the product of
-the lists and grids (the last one written varies fastest, as :func:`itertools.product`). Its draws
+the ``[[case]]`` tables (the slowest factor, when there are any) and the lists and grids (the last
+one written varies fastest, as :func:`itertools.product`). Its draws
 are a function of ``(seed, sample, draw index)`` alone: a counter-based generator (SplitMix64 of
 the three, 53 bits to a uniform in (0, 1); a normal by the inverse of its distribution function,
 ``scipy.special.ndtri``). So a row is the same whichever worker makes it, in whichever chunk, in
@@ -17,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from ..problem import Problem, ProblemError, problem_from_document
-from .spec import SweepSpec, apply_value, column_kind, _vary_key
+from .spec import SCENARIO, SweepSpec, apply_value, case_value, column_kind, _vary_key
 
 _NUMPY = {"float": np.float64, "int": np.int64, "bool": np.bool_, "pair": np.float64}
 
@@ -53,9 +54,20 @@ def varied_columns(spec: SweepSpec, start: int, stop: int) -> dict[str, Any]:
     runs = np.arange(start, stop, dtype=np.int64)
     combo, sample = np.divmod(runs, spec.samples)
     columns: dict[str, Any] = {}
+    factors = ([len(spec.cases)] if spec.cases else []) + [len(a.values) for a in spec.axes]
+    picks = list(np.unravel_index(combo, tuple(factors))) if factors else []
+    if spec.cases:
+        pick = picks.pop(0)
+        columns[SCENARIO] = [spec.cases[i].name for i in pick]
+        for name in spec.names:
+            if any(name in c.values for c in spec.cases):
+                per_case = [case_value(spec, c, name) for c in spec.cases]
+                kind = column_kind(name)
+                if kind in _NUMPY:
+                    columns[name] = np.asarray(per_case, dtype=_NUMPY[kind])[pick]
+                else:
+                    columns[name] = [per_case[i] for i in pick]
     if spec.axes:
-        shape = tuple(len(a.values) for a in spec.axes)
-        picks = np.unravel_index(combo, shape)
         for axis, pick in zip(spec.axes, picks):
             kind = column_kind(axis.name)
             if kind in _NUMPY:
@@ -68,7 +80,7 @@ def varied_columns(spec: SweepSpec, start: int, stop: int) -> dict[str, Any]:
             columns[draw.name] = draw.a + draw.b * ndtri(u)
         else:
             columns[draw.name] = draw.a + (draw.b - draw.a) * u
-    return {name: columns[name] for name in spec.names}
+    return {name: columns[name] for name in spec.columns}
 
 
 def run_values(spec: SweepSpec, run: int) -> dict[str, Any]:
@@ -84,9 +96,15 @@ def _plain(value):
 
 
 def run_document(spec: SweepSpec, values: dict[str, Any]) -> dict:
-    """The problem document of a run: the base with the run's values in place."""
+    """The problem document of a run: the base with the run's values in place (of its case's
+    columns, the ones the case sets: the others hold the base value, left as the base has it)."""
     doc = copy.deepcopy(spec.base)
+    case = spec.case_named(values[SCENARIO]) if spec.cases and SCENARIO in values else None
     for name, value in values.items():
+        if name == SCENARIO:
+            continue
+        if case is not None and name not in case.values and any(name in c.values for c in spec.cases):
+            continue
         section, key, index = _vary_key(name, value)
         apply_value(doc, section, key, index, _plain(value))
     return doc

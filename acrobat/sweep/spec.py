@@ -10,6 +10,12 @@
     "motion.P0" = { uniform = [160.0, 180.0] }
     "motion.q0[1]" = { grid = [0.0, 3.14, 9] }       # grids and lists combine as a product
     "simulation.step" = [0.05, 0.01, 0.001]
+    [[case]]                        # optional: named cases, one more factor of the product
+    name = "leg CM 10 % out"
+    "plant_body.l" = 0.88           # plain values of problem-file keys, applied together
+    [[case]]
+    name = "momentum 5 % up"
+    "plant_motion.P0" = 178.5
 
 The keys of ``[sweep]`` are declared once in :data:`SWEEP_SECTION` (the problem file's
 :class:`~acrobat.problem.Key` records), the forms a ``[vary]`` value may take in :data:`VARY_FORMS`;
@@ -37,8 +43,8 @@ from typing import Any, Mapping
 from ..problem import (MISSING, SCHEMA, Key, ProblemError, Section, _show, boolean, check_document, choice, natural,
                        number, positive, problem_from_document)
 
-__all__ = ["Axis", "Draw", "SweepSpec", "SWEEP_SECTION", "VARY_FORMS", "load_sweep", "parse_sweep",
-           "sweep_schema_markdown", "MAX_RUNS"]
+__all__ = ["Axis", "Draw", "Case", "SweepSpec", "SWEEP_SECTION", "VARY_FORMS", "CASE_TABLE", "SCENARIO",
+           "load_sweep", "parse_sweep", "sweep_schema_markdown", "MAX_RUNS"]
 
 #: a sweep of more runs than this is refused (run ids are int64 and every run is a row in memory
 #: at the merge only as columns; 10^9 rows of ~100 B are 100 GB of Parquet)
@@ -85,10 +91,22 @@ VARY_FORMS: dict[str, Form] = {
     "normal": Form("{ normal = [mean, std] }", "a draw per sample from N(mean, std^2)"),
     "uniform": Form("{ uniform = [low, high] }", "a draw per sample, uniform on [low, high)"),
     "relative_normal": Form("{ relative_normal = r }", "a draw per sample from N(base, (r |base|)^2); base: the "
-                            "problem's value (plant_body.*: body.* when the problem has no [plant_body])"),
+                            "problem's value (plant_body.*: body.* when the problem has no [plant_body]; "
+                            "plant_motion.P0: motion.P0)"),
     "relative_uniform": Form("{ relative_uniform = r }", "a draw per sample, uniform on [base - r |base|, base + r |base|)"),
 }
 DISTRIBUTIONS = ("normal", "uniform", "relative_normal", "relative_uniform")
+#: ``[[case]]``: what one case table holds (besides its dotted problem-file keys)
+CASE_TABLE = {
+    "name": "a string, unique among the cases (default \"case i\", i from 0 in the file's order): the run's "
+            "`scenario` column",
+    '"section.key"': "a plain value of that problem-file key (an array for motion.q0 etc., or \"motion.q0[1]\" = "
+                     "one element), checked as the problem file checks it; the case's keys are applied together",
+}
+#: the column of runs.parquet naming a run's case (``case`` is the closed form's case letter)
+SCENARIO = "scenario"
+#: a plant section that defaults to another: plant_body.* to body.*, plant_motion.P0 to motion.P0
+PLANT_DEFAULTS = {"plant_body": "body", "plant_motion": "motion"}
 #: problem-file keys holding a pair ``[a, b]``: ``key[0]`` and ``key[1]`` vary one element
 PAIR_KEYS = {"motion.q0", "motion.q_r", "flight.v0"}
 _VARY_KEY = re.compile(r"^([A-Za-z_]+)\.([A-Za-z_0-9]+)(?:\[(\d+)\])?$")
@@ -107,8 +125,10 @@ def sweep_schema_markdown() -> str:
         forms.append(f"| {name} | `{form.example}` | {gives} |")
     keys = ", ".join(f"`{s}.{k}`" + ("[i]" if f"{s}.{k}" in PAIR_KEYS else "")
                      for s, sec in SCHEMA.items() for k in sec.keys)
-    return "\n".join([*top, "", schema_markdown({"sweep": SWEEP_SECTION}), "", *forms, "",
-                      f"Keys of `[vary]`: {keys}."])
+    cases = ["| `[[case]]` key | allowed |", "| --- | --- |"]
+    cases += [f"| `{k}` | {v.replace('|', chr(92) + '|')} |" for k, v in CASE_TABLE.items()]
+    return "\n".join([*top, "", schema_markdown({"sweep": SWEEP_SECTION}), "", *forms, "", *cases, "",
+                      f"Keys of `[vary]` and `[[case]]`: {keys}."])
 
 
 @dataclass(frozen=True)
@@ -131,6 +151,14 @@ class Draw:
 
 
 @dataclass(frozen=True)
+class Case:
+    """One ``[[case]]`` table: its name and its values (dotted key as written -> checked value)."""
+
+    name: str
+    values: dict
+
+
+@dataclass(frozen=True)
 class SweepSpec:
     """A checked sweep file: the base problem (as a parsed problem document), the axes and draws,
     and the ``[sweep]`` options. Picklable and plain: it goes to the workers as it is."""
@@ -145,13 +173,22 @@ class SweepSpec:
     isolated: bool = False
     axes: tuple[Axis, ...] = ()
     draws: tuple[Draw, ...] = ()
-    names: tuple[str, ...] = ()    # every varied key, in the file's order (the runs' columns)
+    cases: tuple[Case, ...] = ()   # the [[case]] tables; () : no case factor
+    names: tuple[str, ...] = ()    # every varied key: the cases' (first seen first), then [vary]'s (the runs' columns)
     digest: str = ""               # sha256 of what the runs depend on (a resume checks it)
     base_values: dict = field(default_factory=dict)  # name -> the base problem's value
 
     @property
     def combinations(self) -> int:
-        return math.prod(len(a.values) for a in self.axes)
+        return max(len(self.cases), 1) * math.prod(len(a.values) for a in self.axes)
+
+    @property
+    def columns(self) -> tuple[str, ...]:
+        """The value columns of a row: ``scenario`` (with cases) and every varied key."""
+        return ((SCENARIO,) if self.cases else ()) + self.names
+
+    def case_named(self, name: str) -> Case:
+        return next(c for c in self.cases if c.name == name)
 
     @property
     def runs(self) -> int:
@@ -185,31 +222,32 @@ def parse_sweep(text: str, source: str = "<string>", folder: Path = Path(".")) -
         raise ProblemError("SWEEPFILE", source, f"is not valid TOML: {err}") from None
     except RecursionError:
         raise ProblemError("SWEEPFILE", source, "is not a sweep file: values nested too deeply") from None
-    known = ["problem", "sweep", "vary", *SCHEMA]
+    known = ["problem", "sweep", "vary", "case", *SCHEMA]
     for name, value in doc.items():
         if name not in known:
-            raise ProblemError(name, value, "unknown key; a sweep file has problem, [sweep], [vary] and the problem's "
-                               "sections (" + ", ".join(f"[{s}]" for s in SCHEMA) + ")")
+            raise ProblemError(name, value, "unknown key; a sweep file has problem, [sweep], [vary], [[case]] and the "
+                               "problem's sections (" + ", ".join(f"[{s}]" for s in SCHEMA) + ")")
     inline = {name: doc[name] for name in SCHEMA if name in doc}
     base, base_source = _base_problem(doc, inline, folder)
     options = _sweep_options(doc.get("sweep", {}))
     vary = doc.get("vary", MISSING)
+    case_tables = doc.get("case", MISSING)
+    if vary is MISSING and case_tables is MISSING:
+        raise ProblemError("vary", MISSING, "the section [vary] (or [[case]] tables) is required: the problem-file keys "
+                           'that vary, e.g. "motion.P0" = { uniform = [160.0, 180.0] }')
     if vary is MISSING:
-        raise ProblemError("vary", MISSING, "the section [vary] is required: the problem-file keys that vary, e.g. "
-                           '"motion.P0" = { uniform = [160.0, 180.0] }')
-    if not isinstance(vary, dict) or not vary:
+        vary = {}
+    elif not isinstance(vary, dict) or not vary:
         raise ProblemError("vary", vary, 'must be a table of at least one varied key, e.g. "simulation.step" = [0.01, 0.001]')
     checked_base = check_document(base)
     axes, draws, names, base_values = [], [], [], {}
     taken: dict[str, str] = {}  # what one name varies ("motion.q0[0]", "plant_body.M") -> that name
+    cases = _cases(case_tables, base, checked_base, taken, names, base_values) if case_tables is not MISSING else ()
     for name, value in vary.items():
         section, key, index = _vary_key(name, value)
-        whole = f"{section}.{key}"
-        labels = [f"{whole}[0]", f"{whole}[1]"] if index is None and whole in PAIR_KEYS else [f"{whole}" if index is None else name]
-        clash = next((taken[label] for label in labels if label in taken), None)
-        if clash is not None:
-            raise ProblemError(f'vary."{name}"', value, f'varies what "{clash}" varies already; give each value once')
-        taken.update(dict.fromkeys(labels, name))
+        if name in names:
+            raise ProblemError(f'vary."{name}"', value, "is set by the [[case]] tables already; give each value once")
+        _take(taken, name, section, key, index, f'vary."{name}"', value)
         base_value = _base_value(checked_base, section, key, index)
         base_values[name] = base_value
         field_name = f'vary."{name}"'
@@ -232,18 +270,84 @@ def parse_sweep(text: str, source: str = "<string>", folder: Path = Path(".")) -
             raise ProblemError(field_name, value, "must be a list of values or a table with one of "
                                + ", ".join(f for f in VARY_FORMS if f != "list"))
         names.append(name)
-    spec = SweepSpec(source=source, base=base, axes=tuple(axes), draws=tuple(draws), names=tuple(names),
+    spec = SweepSpec(source=source, base=base, axes=tuple(axes), draws=tuple(draws), cases=cases, names=tuple(names),
                      base_values=base_values, **options)
     if spec.runs > MAX_RUNS:
         raise ProblemError("sweep.samples", spec.samples, f"gives {spec.runs} runs with the grids and lists; at most "
                            f"{MAX_RUNS}")
     if spec.kind == "closed_form":
         _check_closed_form(spec)
-    digest = hashlib.sha256(json.dumps(
-        {"base": base, "vary": vary, "kind": spec.kind, "samples": spec.samples, "seed": spec.seed,
-         "chunk": spec.chunk_size, "max_wall_time": spec.max_wall_time, "isolated": spec.isolated},
-        sort_keys=True, default=repr).encode()).hexdigest()
+    what = {"base": base, "vary": vary, "kind": spec.kind, "samples": spec.samples, "seed": spec.seed,
+            "chunk": spec.chunk_size, "max_wall_time": spec.max_wall_time, "isolated": spec.isolated}
+    if cases:  # a sweep without cases keeps the digest it had before cases existed (its --resume)
+        what["cases"] = [[c.name, c.values] for c in cases]
+    digest = hashlib.sha256(json.dumps(what, sort_keys=True, default=repr).encode()).hexdigest()
     return _replace(spec, digest=digest)
+
+
+def _take(taken: dict, name: str, section: str, key: str, index, field_name: str, value) -> None:
+    """Record what ``name`` varies; refuse a value another name varies already."""
+    whole = f"{section}.{key}"
+    labels = [f"{whole}[0]", f"{whole}[1]"] if index is None and whole in PAIR_KEYS else [f"{whole}" if index is None else name]
+    clash = next((taken[label] for label in labels if label in taken and taken[label] != name), None)
+    if clash is not None:
+        raise ProblemError(field_name, value, f'varies what "{clash}" varies already; give each value once (one '
+                           "spelling in every case, and not also in [vary])")
+    taken.update(dict.fromkeys(labels, name))
+
+
+def _cases(tables, base: dict, checked_base, taken: dict, names: list, base_values: dict) -> tuple[Case, ...]:
+    """The checked ``[[case]]`` tables; every key any case sets becomes a column (``names``), and
+    a case that does not set it has the base value there."""
+    if not isinstance(tables, list) or not tables or not all(isinstance(t, dict) for t in tables):
+        raise ProblemError("case", tables, 'must be an array of tables: [[case]] blocks of name = "..." and '
+                           'problem-file keys with plain values, e.g. "plant_body.l" = 0.88')
+    if len(tables) > MAX_RUNS:
+        raise ProblemError("case", f"{len(tables)} tables", f"at most {MAX_RUNS}")
+    cases, seen = [], {}
+    own: dict[str, str] = {}  # a case's own labels -> its key, so one case cannot give a value twice
+    for i, table in enumerate(tables):
+        where = f"case[{i}]"
+        name = table.get("name", f"case {i}")
+        if not isinstance(name, str) or type(name) is not str or not name.strip():
+            raise ProblemError(f"{where}.name", name, "must be a non-empty string (the run's scenario column)")
+        if name in seen:
+            raise ProblemError(f"{where}.name", name, f"is the name of case[{seen[name]}] already; give each case its own")
+        seen[name] = i
+        doc = copy.deepcopy(base)
+        values = {}
+        own.clear()
+        for dotted, value in table.items():
+            if dotted == "name":
+                continue
+            field_name = f'{where}."{dotted}"'
+            m = _VARY_KEY.match(dotted)
+            if m is None:
+                raise ProblemError(field_name, value, 'unknown key; a case has name and dotted problem-file keys such '
+                                   'as "plant_body.M" or "motion.q0[1]"')
+            section, key, index = _vary_key(dotted, value, field_name)
+            if isinstance(value, dict):
+                raise ProblemError(field_name, value, "a case gives plain values; lists, grids and distributions go in "
+                                   "[vary]")
+            _take(own, dotted, section, key, index, field_name, value)
+            _take(taken, dotted, section, key, index, field_name, value)
+            _checked(base, section, key, index, value, field_name)
+            apply_value(doc, section, key, index, value)
+            values[dotted] = _stored(dotted, value)
+            if dotted not in names:
+                names.append(dotted)
+                base_values[dotted] = _base_value(checked_base, section, key, index)
+        try:  # the case's values together (a plant body whose constants (2) overflow only with two of them)
+            problem_from_document(doc)
+        except ProblemError as err:
+            raise ProblemError(where, {k: v for k, v in table.items()}, f"{err.field} {err.allowed}") from None
+        cases.append(Case(name, values))
+    return tuple(cases)
+
+
+def case_value(spec: SweepSpec, case: Case, name: str):
+    """A case's value of column ``name``: its own, or the base problem's."""
+    return case.values.get(name, spec.base_values[name])
 
 
 def _replace(spec: SweepSpec, **changes) -> SweepSpec:
@@ -288,8 +392,8 @@ def _sweep_options(table) -> dict:
             "isolated": bool(checked["isolated"])}
 
 
-def _vary_key(name: str, value) -> tuple[str, str, int | None]:
-    field_name = f'vary."{name}"'
+def _vary_key(name: str, value, field_name: str | None = None) -> tuple[str, str, int | None]:
+    field_name = field_name or f'vary."{name}"'
     m = _VARY_KEY.match(name)
     if m is None:
         raise ProblemError(field_name, value, 'must be a dotted problem-file key such as "plant_body.M" or "motion.q0[1]"')
@@ -326,8 +430,8 @@ def column_kind(name: str) -> str:
 
 def _base_value(checked: Mapping, section: str, key: str, index: int | None):
     table = checked.get(section)
-    if table is None and section == "plant_body":  # the plant is the controller's body unless told otherwise
-        table = checked["body"]
+    if table is None and section in PLANT_DEFAULTS:  # the plant is the controller's body and P0 unless told otherwise
+        table = checked[PLANT_DEFAULTS[section]]
     value = table[key] if table is not None else SCHEMA[section].keys[key].default
     if isinstance(value, tuple):
         value = list(value)
@@ -336,8 +440,9 @@ def _base_value(checked: Mapping, section: str, key: str, index: int | None):
 
 def apply_value(doc: dict, section: str, key: str, index: int | None, value) -> None:
     """Set one varied value in a problem document (its sections copied first by the caller)."""
-    if section not in doc:
-        doc[section] = copy.deepcopy(doc["body"]) if section == "plant_body" else {}
+    if section not in doc:  # a plant section starts as the controller's values it defaults to
+        fallback = doc.get(PLANT_DEFAULTS.get(section), {})
+        doc[section] = {k: copy.deepcopy(v) for k, v in fallback.items() if k in SCHEMA[section].keys}
     table = doc[section]
     if index is not None:
         pair = list(table.get(key, SCHEMA[section].keys[key].default))
@@ -461,6 +566,7 @@ def _check_closed_form(spec: SweepSpec) -> None:
     for name in spec.names:
         section = name.split(".", 1)[0]
         if section not in law:
-            raise ProblemError(f'vary."{name}"', "kind = \"closed_form\"",
+            where = next((f'case[{i}]."{name}"' for i, c in enumerate(spec.cases) if name in c.values), f'vary."{name}"')
+            raise ProblemError(where, "kind = \"closed_form\"",
                                f"the closed form reads only [body], [motion] and [options]; [{section}] is the "
                                'co-simulation\'s (use kind = "cosim")')

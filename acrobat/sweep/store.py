@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from ..problem import ProblemError
-from .spec import SweepSpec, column_kind
+from .spec import SCENARIO, SweepSpec, column_kind
 from .work import RESULT_COLUMNS
 
 __all__ = ["PartStore", "arrow_schema", "to_table", "write_part", "failed_rows"]
@@ -35,6 +35,8 @@ def arrow_schema(spec: SweepSpec):
     kinds = {"float": pa.float64(), "int": pa.int64(), "bool": pa.bool_(), "str": pa.string(),
              "pair": pa.list_(pa.float64(), 2)}
     fields = [pa.field("run", pa.int64(), nullable=False)]
+    if spec.cases:
+        fields.append(pa.field(SCENARIO, pa.string()))
     fields += [pa.field(name, kinds[column_kind(name)]) for name in spec.names]
     fields += [pa.field(name, getattr(pa, kind)()) for name, kind in RESULT_COLUMNS.items()]
     return pa.schema(fields, metadata={"acrobat.sweep": spec.digest})

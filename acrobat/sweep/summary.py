@@ -52,7 +52,7 @@ def summarize_runs(table, spec, *, engine: str, workers: int, wall_time_s: float
     worst = []
     for i in order:
         row = {"run": int(table.column("run")[int(i)].as_py()), "status": table.column("status")[int(i)].as_py()}
-        row.update({name: _plain(table.column(name)[int(i)].as_py()) for name in spec.names})
+        row.update({name: _plain(table.column(name)[int(i)].as_py()) for name in spec.columns})
         row.update(arrival_error=_plain(float(err[i])), T=_plain(float(T[i])),
                    message=table.column("message")[int(i)].as_py())
         worst.append(row)
