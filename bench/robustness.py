@@ -1,26 +1,32 @@
 """Robustness study: the arrival error of the schedule and of the feedback law when the plant is not the model.
 
-    python bench/robustness.py [--out docs/robustness] [--fmu-dir DIR] [--quick] [--json FILE]
+    python bench/robustness.py [--out docs/robustness] [--runs DIR] [--fmu-dir DIR] [--workers N]
+                               [--scheduler ADDRESS] [--json FILE]
 
-Every run is the paper's diver example (section III-B: P0 = 170, u_max = 5, q0 = (0, pi/2),
-q_r = (0, 7 pi/2)) through the two FMUs and the event master (:mod:`cosim`, as
-``acrobat.simulation.simulate_problem`` runs it), with the controller keeping the paper's body and
-``P0`` while the plant gets
+The study's runs are four sweep files, run by ``acrobat sweep`` (docs/sweeps.md; this script calls
+it, with ``--resume``: a finished sweep in ``--runs`` is not run again):
 
-* ``body``: one body parameter (M, L, J_L, m, l, J_l) scaled by 0.9 or 1.1 (``[plant_body]``);
-* ``P0``: the plant's angular momentum scaled by 0.95 or 1.05 (``plant_P0``);
-* ``noise``: the nominal plant, sensor noise of standard deviation 1e-4, 1e-3, 1e-2 rad on the
-  measured psi and theta (controller FMU ``noise_std``; seeds 0-4).
+* ``examples/sweeps/robustness-mismatch.toml``: the paper's diver (section III-B: P0 = 170,
+  u_max = 5, q0 = (0, pi/2), q_r = (0, 7 pi/2)), the controller keeping the paper's body and
+  ``P0`` while the plant has one body parameter (M, L, J_L, m, l, J_l) x0.9 or x1.1
+  (``[plant_body]``) or its take-off momentum x0.95 or x1.05 (``[plant_motion]``);
+* ``robustness-noise.toml``: the nominal plant, sensor noise of standard deviation 1e-4, 1e-3,
+  1e-2 rad on the measured psi and theta (``[robustness] noise_std``; seeds 0-4);
+* ``robustness-steps.toml``: l and P0 off, five communication steps from 20 ms to 1 ms;
+* ``robustness-families.toml``: the other problems of tests/test_controller.py's FAMILIES, l off.
 
-Each case runs in three controller configurations at 10 ms and 1 ms: the schedule (solved once
-from the first measurement, section III-B), the feedback law as designed (``robust_margin = 0``:
-the optimal lines plus the sliding correction) and the feedback law with :data:`MARGIN` (lines of
-a model ``1 + MARGIN`` times faster, see :func:`required_margin`). The arrival error is
-``max(|psi - psi_r|, |theta - theta_r|)`` of the plant (the truth, noise-free) at the first row
-whose controller phase is ARRIVED, as ``acrobat simulate`` reports it.
+Each runs in the controller configurations of :data:`CONFIGS` at 10 ms and 1 ms: the schedule
+(solved once from the first measurement, section III-B), the feedback law as designed
+(``robust_margin = 0``: the optimal lines plus the sliding correction), the feedback law with
+:data:`MARGIN` (lines of a model ``1 + MARGIN`` times faster, see :func:`required_margin`) and with
+it ``settle``. The arrival error is ``max(|psi - psi_r|, |theta - theta_r|)`` of the plant (the
+truth, noise-free) at the first row whose controller phase is ARRIVED, as ``acrobat simulate``
+reports it (runs.parquet's ``arrival_error``).
 
-Writes ``arrival_errors.png``, ``noise.png``, ``steps.png``, ``sliding.png`` and ``results.md`` (the
-tables) into ``--out`` (every run's numbers also to ``--json FILE``). About 1 min on one core.
+This script draws ``arrival_errors.png``, ``noise.png``, ``steps.png`` and ``results.md`` (the tables)
+from the sweeps' runs.parquet into ``--out``, and ``sliding.png`` (one plant, the time series of
+the ride along line II) from one co-simulation per configuration (:func:`simulate_case`, the
+``acrobat simulate`` path). ``--json FILE``: every row the tables read. About 2 min on two workers.
 """
 from __future__ import annotations
 
@@ -40,15 +46,7 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 from acrobat.problem import Problem, diver_problem, solve_problem  # noqa: E402
-from acrobat.simulation import (  # noqa: E402
-    BODY_NAMES,
-    CONTROLLER_OUTPUTS,
-    PLANT_OUTPUTS,
-    acrobat_system,
-    default_stop_time,
-    ensure_fmus,
-    summarize,
-)
+from acrobat.simulation import BODY_NAMES, ensure_fmus, simulate_problem  # noqa: E402
 from controller import DIVER, Body  # noqa: E402
 
 #: The robustness margin of the study: :func:`required_margin` over every mismatch case of the
@@ -117,42 +115,19 @@ def required_margin(model: Body, plant: Body, P0_model: float, P0_plant: float, 
     return float(np.max((p_plant + u_max * np.abs(dw)) / p_model) - 1.0)
 
 
-def case_margin(case: Case, problem: Problem) -> float:
-    return required_margin(problem.body, case.plant_body or problem.body, problem.P0,
-                           problem.P0 if case.plant_P0 is None else case.plant_P0, problem.u_max)
-
-
 def simulate_case(case: Case, fmus, *, mode: str, step: float, margin: float = 0.0, settle: bool = False,
                   problem: Problem | None = None, state_saving: str = "predict"):
-    """One co-simulation of ``case`` (event master), returns ``(summary, cosim.Result)``.
-
-    The same system and master call as ``acrobat.simulation.simulate_problem``, with the controller
-    FMU's ``robust_margin``, ``robust_settle``, ``noise_std`` and ``noise_seed`` set (simulate_problem has no argument
-    for controller parameters that are not in the problem file)."""
-    from cosim import Component, System, simulate
-
-    problem = problem or diver_problem()
-    if case.plant_body is not None:
-        problem = dataclasses.replace(problem, plant_body=case.plant_body)
-    solution = solve_problem(problem)
-    system = acrobat_system(problem, fmus, mode=mode, plant_P0=case.plant_P0)
-    extra = {"robust_margin": float(margin), "robust_settle": bool(settle), "noise_std": float(case.noise_std), "noise_seed": int(case.noise_seed)}
-    components = tuple(
-        Component(c.name, c.fmu_path, {**c.parameters, **extra}) if c.name == "controller" else c for c in system.components
-    )
-    system = System(components, system.connections, name=system.name)
-    record = [f"plant.{v}" for v in PLANT_OUTPUTS] + [f"controller.{v}" for v in CONTROLLER_OUTPUTS]
-    wall = time.perf_counter()
-    result = simulate(
-        system, start_time=problem.start_time, stop_time=default_stop_time(solution, problem.start_time),
-        step_size=step, record=record, events=True,
-        time_event_outputs={"controller": ["t_next_switch", "t_arrival"]},
-        state_event_outputs={"controller": {"switching_function": +1}},
-        state_saving=state_saving,
-    )
-    summary = summarize(problem, solution, result, mode=mode, master="event", step=step)
-    summary["wall_time_total_s"] = time.perf_counter() - wall
-    return summary, result
+    """One co-simulation of ``case``, returns ``(summary, cosim.Result)``: the problem (default the
+    diver) with the case's plant (``[plant_body]``, ``[plant_motion] P0``) and sensor noise and the
+    configuration's ``[simulation] mode``, ``step`` and ``[robustness] margin, settle``, run as
+    ``acrobat simulate`` runs it (:func:`acrobat.simulation.simulate_problem`). For the tests and
+    the one-run picture :func:`plot_sliding`; the study's runs are the sweep files'."""
+    problem = dataclasses.replace(
+        problem or diver_problem(), plant_body=case.plant_body, plant_P0=case.plant_P0, noise_std=float(case.noise_std),
+        noise_seed=int(case.noise_seed), mode=mode, step=float(step), robust_margin=float(margin),
+        robust_settle=bool(settle))
+    run = simulate_problem(problem, fmus, state_saving=state_saving)
+    return run.summary, run.result
 
 
 def arrival_error(summary) -> float:
@@ -161,24 +136,81 @@ def arrival_error(summary) -> float:
     return math.inf if e is None else float(e)
 
 
-def run_grid(cases, fmus, *, steps=STEPS, configs=CONFIGS, log=print) -> list[dict]:
-    rows = []
+# --- the sweeps ------------------------------------------------------------------------------------
+
+#: the study's sweep files (examples/sweeps), by the name of their output folder under ``--runs``
+SWEEPS = {name: ROOT / "examples" / "sweeps" / f"robustness-{name}.toml" for name in ("mismatch", "noise", "steps", "families")}
+
+
+def run_sweeps(runs_dir: Path, *, fmu_dir: str, workers: int | None = None, scheduler: str | None = None,
+               names=tuple(SWEEPS), log=print) -> dict[str, Path]:
+    """``acrobat sweep FILE --out RUNS/NAME --resume`` for each sweep (a finished one is not run
+    again); returns ``{name: RUNS/NAME/runs.parquet}``. A sweep that fails stops the study."""
+    import subprocess
+
+    out = {}
+    for name in names:
+        folder = Path(runs_dir) / name
+        cmd = [sys.executable, "-m", "acrobat", "sweep", str(SWEEPS[name]), "--out", str(folder), "--resume",
+               "--fmu-dir", str(fmu_dir)]
+        cmd += ["--workers", str(workers)] if workers else []
+        cmd += ["--scheduler", scheduler] if scheduler else []
+        log("$ acrobat " + " ".join(cmd[3:]))
+        env = {**__import__("os").environ, "PYTHONPATH": str(ROOT)}
+        done = subprocess.run(cmd, cwd=ROOT, env=env)
+        if done.returncode != 0:
+            raise SystemExit(f"robustness.py: acrobat sweep {SWEEPS[name].name} failed (exit {done.returncode})")
+        out[name] = folder / "runs.parquet"
+    return out
+
+
+def config_label(mode: str, margin: float, settle: bool) -> str | None:
+    """The :data:`CONFIGS` label of a row's controller configuration; None for a row the study does
+    not read (the schedule with a margin or settle: the same run as without; settle without margin)."""
+    for label, m, mg, st in CONFIGS:
+        if (mode, float(margin), bool(settle)) == (m, mg, st):
+            return label
+    return None
+
+
+def read_rows(parquet: Path, sweep: str) -> list[dict]:
+    """The rows of one sweep's runs.parquet as the tables read them: ``family``, ``case`` (the plant
+    or the noise), ``config``, ``step``, ``arrival_error`` (``inf``: never arrived), ... A row whose
+    status is neither ok nor no-arrival (a failed run) stops the study with its message."""
+    import pyarrow.parquet as pq
+
     problem = diver_problem()
-    for case in cases:
-        for label, mode, margin, settle in configs:
-            for h in steps:
-                s, _ = simulate_case(case, fmus, mode=mode, step=h, margin=margin, settle=settle, problem=problem)
-                row = {
-                    "family": case.family, "case": case.label, "config": label, "mode": mode, "margin": margin,
-                    "settle": settle,
-                    "step": h, "arrival_error": arrival_error(s), "arrival_time": s["arrival_time"],
-                    "steps": s["steps"], "rollbacks": s["rollbacks"], "wall_s": s["wall_time_total_s"],
-                    "noise_std": case.noise_std, "seed": case.noise_seed, "required_margin": case_margin(case, problem),
-                }
-                rows.append(row)
-                log(f"{case.label:>24} | {label:>22} | h = {h * 1e3:4g} ms | error {row['arrival_error']:.3e} rad | "
-                    f"T {row['arrival_time']} s | {row['steps']} steps, {row['rollbacks']} rollbacks, {row['wall_s']:.2f} s")
+    rows = []
+    for r in pq.read_table(parquet).to_pylist():
+        if r["status"] not in ("ok", "no-arrival"):
+            raise SystemExit(f"robustness.py: run {r['run']} of {sweep} failed: {r['status']}: {r['message']}")
+        config = config_label(r["simulation.mode"], r["robustness.margin"], r["robustness.settle"])
+        if config is None:
+            continue
+        row = {"config": config, "mode": r["simulation.mode"], "margin": r["robustness.margin"],
+               "settle": r["robustness.settle"], "step": r["simulation.step"],
+               "arrival_error": math.inf if r["arrival_error"] is None else r["arrival_error"],
+               "arrival_time": r["arrival_time"], "steps": r["steps"], "rollbacks": r["rollbacks"],
+               "wall_s": r["wall_time_s"], "noise_std": r.get("robustness.noise_std", 0.0),
+               "seed": r.get("robustness.noise_seed", 0), "run": r["run"]}
+        if sweep == "noise":
+            row.update(family="noise", case=f"noise {row['noise_std']:g} rad, seed {row['seed']}")
+        elif sweep == "families":
+            row.update(problem=r["scenario"], case=f"l x{round(r['plant_body.l'] / DIVER.l, 6):g}")
+        else:
+            label = r["scenario"]
+            row.update(family="none" if label == "nominal" else "P0" if label.startswith("P0") else "body", case=label)
+            plant = dataclasses.replace(DIVER, **{n: r[f"plant_body.{n}"] for n in BODY_NAMES if f"plant_body.{n}" in r})
+            row["required_margin"] = required_margin(problem.body, plant, problem.P0, r["plant_motion.P0"], problem.u_max)
+        rows.append(row)
     return rows
+
+
+def scenarios(parquet: Path) -> list[str]:
+    """The sweep's case names in the file's order (runs.parquet's ``scenario``, first seen first)."""
+    import pyarrow.parquet as pq
+
+    return list(dict.fromkeys(pq.read_table(parquet, columns=["scenario"]).column("scenario").to_pylist()))
 
 
 # --- tables and figures ----------------------------------------------------------------------------
@@ -200,7 +232,8 @@ def mismatch_table(rows, cases) -> str:
             f"margin {MARGIN:g} 10 ms | margin {MARGIN:g} 1 ms | gain (schedule / margin {MARGIN:g}) | T margin {MARGIN:g} 1 ms | "
             f"margin {MARGIN:g} + settle 10 ms | 1 ms | T settle 1 ms |")
     lines = [head, "|" + "|".join(["---"] * (head.count("|") - 1)) + "|"]
-    for c in cases:
+    for label in cases:
+        c = Case("", label)
         need = next(r["required_margin"] for r in rows if r["case"] == c.label)
         sc = [_get(rows, c.label, "schedule", h) for h in STEPS]
         f0 = [_get(rows, c.label, fb, h) for h in STEPS]
@@ -244,7 +277,7 @@ COLORS = {"schedule": "#7f7f7f", "feedback": "#1f77b4", f"feedback, margin {MARG
 def plot_mismatch(rows, cases, path: Path) -> Path:
     fig = _figure(12, 6.2)
     ax = fig.add_subplot(1, 1, 1)
-    labels = [c.label for c in cases]
+    labels = list(cases)
     x = np.arange(len(labels))
     width = 0.1
     k = 0
@@ -356,26 +389,6 @@ def plot_sliding(fmus, path: Path, case: Case | None = None, step: float = 0.01)
     return path
 
 
-def family_rows(fmus, cases=None, log=print) -> list[dict]:
-    """The other problems of tests/test_controller.py's FAMILIES (cases A, B, singular, psi_r != 0,
-    P0 < 0, shifted targets), plant ``l`` x0.9 and x1.1, every configuration at both steps."""
-    sys.path.insert(0, str(ROOT / "tests"))
-    from test_controller import FAMILIES
-
-    cases = cases or [body_case("l", 0.9), body_case("l", 1.1)]
-    rows = []
-    for name, P0, u_max, q0, q_r, kind, _ in FAMILIES[1:]:  # [0] is the diver, the study's problem
-        problem = dataclasses.replace(diver_problem(), P0=P0, u_max=u_max, q0=q0, q_r=q_r)
-        for case in cases:
-            for label, mode, margin, settle in CONFIGS:
-                for h in STEPS:
-                    summary, _ = simulate_case(case, fmus, mode=mode, step=h, margin=margin, settle=settle, problem=problem)
-                    rows.append({"problem": f"{name} ({kind})", "case": case.label, "config": label, "step": h,
-                                 "arrival_error": arrival_error(summary)})
-            log(f"{name:>32} | {case.label} done")
-    return rows
-
-
 def family_table(rows) -> str:
     head = "| problem | plant | " + " | ".join(f"{label} {h * 1e3:g} ms" for label, *_ in CONFIGS for h in STEPS) + " |"
     lines = [head, "|" + "|".join(["---"] * (head.count("|") - 1)) + "|"]
@@ -392,40 +405,43 @@ def family_table(rows) -> str:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--out", default=str(ROOT / "docs" / "robustness"))
+    ap.add_argument("--out", default=str(ROOT / "docs" / "robustness"), help="where the figures and results.md go")
+    ap.add_argument("--runs", default=str(ROOT / "build" / "robustness"),
+                    help="the sweeps' output folders (RUNS/mismatch, ...); default build/robustness")
     ap.add_argument("--fmu-dir", default=str(ROOT / "build" / "fmus"))
-    ap.add_argument("--quick", action="store_true", help="two body cases, one P0 case, one noise seed (a smoke run)")
-    ap.add_argument("--json", default=None, help="also write every run's numbers to this JSON file")
+    ap.add_argument("--workers", type=int, default=None, help="acrobat sweep --workers (default: one per core)")
+    ap.add_argument("--scheduler", default=None, help="acrobat sweep --scheduler: an existing Dask cluster")
+    ap.add_argument("--json", default=None, help="also write every row the tables read to this JSON file")
     args = ap.parse_args(argv)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    fmus = ensure_fmus(args.fmu_dir)
-    cases = mismatch_cases()
-    ncases = noise_cases()
-    if args.quick:
-        cases = [body_case("l", 0.9), body_case("l", 1.1), p0_case(1.05)]
-        ncases = [noise_case(s, 0) for s in NOISE_LEVELS]
     wall = time.perf_counter()
-    rows = run_grid([NOMINAL] + cases + ncases, fmus)
-    sweep = [c for c in cases if c.label in SWEEP_CASES]
-    rows += [r for r in run_grid(sweep, fmus, steps=tuple(h for h in STEP_SWEEP if h not in STEPS))]
+    parquet = run_sweeps(Path(args.runs), fmu_dir=args.fmu_dir, workers=args.workers, scheduler=args.scheduler)
+    rows = read_rows(parquet["mismatch"], "mismatch") + read_rows(parquet["noise"], "noise")
+    step_rows = read_rows(parquet["steps"], "steps")
+    families = read_rows(parquet["families"], "families")
+    plants = scenarios(parquet["mismatch"])
+    same = [(a["case"], a["config"], a["step"]) for a in step_rows for b in rows
+            if (a["case"], a["config"], a["step"]) == (b["case"], b["config"], b["step"])
+            and a["arrival_error"] == b["arrival_error"] and a["steps"] == b["steps"]]
+    print(f"the steps sweep's 10 ms and 1 ms rows bit-identical to the mismatch sweep's: {len(same)} of "
+          f"{sum(1 for a in step_rows if a['step'] in STEPS)}")
     if args.json:
-        Path(args.json).write_text(json.dumps(rows, indent=1, default=float) + "\n")
-    plot_mismatch(rows, [NOMINAL] + cases, out / "arrival_errors.png")
+        Path(args.json).write_text(json.dumps(rows + step_rows + families, indent=1, default=float) + "\n")
+    plot_mismatch(rows, plants, out / "arrival_errors.png")
     plot_noise(rows, out / "noise.png")
-    plot_steps(rows, out / "steps.png")
-    plot_sliding(fmus, out / "sliding.png")
-    families = [] if args.quick else family_rows(fmus)
+    plot_steps(step_rows, out / "steps.png")
+    plot_sliding(ensure_fmus(args.fmu_dir), out / "sliding.png")
     text = ["# Robustness study: tables", "",
-            f"Written by `python bench/robustness.py` ({time.perf_counter() - wall:.0f} s). Arrival error in rad "
+            f"Written by `python bench/robustness.py` ({time.perf_counter() - wall:.0f} s) from the runs.parquet of "
+            "`acrobat sweep examples/sweeps/robustness-{mismatch,noise,steps,families}.toml`. Arrival error in rad "
             "(plant posture at the first ARRIVED row against q_r); 'margin needed' is `required_margin` of "
             "bench/robustness.py (<= 0: the plant turns slower than the model everywhere).", "",
-            "## Model mismatch (diver, controller with the paper's model)", "", mismatch_table(rows, [NOMINAL] + cases), "",
+            "## Model mismatch (diver, controller with the paper's model)", "", mismatch_table(rows, plants), "",
             "## Sensor noise (nominal plant): median (max) over seeds " + ", ".join(map(str, NOISE_SEEDS)), "",
-            noise_table(rows), ""]
-    if families:
-        text += ["## The other problems of tests/test_controller.py (FAMILIES), the leg's CM distance l off by 10 %", "",
-                 family_table(families), ""]
+            noise_table(rows), "",
+            "## The other problems of tests/test_controller.py (FAMILIES), the leg's CM distance l off by 10 %", "",
+            family_table(families), ""]
     (out / "results.md").write_text("\n".join(text))
     print("\n".join(text))
     return 0
