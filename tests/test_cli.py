@@ -373,6 +373,8 @@ def test_any_value_gives_a_problem_or_a_problem_error_naming_it(where, value):
         assert isinstance(p, Problem)
         if section == "plant_body":
             got = getattr(p.plant_body, key)
+        elif section == "plant_motion":
+            got = p.plant_P0
         elif section == "simulation":
             got = getattr(p, key)
         elif section == "robustness":

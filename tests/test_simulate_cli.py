@@ -168,3 +168,40 @@ def test_model_mismatch_from_the_command_line(tmp_path, fmu_dir):
     assert sch["arrival_error"] > 0.1  # the model's error, played exactly
     assert fb["arrival_error"] <= 1e-8
     assert fb["arrival_error"] * 10 <= sch["arrival_error"]  # the issue's "10 times more closely"
+
+
+def test_the_plants_own_momentum_from_the_command_line(tmp_path, fmu_dir):
+    """[plant_motion] P0: the plant FMU takes off with 5 % more momentum than the controller's model
+    (the robustness study's "P0 x1.05"). Reference: the same run through the Python API's explicit
+    ``simulate_problem(..., plant_P0=178.5)``, bit for bit (same FMUs, master and step); the
+    schedule's error is the mismatch's (docs/robustness/results.md: 4.7e-01 rad at 10 ms), far above
+    the nominal run's 3.6e-15 rad."""
+    from acrobat.problem import diver_problem
+    from acrobat.simulation import simulate_problem
+
+    problem = (ROOT / "examples" / "diver.toml").read_text() + "\n[plant_motion]\nP0 = 178.5\n"
+    (tmp_path / "p.toml").write_text(problem)
+    res = acrobat("simulate", tmp_path / "p.toml", "--out", tmp_path / "out", "--fmu-dir", fmu_dir)
+    assert res.returncode == 0, res.stderr
+    got = json.loads((tmp_path / "out" / "summary.json").read_text())
+    fmus = {name: Path(fmu_dir) / f"{name}.fmu" for name in ("AcrobatController", "AcrobatPlant")}
+    ref = simulate_problem(diver_problem(), fmus, plant_P0=178.5, keep_samples=False).summary
+    assert (got["arrival_error"], got["arrival_time"], got["steps"], got["rollbacks"]) == (
+        ref["arrival_error"], ref["arrival_time"], ref["steps"], ref["rollbacks"])
+    assert got["arrival_error"] > 0.1  # the plant turns faster than the schedule planned
+    assert got["closed_form"]["T"] == ref["closed_form"]["T"]  # the controller kept motion.P0 = 170
+
+
+@pytest.mark.parametrize("section, field", [
+    ("[plant_motion]\nP0 = 0.0\n", "plant_motion.P0"),
+    ("[plant_motion]\nP0 = \"fast\"\n", "plant_motion.P0"),
+    ("[plant_motion]\n", "plant_motion.P0"),
+    ("[plant_motion]\nP0 = 170.0\nu_max = 5.0\n", "plant_motion.u_max"),
+])
+def test_a_bad_plant_motion_is_one_line_and_exit_2(tmp_path, fmu_dir, section, field):
+    (tmp_path / "p.toml").write_text((ROOT / "examples" / "diver.toml").read_text() + "\n" + section)
+    res = acrobat("simulate", tmp_path / "p.toml", "--out", tmp_path / "out", "--fmu-dir", fmu_dir)
+    assert res.returncode == 2
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1 and f"`{field}`" in lines[0] and "Traceback" not in res.stderr, res.stderr
+    assert not (tmp_path / "out" / "summary.json").exists()

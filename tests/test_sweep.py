@@ -165,6 +165,31 @@ seed = 1
     ('problem = "DIVER"\n[sweep]\nkind = "closed_form"\n[vary]\n"simulation.step" = [0.01]\n',
      'vary."simulation.step"'),
     ('problem = "DIVER"\n[sweep]\nsamples = 1000000000\n[vary]\n"simulation.step" = [0.01, 0.02]\n', "sweep.samples"),
+    # [plant_motion] P0 and the [[case]] tables
+    ('problem = "DIVER"\n[vary]\n"plant_motion.P0" = [170.0, 0.0]\n', 'vary."plant_motion.P0"[1]'),
+    ('problem = "DIVER"\n[vary]\n"plant_motion.u_max" = [5.0]\n', 'vary."plant_motion.u_max"'),
+    ('problem = "DIVER"\n[vary]\n"plant_motion.P0" = { grid = [-10.0, 10.0, 3] }\n', 'vary."plant_motion.P0".grid[point 1]'),
+    ('problem = "DIVER"\ncase = 3\n', "case"),
+    ('problem = "DIVER"\n[case]\nname = "one"\n', "case"),
+    ('problem = "DIVER"\ncase = []\n', "case"),
+    ('problem = "DIVER"\n[[case]]\nname = 3\n', "case[0].name"),
+    ('problem = "DIVER"\n[[case]]\nname = ""\n', "case[0].name"),
+    ('problem = "DIVER"\n[[case]]\nname = "a"\n[[case]]\nname = "a"\n', "case[1].name"),
+    ('problem = "DIVER"\n[[case]]\nlabel = "a"\n', 'case[0]."label"'),
+    ('problem = "DIVER"\n[[case]]\n"motion.Q" = 1.0\n', 'case[0]."motion.Q"'),
+    ('problem = "DIVER"\n[[case]]\n"plant_body.M" = -1.0\n', 'case[0]."plant_body.M"'),
+    ('problem = "DIVER"\n[[case]]\n"plant_motion.P0" = 0.0\n', 'case[0]."plant_motion.P0"'),
+    ('problem = "DIVER"\n[[case]]\n"simulation.mode" = "both"\n', 'case[0]."simulation.mode"'),
+    ('problem = "DIVER"\n[[case]]\n"plant_body.M" = [27.0, 33.0]\n', 'case[0]."plant_body.M"'),
+    ('problem = "DIVER"\n[[case]]\n"plant_body.M" = { uniform = [27.0, 33.0] }\n', 'case[0]."plant_body.M"'),
+    ('problem = "DIVER"\n[[case]]\n"motion.q0[2]" = 1.0\n', 'case[0]."motion.q0[2]"'),
+    ('problem = "DIVER"\n[[case]]\n"motion.q0" = [0.0, 1.0]\n"motion.q0[1]" = 1.0\n', 'case[0]."motion.q0[1]"'),
+    ('problem = "DIVER"\n[[case]]\n"motion.q0" = [0.0, 1.0]\n[[case]]\n"motion.q0[1]" = 1.0\n',
+     'case[1]."motion.q0[1]"'),
+    ('problem = "DIVER"\n[vary]\n"plant_body.M" = [27.0]\n[[case]]\n"plant_body.M" = 33.0\n', 'vary."plant_body.M"'),
+    ('problem = "DIVER"\n[vary]\n"motion.q0[0]" = [0.1]\n[[case]]\n"motion.q0" = [0.0, 1.0]\n', 'vary."motion.q0[0]"'),
+    ('problem = "DIVER"\n[[case]]\n"simulation.start_time" = 1.0\n"simulation.stop_time" = 0.5\n', "case[0]"),
+    ('problem = "DIVER"\n[sweep]\nkind = "closed_form"\n[[case]]\n"plant_body.M" = 33.0\n', 'case[0]."plant_body.M"'),
 ])
 def test_a_bad_sweep_file_is_one_line_naming_the_key_and_exit_2(tmp_path, capsys, text, field):
     sweep = write(tmp_path / "bad.toml", text.replace("DIVER", str(DIVER)))
@@ -436,8 +461,93 @@ chunk = 10000
     assert math.isfinite(float(np.max(table.column("T").to_numpy())))
 
 
+def test_a_cases_sweep_is_cases_times_product_and_equals_single_runs(tmp_path, built_fmus, capsys):
+    """[[case]] tables: one more factor of the product, the slowest; each row equal to the same run
+    alone (``run_chunk`` serially, no Dask) and to ``acrobat simulate`` of its problem file, bit for
+    bit; the plant's momentum of a case (``[plant_motion] P0``) to ``simulate_problem``'s explicit
+    ``plant_P0`` (the Python API's own argument)."""
+    from acrobat.problem import diver_problem
+    from acrobat.simulation import simulate_problem
+    from acrobat.sweep.spec import load_sweep
+
+    fmu_dir = Path(built_fmus["AcrobatPlant"]).parent
+    sweep = write(tmp_path / "s.toml", f'''problem = "{DIVER}"
+[sweep]
+chunk = 2
+[vary]
+"simulation.mode" = ["schedule", "feedback"]
+[[case]]
+name = "nominal"
+[[case]]
+name = "leg CM 10 % out"
+"plant_body.l" = 0.88
+[[case]]
+"plant_motion.P0" = 178.5
+"robustness.margin" = 0.12
+''')
+    spec = load_sweep(sweep)
+    assert spec.runs == 3 * 2 and spec.columns == ("scenario", "plant_body.l", "plant_motion.P0", "robustness.margin",
+                                                   "simulation.mode")
+    res = acrobat("sweep", sweep, "--out", tmp_path / "out", "--workers", "2", "--fmu-dir", fmu_dir)
+    assert res.returncode == 0, res.stderr
+    rows = read_rows(tmp_path / "out")
+    same_rows(rows, serial_rows(sweep, built_fmus))
+    # the cases are the slowest factor; a case's columns hold its values, else the base problem's
+    assert [(r["scenario"], r["simulation.mode"]) for r in rows] == [
+        ("nominal", "schedule"), ("nominal", "feedback"), ("leg CM 10 % out", "schedule"),
+        ("leg CM 10 % out", "feedback"), ("case 2", "schedule"), ("case 2", "feedback")]
+    assert [r["plant_body.l"] for r in rows] == [0.8, 0.8, 0.88, 0.88, 0.8, 0.8]
+    assert [r["plant_motion.P0"] for r in rows] == [170.0] * 4 + [178.5] * 2
+    assert [r["robustness.margin"] for r in rows] == [0.0] * 4 + [0.12] * 2
+    assert {r["status"] for r in rows} == {"ok"}
+    # the plant's own momentum reaches the plant, as the API's plant_P0 gives it (the schedule reads no margin)
+    fmus = {name: Path(p) for name, p in built_fmus.items()}
+    ref = simulate_problem(diver_problem(), fmus, plant_P0=178.5, mode="schedule", keep_samples=False).summary
+    assert (rows[4]["arrival_error"], rows[4]["steps"], rows[4]["rollbacks"]) == (
+        ref["arrival_error"], ref["steps"], ref["rollbacks"])
+    assert rows[4]["arrival_error"] > 0.1 > 1e-9 > rows[0]["arrival_error"]
+    for run in (3, 5):  # a row alone, and its problem file (with [plant_body] / [plant_motion]) through acrobat simulate
+        status, out = here(capsys, "sweep", sweep, "--run", run, "--json", "--problem-out", tmp_path / f"p{run}.toml",
+                           "--fmu-dir", fmu_dir)
+        assert status == 0
+        same_rows([json.loads(out)], [rows[run]])
+        status, _ = here(capsys, "simulate", tmp_path / f"p{run}.toml", "--out", tmp_path / f"sim{run}",
+                         "--fmu-dir", fmu_dir)
+        assert status == 0
+        s = json.loads((tmp_path / f"sim{run}" / "summary.json").read_text())
+        assert (s["arrival_error"], s["steps"], s["rollbacks"], s["arrival_time"]) == (
+            rows[run]["arrival_error"], rows[run]["steps"], rows[run]["rollbacks"], rows[run]["arrival_time"])
+    assert "[plant_motion]\nP0 = 178.5" in (tmp_path / "p5.toml").read_text()
+    assert "[plant_motion]" not in (tmp_path / "p3.toml").read_text()  # a case's own keys only
+
+
+def test_a_sweep_without_cases_keeps_its_runs_and_digest():
+    """Run ids and the resume digest of a sweep without [[case]] are what they were before the
+    tables existed: the digest's input has no "cases" entry (a --resume of an older folder works)."""
+    import hashlib
+
+    from acrobat.sweep.spec import parse_sweep
+
+    text = f'problem = "{DIVER}"\n[vary]\n"simulation.step" = [0.01, 0.001]\n"simulation.mode" = ["schedule", "feedback"]\n'
+    spec = parse_sweep(text)
+    assert spec.runs == 4 and spec.columns == ("simulation.step", "simulation.mode") and spec.cases == ()
+    import tomllib
+
+    base = tomllib.loads(DIVER.read_text())
+    what = {"base": base, "vary": {"simulation.step": [0.01, 0.001], "simulation.mode": ["schedule", "feedback"]},
+            "kind": "cosim", "samples": 1, "seed": 0, "chunk": 50, "max_wall_time": 60.0, "isolated": False}
+    assert spec.digest == hashlib.sha256(json.dumps(what, sort_keys=True, default=repr).encode()).hexdigest()
+
+
 def test_the_example_sweep_files_load():
     from acrobat.sweep.spec import load_sweep
+
+    studies = {name: load_sweep(ROOT / "examples" / "sweeps" / f"robustness-{name}.toml")
+               for name in ("mismatch", "noise", "steps", "families")}
+    assert studies["mismatch"].runs == 15 * 8 * 2  # nominal + 6 body x 2 + P0 x 2, mode x margin x settle, 2 steps
+    assert studies["noise"].runs == 4 * 3 * 5 * 2  # 4 configurations x 3 levels x 5 seeds x 2 steps
+    assert studies["steps"].runs == 4 * 8 * 5
+    assert studies["families"].runs == 11 * 2 * 8 * 2
 
     robustness = load_sweep(ROOT / "examples" / "sweeps" / "robustness.toml")
     assert robustness.runs == 2**6 * 2 * 2 * 2  # the 64 corners of the +-10 % box x mode x margin x step

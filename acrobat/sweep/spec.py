@@ -529,8 +529,9 @@ def _grid(base, section, key, index, arg, field_name) -> tuple:
 
 def _interval_key(section: str, key: str) -> bool:
     """Keys whose allowed values form an interval: a grid inside is checked by its two ends.
-    ``motion.P0`` (|P0| in a range: not an interval through 0) is checked point by point."""
-    return f"{section}.{key}" != "motion.P0"
+    ``motion.P0`` and ``plant_motion.P0`` (|P0| in a range: not an interval through 0) are checked
+    point by point."""
+    return f"{section}.{key}" not in ("motion.P0", "plant_motion.P0")
 
 
 def _draw(base, section, key, index, form, arg, base_value, field_name, name, i) -> Draw:
