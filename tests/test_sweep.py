@@ -78,6 +78,22 @@ def read_rows(out: Path) -> list[dict]:
     return pq.read_table(out / "runs.parquet").to_pylist()
 
 
+def row_alone_and_simulated(capsys, tmp_path: Path, sweep: Path, fmu_dir, rows: list[dict], run: int) -> dict:
+    """``acrobat sweep --run RUN --problem-out`` gives the sweep's row, and ``acrobat simulate`` of
+    that problem file its arrival error, steps, rollbacks and arrival time, bit for bit; returns
+    the simulate run's summary.json."""
+    status, out = here(capsys, "sweep", sweep, "--run", run, "--json", "--problem-out", tmp_path / f"p{run}.toml",
+                       "--fmu-dir", fmu_dir)
+    assert status == 0
+    same_rows([json.loads(out)], [rows[run]])
+    status, _ = here(capsys, "simulate", tmp_path / f"p{run}.toml", "--out", tmp_path / f"sim{run}", "--fmu-dir", fmu_dir)
+    assert status == 0
+    s = json.loads((tmp_path / f"sim{run}" / "summary.json").read_text())
+    assert (s["arrival_error"], s["steps"], s["rollbacks"], s["arrival_time"]) == (
+        rows[run]["arrival_error"], rows[run]["steps"], rows[run]["rollbacks"], rows[run]["arrival_time"])
+    return s
+
+
 # --- the format -------------------------------------------------------------------------------
 
 def test_docs_hold_the_generated_schema_table():
@@ -248,16 +264,7 @@ chunk = 2
         assert (tmp_path / "out" / name).stat().st_size > 10_000
     # a row again alone, and as a problem file through `acrobat simulate`: the same numbers
     for run in (1, 4):
-        status, out = here(capsys, "sweep", sweep, "--run", run, "--json", "--problem-out", tmp_path / f"p{run}.toml",
-                           "--fmu-dir", fmu_dir)
-        assert status == 0
-        same_rows([json.loads(out)], [rows[run]])
-        status, _ = here(capsys, "simulate", tmp_path / f"p{run}.toml", "--out", tmp_path / f"sim{run}",
-                         "--fmu-dir", fmu_dir)
-        assert status == 0
-        s = json.loads((tmp_path / f"sim{run}" / "summary.json").read_text())
-        assert (s["arrival_error"], s["steps"], s["rollbacks"], s["arrival_time"]) == (
-            rows[run]["arrival_error"], rows[run]["steps"], rows[run]["rollbacks"], rows[run]["arrival_time"])
+        s = row_alone_and_simulated(capsys, tmp_path, sweep, fmu_dir, rows, run)
         assert (s["closed_form"]["case"], s["closed_form"]["k_shift"], s["closed_form"]["T"]) == (
             rows[run]["case"], rows[run]["k_shift"], rows[run]["T"])
 
@@ -507,16 +514,7 @@ name = "leg CM 10 % out"
         ref["arrival_error"], ref["steps"], ref["rollbacks"])
     assert rows[4]["arrival_error"] > 0.1 > 1e-9 > rows[0]["arrival_error"]
     for run in (3, 5):  # a row alone, and its problem file (with [plant_body] / [plant_motion]) through acrobat simulate
-        status, out = here(capsys, "sweep", sweep, "--run", run, "--json", "--problem-out", tmp_path / f"p{run}.toml",
-                           "--fmu-dir", fmu_dir)
-        assert status == 0
-        same_rows([json.loads(out)], [rows[run]])
-        status, _ = here(capsys, "simulate", tmp_path / f"p{run}.toml", "--out", tmp_path / f"sim{run}",
-                         "--fmu-dir", fmu_dir)
-        assert status == 0
-        s = json.loads((tmp_path / f"sim{run}" / "summary.json").read_text())
-        assert (s["arrival_error"], s["steps"], s["rollbacks"], s["arrival_time"]) == (
-            rows[run]["arrival_error"], rows[run]["steps"], rows[run]["rollbacks"], rows[run]["arrival_time"])
+        row_alone_and_simulated(capsys, tmp_path, sweep, fmu_dir, rows, run)
     assert "[plant_motion]\nP0 = 178.5" in (tmp_path / "p5.toml").read_text()
     assert "[plant_motion]" not in (tmp_path / "p3.toml").read_text()  # a case's own keys only
 
