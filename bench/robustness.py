@@ -65,7 +65,9 @@ CONFIGS = (("schedule", "schedule", 0.0, False), ("feedback", "feedback", 0.0, F
 
 @dataclass(frozen=True)
 class Case:
-    """One plant/sensor departure from the controller's model."""
+    """One plant/sensor departure from the controller's model, for one run (:func:`simulate_case`:
+    the tests, the sliding figure); the study's departures are the sweep files' ``[[case]]`` tables
+    and lists (tests/test_robustness.py checks that the mismatch file's are :func:`mismatch_cases`)."""
 
     family: str  # "body", "P0", "noise", "none"
     label: str
@@ -92,10 +94,6 @@ NOMINAL = Case("none", "nominal")
 
 def mismatch_cases() -> list[Case]:
     return [body_case(n, f) for n in BODY_NAMES for f in BODY_FACTORS] + [p0_case(f) for f in P0_FACTORS]
-
-
-def noise_cases() -> list[Case]:
-    return [noise_case(s, k) for s in NOISE_LEVELS for k in NOISE_SEEDS]
 
 
 def required_margin(model: Body, plant: Body, P0_model: float, P0_plant: float, u_max: float, n: int = 4001) -> float:

@@ -153,6 +153,25 @@ def test_the_study_margin_covers_every_mismatch_case():
     assert need["P0 x1.05"] == pytest.approx(0.05, abs=1e-12)
 
 
+def test_the_mismatch_sweep_file_holds_the_study_plants():
+    """examples/sweeps/robustness-mismatch.toml (the study's runs, bench/robustness.py) has the
+    nominal plant and exactly the plants of ``mismatch_cases()`` (the subset these tests run), by
+    name and value, bit for bit (each value the product the bench's ``body_case`` computes)."""
+    from acrobat.sweep.spec import load_sweep
+    from bench.robustness import SWEEPS
+
+    spec = load_sweep(SWEEPS["mismatch"])
+    cases = {c.name: c.values for c in spec.cases}
+    expected = {"nominal": {}}
+    for c in mismatch_cases():
+        if c.plant_body is not None:
+            name = next(n for n in ("M", "L", "J_L", "m", "l", "J_l") if getattr(c.plant_body, n) != getattr(DIVER, n))
+            expected[c.label] = {f"plant_body.{name}": getattr(c.plant_body, name)}
+        else:
+            expected[c.label] = {"plant_motion.P0": c.plant_P0}
+    assert cases == expected
+
+
 # --- through the FMUs and the event master -------------------------------------------------------
 
 
