@@ -33,6 +33,7 @@ from acrobat.problem import (
     parse_problem,
     positive,
 )
+from fmu_fixtures import user_build
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLES = ROOT / "examples"
@@ -259,15 +260,16 @@ def test_every_door_refuses_with_one_field_error_each_spelling_its_line():
         assert (err.field, str(err)) == (field, line)
 
 
-def test_build_writes_the_two_fmus_and_the_system_file(tmp_path):
+def test_build_writes_the_two_fmus_and_the_system_file():
     import zipfile
     import xml.etree.ElementTree as ET
 
-    res = acrobat("build", "--out", "fmus", cwd=tmp_path)
+    res, tmp_path = user_build()  # `acrobat build --out build/fmus` in a user's folder, once per run
     assert res.returncode == 0, res.stderr
     names = ["AcrobatController", "AcrobatPlant"]  # the FMI 2.0 pair the SSP couples
-    assert res.stdout.splitlines() == [f"{n}: fmus/{n}.fmu" for n in (*names, "AcrobatPlant3")] + [
-        "acrobat (SSP system): fmus/acrobat.ssp", "cross-check references: fmus/cross-check"]  # tests/test_cross_check.py
+    assert res.stdout.splitlines() == [f"{n}: build/fmus/{n}.fmu" for n in (*names, "AcrobatPlant3")] + [
+        "acrobat (SSP system): build/fmus/acrobat.ssp", "cross-check references: build/fmus/cross-check"]
+    tmp_path = tmp_path / "build"
     with zipfile.ZipFile(tmp_path / "fmus" / "acrobat.ssp") as ssp:
         assert set(ssp.namelist()) == {"SystemStructure.ssd", *(f"resources/{n}.fmu" for n in names)}
     for n, version in (("AcrobatController", "2.0"), ("AcrobatPlant", "2.0"), ("AcrobatPlant3", "3.0")):

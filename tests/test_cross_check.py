@@ -25,7 +25,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from fmu_fixtures import ROOT, built_fmus  # noqa: F401  (fixture)
+from fmu_fixtures import ROOT, built_fmus, user_build  # noqa: F401  (fixture)
 from importer_helpers import ANNOUNCED_CONNECTIONS, PAIR_CONNECTIONS, pair_models, run_isolated
 
 from build_scripts.cross_check import CASES, MODELS, PAIR_MODEL, reference, write_cross_check
@@ -220,11 +220,11 @@ def meta_connections(name: str):
 def test_acrobat_build_writes_the_references(tmp_path):
     """``acrobat build`` (build_scripts.build.build_all) puts the cross-check folder beside the FMUs,
     with the same bytes as ``write_cross_check``."""
-    done = acrobat("build", "--out", tmp_path / "fmus")
+    done, folder = user_build()  # `acrobat build --out build/fmus` in a user's folder, once per run
     assert done.returncode == 0, done.stderr
     assert "cross-check references" in done.stdout
     write_cross_check(tmp_path / "again")
-    built, again = tmp_path / "fmus" / "cross-check", tmp_path / "again" / "cross-check"
+    built, again = folder / "build" / "fmus" / "cross-check", tmp_path / "again" / "cross-check"
     files = sorted(p.relative_to(built) for p in built.rglob("*") if p.is_file())
     assert len(files) == 5 + 5 * 3 + 5 * 4 + 4 * 4  # case.json, pair 3 files, plant 4, controller 4 (not in feedback)
     assert files == sorted(p.relative_to(again) for p in again.rglob("*") if p.is_file())

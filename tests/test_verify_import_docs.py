@@ -16,8 +16,8 @@ from pathlib import Path
 
 import pytest
 
-import run_shared
 from build_scripts.cross_check import CASES
+from fmu_fixtures import user_build
 
 ROOT = Path(__file__).resolve().parents[1]
 DOC = ROOT / "docs" / "verify-import.md"
@@ -29,19 +29,14 @@ def worked_examples() -> dict[str, str]:
     return dict(re.findall(r"<!-- worked example: (\w+) -->\n```sh\n(.*?)```", text, flags=re.S))
 
 
-def _user_build(folder: Path) -> None:
-    folder.mkdir(parents=True)
-    done = subprocess.run([str(BIN / "acrobat"), "build", "--out", "build/fmus"], cwd=folder, capture_output=True,
-                          text=True, timeout=300)
-    assert done.returncode == 0, done.stderr
-
-
 @pytest.fixture(scope="module")
 def build_folder(tmp_path_factory) -> Path:
     """A user's folder after ``acrobat build --out build/fmus``: the command runs once per test run,
     each worker's examples run in a copy of its folder of their own (they write their results there)."""
+    done, shared = user_build()
+    assert done.returncode == 0, done.stderr
     folder = tmp_path_factory.mktemp("user") / "work"
-    shutil.copytree(run_shared.folder_once_per_run("user-acrobat-build", _user_build), folder)
+    shutil.copytree(shared, folder)
     return folder
 
 
