@@ -27,6 +27,22 @@ def command(which: str, *args):
                           timeout=120)
 
 
+def in_process(capsys, which: str, *args):
+    """The command's ``main()`` (what the console script and ``python -m`` run) in this process, its
+    stdout, stderr and exit status as a finished process's."""
+    from acrobat.cli import main as acrobat_main
+    from cosim.cli import main as cosim_main
+
+    argv = [str(a) for a in args]
+    capsys.readouterr()
+    try:
+        status = cosim_main(argv) if which == "cosim" else acrobat_main(["cosim", *argv])
+    except SystemExit as stop:  # argparse's own refusals
+        status = stop.code
+    captured = capsys.readouterr()
+    return subprocess.CompletedProcess(argv, status, captured.out, captured.err)
+
+
 def masked(stdout: str, out: Path) -> str:
     """stdout without what differs by design: the wall time and the output folder."""
     return re.sub(r", [0-9.]+ s$", ", <wall> s", stdout.replace(str(out), "<out>"), flags=re.M)
@@ -58,15 +74,20 @@ def test_python_m_cosim_writes_what_the_acrobat_alias_writes(fmus, tmp_path):
     assert len(table) == 101 and table["plant.y"][-1] == pytest.approx(0.45, abs=1e-12)  # rounding of 45 steps
 
 
-def test_refusals_are_the_same_line_and_exit_status_2(fmus, tmp_path):
+def test_refusals_are_the_same_line_and_exit_status_2(fmus, tmp_path, capsys):
     """Every door of tests/test_reliability_doors.py on the command line, for both commands: exit 2, one
-    line naming the field and what is allowed, nothing written, the same line from both."""
+    line naming the field and what is allowed, nothing written, the same line from both. The first
+    door through the real interpreters (``python -m cosim``, ``python -m acrobat cosim``), the others
+    through the same ``main()`` in this process (a refusal starts no child process)."""
     files = bad_files(fmus, tmp_path)
-    for name, extra, field, allowed in CLI_DOORS:
+    for k, (name, extra, field, allowed) in enumerate(CLI_DOORS):
         lines = {}
         for which, prog in (("cosim", "cosim"), ("acrobat", "acrobat cosim")):
             out = tmp_path / which / name.replace(" ", "_")
-            res = command(which, files[name], "--out", out, *extra)
+            if k == 0:
+                res = command(which, files[name], "--out", out, *extra)
+            else:
+                res = in_process(capsys, which, files[name], "--out", out, *extra)
             assert res.returncode == 2 and "Traceback" not in res.stderr, (which, name, res.stderr)
             (line,) = res.stderr.strip().splitlines()
             assert line.startswith(f"{prog}: error: `{field}` = ") and allowed in line, (which, name, line)
