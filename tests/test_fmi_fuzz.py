@@ -56,7 +56,10 @@ from fmu_fixtures import built_fmus  # noqa: F401  (fixture)
 
 DRIVER = Path(__file__).resolve().parent / "fuzz_driver.py"
 ROOT = DRIVER.parents[1]
-RECYCLE = 20  # sequences per child process (a fresh interpreter often, without paying a start-up per sequence)
+# sequences per child process: a fresh interpreter every 50 (and after any Fatal), each sequence with
+# instances of its own; a child's start-up (~0.3 s of CPU) is most of a sequence's cost, so fewer
+# starts halve the fuzz's CPU, and more sequences after one another in a process is a harder test
+RECYCLE = 50
 TIMEOUT = 60.0  # s for one sequence (they take milliseconds; a hang is a failure)
 # sequences per FMU (20-45 ms each on the 2 shared cores: 12-25 s per FMU); more when hunting bugs:
 # ACROBAT_FUZZ_EXAMPLES=5000 HYPOTHESIS_PROFILE=explore python -m pytest tests/test_fmi_fuzz.py
