@@ -24,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from waiting import wait_for
 
 from cosim import Component, ConfigurationError, Connection, MasterError, System, simulate, simulate_isolated
 
@@ -298,13 +299,6 @@ def test_a_stopped_generic_run_writes_its_results_and_says_why(fmus, tmp_path, m
     np.testing.assert_allclose(table["plant.y"], clock_integral(table["time"]), rtol=0, atol=1e-14)
     if mode == 6:
         assert wall < 1.0 + 2.0 + 10.0  # budget + the command's 2 s grace + two interpreters' start-up
-
-
-def wait_for(predicate, timeout=60.0, what="condition"):
-    t_end = time.monotonic() + timeout
-    while not predicate():
-        assert time.monotonic() < t_end, f"timed out waiting for {what}"
-        time.sleep(0.05)
 
 
 def steps_started_after(log: Path, t: float) -> int:

@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from waiting import wait_for
 
 from cosim import Component, ConfigurationError, Connection, MasterError, System, simulate
 from fmu_fixtures import built_fmus  # noqa: F401  (the acrobat FMUs, built once per process)
@@ -66,13 +67,6 @@ def staged_rows(out: Path) -> int:
             with open(f, "rb") as fh:
                 return fh.read().count(b"\n")
     return 0
-
-
-def wait_for(predicate, timeout=60.0, what="condition"):
-    t_end = time.monotonic() + timeout
-    while not predicate():
-        assert time.monotonic() < t_end, f"timed out waiting for {what}"
-        time.sleep(0.05)
 
 
 def assert_readable_grid(out: Path, h: float, t0: float = 0.0) -> np.ndarray:

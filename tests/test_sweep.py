@@ -16,12 +16,12 @@ import signal
 import socket
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
+from waiting import wait_for
 
 from fmu_fixtures import built_fmus  # noqa: F401  (fixture)
 
@@ -348,15 +348,6 @@ def _parts(out: Path) -> list[Path]:
     return sorted((out / "parts").glob("chunk-*.parquet"))
 
 
-def _wait_for(predicate, timeout: float, what: str):
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if predicate():
-            return
-        time.sleep(0.05)
-    raise AssertionError(f"timed out waiting for {what}")
-
-
 @pytest.fixture
 def cluster(tmp_path):
     """A `dask scheduler` and two `dask worker` processes (no nanny: a killed worker stays dead)."""
@@ -406,7 +397,7 @@ chunk = 4
     cmd = subprocess.Popen([*ACROBAT, "sweep", str(sweep), "--out", str(out), "--scheduler", address, "--workers", "2",
                             "--fmu-dir", str(fmu_dir)], env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                            text=True)
-    _wait_for(lambda: len(_parts(out)) >= 3 or cmd.poll() is not None, 120, "three chunks on disk")
+    wait_for(lambda: len(_parts(out)) >= 3 or cmd.poll() is not None, 120, "three chunks on disk")
     assert cmd.poll() is None, "the sweep finished before the worker could be killed"
     workers[0].send_signal(signal.SIGKILL)
     stdout, stderr = cmd.communicate(timeout=120)
@@ -420,7 +411,7 @@ chunk = 4
     out2 = tmp_path / "out2"
     args = [*ACROBAT, "sweep", str(sweep), "--out", str(out2), "--scheduler", address, "--fmu-dir", str(fmu_dir)]
     cmd = subprocess.Popen(args, env=ENV, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
-    _wait_for(lambda: len(_parts(out2)) >= 4 or cmd.poll() is not None, 120, "four chunks on disk")
+    wait_for(lambda: len(_parts(out2)) >= 4 or cmd.poll() is not None, 120, "four chunks on disk")
     assert cmd.poll() is None, "the sweep finished before the command could be killed"
     cmd.send_signal(signal.SIGKILL)
     cmd.wait(timeout=10)
@@ -456,7 +447,7 @@ chunk = 10000
     out = tmp_path / "out"
     cmd = subprocess.Popen([*ACROBAT, "sweep", str(sweep), "--out", str(out), "--workers", "2"], env=ENV,
                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
-    _wait_for(lambda: len(_parts(out)) >= 2 or cmd.poll() is not None, 120, "two chunks on disk")
+    wait_for(lambda: len(_parts(out)) >= 2 or cmd.poll() is not None, 120, "two chunks on disk")
     os.killpg(cmd.pid, signal.SIGINT)
     _, stderr = cmd.communicate(timeout=60)
     if cmd.returncode == 0:
