@@ -173,14 +173,20 @@ def _run_sweep(args, spec, workers) -> int:
     return _report(summary, {name: args.out / name for name in names})
 
 
-def _publish(folder, store, spec, engine: str, workers: int, progress, plot: bool) -> list[str]:
+def _summary_columns(path, spec):
+    """The columns of runs.parquet that the summary and the pictures read (not the counters: 10^7 rows
+    stay small)."""
     import pyarrow.parquet as pq
 
+    needed = ["run", *spec.columns, "status", "message", "case", "k_shift", "T", "arrival_error"]
+    return pq.read_table(path, columns=needed)
+
+
+def _publish(folder, store, spec, engine: str, workers: int, progress, plot: bool) -> list[str]:
     from .summary import summarize_runs
 
     store.merge(folder.file("runs.parquet"))
-    needed = ["run", *spec.columns, "status", "message", "case", "k_shift", "T", "arrival_error"]
-    table = pq.read_table(folder.file("runs.parquet"), columns=needed)  # not the counters: 10^7 rows stay small
+    table = _summary_columns(folder.file("runs.parquet"), spec)
     wall = progress.wall_time_s if progress is not None else 0.0
     summary = summarize_runs(table, spec, engine=engine, workers=workers, wall_time_s=wall)
     folder.file("summary.json").write_text(json.dumps(summary, indent=2, allow_nan=False) + "\n")
@@ -196,12 +202,9 @@ def _publish(folder, store, spec, engine: str, workers: int, progress, plot: boo
 
 def _pictures(folder, spec) -> list[str]:
     """The pictures of a finished sweep, drawn from its ``runs.parquet``."""
-    import pyarrow.parquet as pq
-
     from .plots import sweep_pictures
 
-    needed = ["run", *spec.names, "status", "message", "case", "k_shift", "T", "arrival_error"]
-    table = pq.read_table(folder.path / "runs.parquet", columns=needed)
+    table = _summary_columns(folder.path / "runs.parquet", spec)
     names = [p.name for p in sweep_pictures(table, spec, folder.staging)]
     folder.publish(names)  # beside the runs and the summary, which stay
     return names
