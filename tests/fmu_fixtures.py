@@ -43,26 +43,11 @@ def build_folder() -> Path:
     return _BUILD["folder"]
 
 
-def _user_build(folder: Path) -> None:
-    import subprocess
-
-    folder.mkdir(parents=True)
-    done = subprocess.run([str(Path(sys.executable).parent / "acrobat"), "build", "--out", "build/fmus"], cwd=folder,
-                          capture_output=True, text=True, timeout=300)
-    for name, text in (("stdout", done.stdout), ("stderr", done.stderr), ("returncode", str(done.returncode))):
-        (folder / f".{name}").write_text(text)
-
-
 def user_build():
     """``acrobat build --out build/fmus`` typed in a user's folder, once per test run: (the finished
     command, the folder). The folder is shared by the run's workers: copy it before writing into it."""
-    import subprocess
-
-    folder = run_shared.folder_once_per_run("user-acrobat-build", _user_build)
-    read = {name: (folder / f".{name}").read_text() for name in ("stdout", "stderr", "returncode")}
-    done = subprocess.CompletedProcess(["acrobat", "build", "--out", "build/fmus"], int(read["returncode"]),
-                                       read["stdout"], read["stderr"])
-    return done, folder
+    acrobat = Path(sys.executable).parent / "acrobat"
+    return run_shared.command_once_per_run("user-acrobat-build", [acrobat, "build", "--out", "build/fmus"])
 
 
 @pytest.fixture(scope="session")

@@ -12,6 +12,7 @@ import fcntl
 import hashlib
 import pickle
 import shutil
+import subprocess
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Callable
@@ -59,3 +60,20 @@ def value_once_per_run(key: tuple, make: Callable[[], object]):
             partial.replace(path)
             return value
     return pickle.loads(path.read_bytes())
+
+
+def command_once_per_run(name: str, args: list) -> tuple[subprocess.CompletedProcess, Path]:
+    """``args`` run in the run's folder ``name`` (its working directory) by the first process that asks;
+    its stdout, stderr and exit status are kept there for the others: (the finished command, the folder).
+    The folder is shared by the run's workers: copy it before writing into it."""
+    args = [str(a) for a in args]
+
+    def make(folder: Path) -> None:
+        folder.mkdir(parents=True)
+        done = subprocess.run(args, cwd=folder, capture_output=True, text=True, timeout=300)
+        for part, text in (("stdout", done.stdout), ("stderr", done.stderr), ("returncode", str(done.returncode))):
+            (folder / f".{part}").write_text(text)
+
+    folder = folder_once_per_run(name, make)
+    kept = {part: (folder / f".{part}").read_text() for part in ("stdout", "stderr", "returncode")}
+    return subprocess.CompletedProcess(args, int(kept["returncode"]), kept["stdout"], kept["stderr"]), folder

@@ -31,21 +31,12 @@ def acrobat(*args, cwd=ROOT):
     return subprocess.run([*ACROBAT, *map(str, args)], cwd=cwd, capture_output=True, text=True, timeout=300)
 
 
-def _run_main_job(folder: Path) -> None:
-    folder.mkdir(parents=True)
-    res = acrobat("simulate", "--out", "results", "--plot", "--animate", "--fmu-dir", build_folder(), cwd=folder)
-    (folder / "stdout").write_text(res.stdout)
-    (folder / "stderr").write_text(res.stderr)
-    (folder / "returncode").write_text(str(res.returncode))
-
-
 @pytest.fixture(scope="module")
 def main_job():
     """``python3 dev.py run``'s command (``acrobat simulate --out results --plot --animate``), run once
     per test run for the tests of its files and of its output: (the finished process, its results folder)."""
-    folder = run_shared.folder_once_per_run("main-job", _run_main_job)
-    res = subprocess.CompletedProcess(ACROBAT, int((folder / "returncode").read_text()),
-                                      (folder / "stdout").read_text(), (folder / "stderr").read_text())
+    res, folder = run_shared.command_once_per_run(
+        "main-job", [*ACROBAT, "simulate", "--out", "results", "--plot", "--animate", "--fmu-dir", build_folder()])
     return res, folder / "results"
 
 
