@@ -42,10 +42,13 @@ from xml.etree.ElementTree import Element
 
 import acrobat_fmu_state as fmu_state
 from acrobat_fmu_description import CAPABILITY_FLAGS, LOG_CATEGORIES, complete_model_description
-from acrobat_fmu_workarounds import guard_runtime_exit
-from pythonfmu import Fmi2Slave
-from pythonfmu.enums import Fmi2Causality, Fmi2Status, Fmi2Variability
-from pythonfmu.variables import Boolean, Integer, Real
+from acrobat_fmu_workarounds import guard_runtime_exit, own_pythonfmu
+
+_PYTHONFMU = own_pythonfmu(__file__)  # the FMU's own copy, kept out of the host's sys.modules
+Fmi2Slave = _PYTHONFMU["pythonfmu"].Fmi2Slave
+Fmi2Causality, Fmi2Status, Fmi2Variability = (getattr(_PYTHONFMU["pythonfmu.enums"], n)
+                                              for n in ("Fmi2Causality", "Fmi2Status", "Fmi2Variability"))
+Boolean, Integer, Real = (getattr(_PYTHONFMU["pythonfmu.variables"], n) for n in ("Boolean", "Integer", "Real"))
 
 __all__ = ["AcrobatSlave"]
 

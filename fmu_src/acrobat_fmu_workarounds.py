@@ -1,7 +1,8 @@
 """What pythonfmu 0.7.0 needs worked around in the controller FMU (measured, docs/fmi-findings.md).
 
 * All pythonfmu FMUs of a process share one interpreter and one ``sys.modules``: the bundled
-  ``controller`` package (``resources/acrobat_bundle``, :data:`BUNDLE_DIR`) is imported by
+  ``controller`` package (``resources/acrobat_bundle``, :data:`BUNDLE_DIR`) and the FMU's own copy
+  of pythonfmu (``resources/pythonfmu``, :func:`own_pythonfmu`) are imported by
   :func:`isolated_import` and never left in ``sys.modules``; these modules and the script carry
   names no other FMU is likely to use.
 * pythonfmu re-runs the script's text at every instantiation and leaks each run's classes:
@@ -23,7 +24,8 @@ from pathlib import Path
 from types import ModuleType
 from typing import Iterable
 
-__all__ = ["BUNDLE_DIR", "bundle_root", "isolated_import", "keep_first_definitions", "guard_runtime_exit"]
+__all__ = ["BUNDLE_DIR", "bundle_root", "isolated_import", "own_pythonfmu", "keep_first_definitions",
+           "guard_runtime_exit"]
 
 #: Name of the folder under ``resources/`` holding copies of the repository's pure packages.
 BUNDLE_DIR = "acrobat_bundle"
@@ -86,6 +88,31 @@ def _isolated_import(root: str | Path, packages: Iterable[str]) -> dict[str, Mod
         if not Path(module_file).resolve().is_relative_to(Path(root).resolve()):
             raise ImportError(f"`{name}` was imported from {module_file!r}, not from {root!r}")
     return loaded
+
+
+#: the pythonfmu modules the slave core uses
+PYTHONFMU_MODULES = ("pythonfmu", "pythonfmu.enums", "pythonfmu.variables")
+
+
+def own_pythonfmu(script_file: str | Path) -> dict[str, ModuleType]:
+    """pythonfmu's modules for the slave: the FMU's own copy, ``resources/pythonfmu`` beside the
+    script, imported by :func:`isolated_import`; the installed pythonfmu when the script runs from
+    ``fmu_src/`` (the builder, unit tests).
+
+    A plain ``import pythonfmu`` in the script would leave the FMU's copy in the host's
+    ``sys.modules`` (pythonfmu puts ``resources/`` first on ``sys.path`` before it imports the
+    script): a Python host that ran this FMU and then builds an FMU of its own with
+    ``pythonfmu.builder`` would build from that copy, which carries no ``resources/binaries``,
+    and get an FMU with no binary for any platform (reproduced). The other way round, a host that
+    imported another pythonfmu version first would hand this FMU that version. pythonfmu's C++
+    layer finds the slave class by the name ``Fmi2Slave`` in its ``__mro__``, not by identity, so
+    the isolated copy serves it as well."""
+    here = Path(script_file).resolve().parent
+    if (here / "pythonfmu" / "__init__.py").is_file():
+        loaded = isolated_import(here, ["pythonfmu"])
+    else:
+        loaded = {name: importlib.import_module(name) for name in PYTHONFMU_MODULES}
+    return {name: loaded[name] for name in PYTHONFMU_MODULES}
 
 
 def keep_first_definitions() -> None:

@@ -406,6 +406,27 @@ def test_side_by_side_with_a_model_py_fmu(tmp_path, built_fmus, third_fmu, order
     assert r["phase"] == 4 and r["u"] == 0.0
 
 
+def test_a_host_that_ran_the_controller_imports_its_own_pythonfmu_after(tmp_path, built_fmus):
+    """The controller FMU runs on its own copy of pythonfmu (resources/pythonfmu) and leaves none of
+    it in the host's sys.modules: a Python host that ran the pair and then imports pythonfmu (to
+    build an FMU of its own) gets the installed one, with its binaries; the FMU's copy has none, so
+    an FMU built from it would have no binary for any platform."""
+    paths = {k: str(v) for k, v in built_fmus.items()}
+    body = f"""
+    import importlib.machinery
+    installed = importlib.machinery.PathFinder.find_spec("pythonfmu").origin
+    pair({paths!r}, "1")
+    import pythonfmu.builder
+    left = sorted(n for n, m in sys.modules.items()
+                  if n.split(".")[0] == "pythonfmu" and "resources" in (getattr(m, "__file__", None) or ""))
+    binaries = [p.name for p in (Path(pythonfmu.builder.__file__).parent / "resources" / "binaries").glob("*")]
+    print(json.dumps({{"installed": installed, "imported": pythonfmu.__file__, "left": left, "binaries": binaries}}))
+    """
+    res = _run_scenario(tmp_path, "from pathlib import Path\n" + textwrap.dedent(body))
+    assert res["imported"] == res["installed"] and res["left"] == [], res
+    assert "linux64" in res["binaries"], res
+
+
 #: An electric fence for 128-byte C++ blocks, the size of pythonfmu 0.7.0's interpreter-state
 #: block: LD_PRELOADed into a scenario, each such block gets a page of its own, made read-only when
 #: deleted, so a write into it after its delete faults at once (SIGSEGV) instead of corrupting the
