@@ -546,7 +546,10 @@ class Unit:
             return None
 
     def _pool_key(self) -> tuple:
-        return (_file_key(self.path, True), self.name)
+        # the prepared file (one per content version of the file: a rebuilt FMU gets a new one) and
+        # the instance name the instance was made with; the object itself, never its id, so that
+        # a retired file's instances are never handed to another file's user
+        return (self._prepared, self.name)
 
     def _take_kept(self):
         if not _REUSE:

@@ -152,6 +152,8 @@ def keep_first_definitions() -> None:
 _RUNTIMES: set[str] = set()
 _RUNTIMES_LOCK = threading.Lock()
 _RUNTIMES_GUARDED = False
+#: the ``resources`` folders looked at already (one look per extracted FMU, not per instance)
+_RESOURCES_SEEN: set[str] = set()
 
 
 def guard_runtime_exit(resources: str | os.PathLike | None) -> None:
@@ -176,6 +178,9 @@ def guard_runtime_exit(resources: str | os.PathLike | None) -> None:
     try:
         if not resources or not sys.platform.startswith("linux") or not sys.orig_argv:
             return
+        if str(resources) in _RESOURCES_SEEN:  # fmi2Reset makes a new slave: this FMU is guarded already
+            return
+        _RESOURCES_SEEN.add(str(resources))
         # the runtime measured; another version's finalizePythonInterpreter may do more
         if '"0.7.0"' not in (Path(resources) / "pythonfmu" / "_version.py").read_text():
             return
