@@ -11,7 +11,9 @@
 * Nothing lost: a finished chunk's rows are written to its Parquet part at once
   (:class:`~acrobat.sweep.store.PartStore`): by the worker itself on the local cluster (the
   rows do not travel), by this process for a remote cluster (the rows come back as Arrow tables); a worker that dies (SIGKILL) has its chunks
-  rescheduled by the scheduler on the others; a chunk whose worker died
+  rescheduled by the scheduler on the others, and a finished chunk whose result is not back
+  within :data:`GATHER_TIMEOUT_S` (its worker died holding it) is run again under a new key; a
+  chunk whose worker died
   ``distributed.scheduler.allowed-failures`` + 1 times (a run that crashes its process) is run
   once more with every run in a child process (``cosim.simulate_isolated``), so the crashing run
   becomes a row with status ``crash``. SIGINT / SIGTERM stop the sweep after the chunks in flight
@@ -36,6 +38,11 @@ __all__ = ["Engine", "SweepProgress"]
 #: tasks in flight per worker: enough to keep each busy while a result travels back
 IN_FLIGHT_PER_WORKER = 3
 CONNECT_TIMEOUT_S = 30
+#: a finished chunk's result (a table of rows, or two counts) comes back in well under a second;
+#: one that does not within this time was held by a worker that died after finishing it, and the
+#: chunk is run again under a new key (dask's own rescheduling of such a result was seen to hang
+#: the sweep: "Couldn't gather 1 keys, rescheduling", then nothing for minutes)
+GATHER_TIMEOUT_S = 20
 
 
 @dataclass
@@ -125,12 +132,15 @@ class Engine:
         queue = list(reversed(todo))
         running: dict = {}
         retried: set[int] = set()
+        resubmitted: dict[int, int] = {}  # chunk -> times its result was lost and it was run again
         tag = spec.digest[:12]
         local = self.cluster is not None
 
         def submit(cid: int, isolated=None) -> None:
             start, end = store.chunk_range(cid)
             key = f"acrobat-sweep-{tag}-{cid}" + ("-isolated" if isolated else "")
+            if resubmitted.get(cid):
+                key += f"-again-{resubmitted[cid]}"
             if local:  # the worker writes the part itself: on this machine, the rows need not travel
                 future = client.submit(run_chunk_to_part, spec_f, bundle_f, start, end, isolated,
                                        str(store.part_path(cid)), key=key, pure=False, retries=0)
@@ -161,7 +171,13 @@ class Engine:
                 cid = running.pop(future)
                 table = None
                 try:
-                    result = future.result()
+                    try:
+                        result = future.result(timeout=GATHER_TIMEOUT_S)
+                    except TimeoutError:  # its result was lost with its worker: the chunk again, new key
+                        future.cancel()
+                        resubmitted[cid] = resubmitted.get(cid, 0) + 1
+                        submit(cid, isolated=cid in retried or None)
+                        continue
                     if local:
                         rows, failed = result
                     else:
