@@ -13,7 +13,11 @@ the plant's M drawn around 30 kg (``relative_normal = 0.05``), one sweep file fo
 * dask, 1 and 2 workers: the whole engine (a LocalCluster, chunks as tasks, a Parquet part per
   chunk), timed from the first task to the last part on disk (the cluster's start is printed apart).
 
-The engine's own cost per run is (dask 1 worker per run) - (serial, reused, per run). The
+The engine's own cost per run is measured on the sweep itself: (workers x the sweep's wall time -
+the sum of the runs' own wall times, each row's ``wall_time_s``) / runs, i.e. everything a worker's
+core spends outside the runs (task dispatch, the spec and FMUs arriving, the table and its Parquet
+part, idle gaps). The difference (dask 1 worker per run) - (serial, reused, per run) is printed
+too; it compares other runs measured at another moment, so the machine's drift enters it. The
 closed_form row times 10^6 states on 2 workers, from the first task to runs.parquet written.
 Every row is measured ``--repeat`` times, interleaved, and the best kept (the load of a shared
 machine drifts between rows). Prints the table (ratios against the serial loop of the same process); asserts nothing: timings on
@@ -111,6 +115,8 @@ def engine(sweep: Path, fmus: dict | None, workers: int, merge: bool = False) ->
     from acrobat.sweep.store import PartStore
     from acrobat.sweep.work import bundle_fmus
 
+    import pyarrow.parquet as pq
+
     import cosim
 
     spec = load_sweep(sweep)
@@ -133,11 +139,16 @@ def engine(sweep: Path, fmus: dict | None, workers: int, merge: bool = False) ->
             cpu_here = time.process_time() - cpu  # this process: the client and the local scheduler
             after = eng.client.run(time.process_time)
             cpu_work = sum(after[w] - cpu_workers[w] for w in after)
-            part_bytes = sum(f.stat().st_size for f in store.parts.glob("chunk-*.parquet"))
+            parts = list(store.parts.glob("chunk-*.parquet"))
+            part_bytes = sum(f.stat().st_size for f in parts)
+            # the runs' own wall time (each row's wall_time_s: problem, co-simulation, summary)
+            inside = sum(float(pq.read_table(f, columns=["wall_time_s"]).column(0).to_numpy().sum()) for f in parts)
             if merge:
                 store.merge(Path(out) / "runs.parquet")
             total = time.perf_counter() - t
+    done = max(progress.done, 1)
     return {"workers": progress.workers, "runs": progress.done, "cluster_start_s": started, "run_s": ran,
+            "run_wall_per_run_s": inside / done, "outside_runs_per_run_s": (ran * progress.workers - inside) / done,
             "with_output_s": total, "runs_per_s": progress.done / ran, "failed": progress.failed,
             "part_bytes_per_run": part_bytes / max(progress.done, 1), "chunks": store.n_chunks,
             "cpu_per_run_s": (cpu_work + cpu_here) / max(progress.done, 1),
@@ -187,9 +198,15 @@ def main(argv=None) -> int:
           f"(= {1.0 / one['worker_cpu_per_run_s']:.0f} runs/s on a core of its own); the engine's own CPU per run "
           f"(workers + client + scheduler - serial reused) {cpu_engine * 1e3:.2f} ms = {100 * cpu_engine / cpu_run:.1f} % "
           f"of a run")
-    print(f"speed-up 1 -> 2 workers: {two['runs_per_s'] / one['runs_per_s']:.2f}x; engine's own cost per run: "
-          f"{overhead * 1e3:.2f} ms = {100 * overhead / per_run:.1f} % of a run ({per_run * 1e3:.2f} ms); "
+    print(f"speed-up 1 -> 2 workers: {two['runs_per_s'] / one['runs_per_s']:.2f}x; "
           f"cluster start {one['cluster_start_s']:.1f} s (1 worker), {two['cluster_start_s']:.1f} s (2 workers)")
+    for row in (one, two):
+        own, run = row["outside_runs_per_run_s"], row["run_wall_per_run_s"]
+        print(f"engine's own cost per run, {row['workers']} worker{'s' if row['workers'] > 1 else ''} (workers x wall "
+              f"- the runs' own wall time, same sweep): {own * 1e3:.2f} ms = {100 * own / run:.1f} % of a run "
+              f"({run * 1e3:.2f} ms in a worker)")
+    print(f"dask 1 worker against serial reused (other runs, measured at another moment): "
+          f"{overhead * 1e3:+.2f} ms per run = {100 * overhead / per_run:+.1f} %")
     cf = max((engine(closed_form_sweep(folder, args.states), None, 2, merge=True) for _ in range(args.repeat)),
              key=lambda r: -r["with_output_s"])
     print(f"closed_form: {cf['runs']} states on {cf['workers']} workers: {cf['run_s']:.2f} s to the last part, "
