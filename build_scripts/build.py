@@ -101,8 +101,9 @@ def build_fmus(out_dir: str | os.PathLike = DEFAULT_OUT) -> dict[str, Path]:
 
     Each FMU is written to a temporary file first and moved into place, so a failed build never
     leaves a truncated FMU that :func:`fmus_are_stale` would take for fresh. The builder imports
-    the scripts; ``sys.path`` and the scripts' ``sys.modules`` entries are restored afterwards so
-    that building leaves no trace in the calling process.
+    the scripts from ``fmu_src/`` (entries of the same names, left by a controller FMU this process
+    ran, are set aside meanwhile); ``sys.path`` and the scripts' ``sys.modules`` entries are
+    restored afterwards so that building leaves no trace in the calling process.
     """
     from pythonfmu.builder import FmuBuilder  # noqa: PLC0415
 
@@ -111,7 +112,9 @@ def build_fmus(out_dir: str | os.PathLike = DEFAULT_OUT) -> dict[str, Path]:
     flags = capability_flags()
     path_before = list(sys.path)
     ours = {p.stem for p in (*SCRIPTS.values(), *SUPPORT)}
-    modules_before = {name: sys.modules[name] for name in ours if name in sys.modules}
+    # out of sys.modules while building: an FMU this process ran left its own copies under these
+    # names (bound to that FMU's pythonfmu), and the builder must import fmu_src's
+    modules_before = {name: sys.modules.pop(name) for name in ours if name in sys.modules}
     built: dict[str, Path] = plant_fmu.build_plant_fmus(out)
     try:
         with tempfile.TemporaryDirectory(prefix="acrobat_fmus_") as tmp:

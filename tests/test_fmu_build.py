@@ -104,13 +104,23 @@ def test_build_cli_is_quick_and_leaves_no_trace(tmp_path):
     assert "AcrobatController:" in done.stdout and "AcrobatPlant:" in done.stdout
     assert (tmp_path / "out/AcrobatController.fmu").is_file() and (tmp_path / "out/AcrobatPlant.fmu").is_file()
     assert elapsed < 60.0  # "a few seconds" on an idle machine; 2 shared cores here
-    # building in-process restores sys.path and drops the scripts' modules
+    # building in-process restores sys.path and drops the scripts' modules, also in a process that
+    # ran the controller FMU first (its script and support modules are in sys.modules then, under
+    # the names of fmu_src's: the build must import fmu_src's, and give the FMU's back after)
+    from acrobat.problem import diver_problem
+    from acrobat.simulation import simulate_problem
     from build_scripts.build import build_fmus
 
-    path_before, had = list(sys.path), set(sys.modules)
-    build_fmus(tmp_path / "again")
+    fmus = {"AcrobatController": tmp_path / "out/AcrobatController.fmu", "AcrobatPlant": tmp_path / "out/AcrobatPlant.fmu"}
+    assert simulate_problem(diver_problem(), fmus, keep_samples=False).summary["arrival_error"] < 1e-12
+    path_before, had = list(sys.path), dict(sys.modules)
+    again = build_fmus(tmp_path / "again")
     assert sys.path == path_before
-    assert not ({"acrobat_controller_fmu", *(m.stem for m in build.SUPPORT)} & (set(sys.modules) - had))
+    ours = {"acrobat_controller_fmu", *(m.stem for m in build.SUPPORT)}
+    assert not (ours & (set(sys.modules) - set(had)))
+    assert all(sys.modules[name] is had[name] for name in ours if name in had)
+    with zipfile.ZipFile(again["AcrobatController"]) as zf:
+        assert "binaries/linux64/AcrobatController.so" in zf.namelist()
 
 
 def test_fmus_are_stale(tmp_path, built_fmus):
