@@ -439,11 +439,12 @@ def test_ctrl_c_stops_a_local_sweep_and_resume_finishes_it(tmp_path, capsys):
 [sweep]
 kind = "closed_form"
 samples = 200000
-chunk = 10000
+chunk = 5000
 [vary]
 "motion.q0[1]" = {{ uniform = [-6.0, 6.0] }}
 "motion.q0[0]" = {{ uniform = [-3.0, 3.0] }}
-''')
+''')  # 40 chunks: a test process the machine's load holds back between the two parts and its
+    # SIGINT still finds the sweep running
     out = tmp_path / "out"
     cmd = subprocess.Popen([*ACROBAT, "sweep", str(sweep), "--out", str(out), "--workers", "2"], env=ENV,
                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
@@ -454,8 +455,8 @@ chunk = 10000
         pytest.fail("the sweep finished before SIGINT arrived; make it longer")
     assert cmd.returncode == 130 and "--resume" in stderr and len(stderr.strip().splitlines()) == 1, stderr
     on_disk = len(_parts(out))
-    assert 2 <= on_disk < 20
-    changed = write(tmp_path / "changed.toml", sweep.read_text().replace("chunk = 10000", "chunk = 10000\nseed = 5"))
+    assert 2 <= on_disk < 40
+    changed = write(tmp_path / "changed.toml", sweep.read_text().replace("chunk = 5000", "chunk = 5000\nseed = 5"))
     status, _ = here(capsys, "sweep", changed, "--out", out, "--resume")  # other runs: the parts are not theirs
     assert status == 2 and "`--resume`" in here.stderr and "another folder" in here.stderr, here.stderr
     assert len(_parts(out)) == on_disk
