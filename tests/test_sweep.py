@@ -12,6 +12,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import shutil
 import signal
 import socket
 import subprocess
@@ -342,6 +343,55 @@ def _free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]
+
+
+#: appended to the controller FMU's script: a segfault in fmi2ExitInitializationMode for P0 > 175
+#: (ctypes reads address 0), the way a broken FMU takes its process down
+CRASH_PATCH = """
+import ctypes as _crash_ctypes
+_crash_exit = AcrobatController.exit_initialization_mode
+def _crashing_exit(self):
+    if self._values["P0"] > 175.0:
+        _crash_ctypes.string_at(0)
+    return _crash_exit(self)
+AcrobatController.exit_initialization_mode = _crashing_exit
+"""
+
+
+def test_a_run_that_kills_its_worker_is_a_crash_row_and_the_sweep_goes_on(tmp_path, built_fmus):
+    """A run that segfaults its worker (a controller FMU patched to crash for P0 = 180): dask gives
+    up on the chunk (KilledWorker; allowed-failures 0 here, so at the first death), the engine runs
+    the chunk again with every run in a child process, and the crashing run is a ``crash`` row
+    while its chunk's other run and the other chunk are the rows a serial run makes."""
+    import zipfile
+
+    fmu_dir = tmp_path / "fmus"
+    fmu_dir.mkdir()
+    for name in ("AcrobatPlant", "AcrobatPlant3"):  # a folder with every FMU is not rebuilt
+        shutil.copy(built_fmus[name], fmu_dir / f"{name}.fmu")
+    script = "resources/acrobat_controller_fmu.py"
+    with zipfile.ZipFile(built_fmus["AcrobatController"]) as src, \
+            zipfile.ZipFile(fmu_dir / "AcrobatController.fmu", "w", zipfile.ZIP_DEFLATED) as dst:
+        for info in src.infolist():
+            data = src.read(info)
+            dst.writestr(info, data + CRASH_PATCH.encode() if info.filename == script else data)
+    sweep = write(tmp_path / "s.toml", f'''problem = "{DIVER}"
+[sweep]
+chunk = 2
+[vary]
+"motion.P0" = [170.0, 180.0, 165.0, 170.0]
+''')
+    env = {**ENV, "DASK_DISTRIBUTED__SCHEDULER__ALLOWED_FAILURES": "0"}
+    res = subprocess.run([*ACROBAT, "sweep", str(sweep), "--out", str(tmp_path / "out"), "--workers", "2",
+                          "--fmu-dir", str(fmu_dir)], capture_output=True, text=True, timeout=300, env=env)
+    assert res.returncode == 0, res.stderr
+    rows = read_rows(tmp_path / "out")
+    assert [r["status"] for r in rows] == ["ok", "crash", "ok", "ok"], rows
+    assert "SIGSEGV" in rows[1]["message"] and rows[1]["arrival_error"] is None, rows[1]
+    good = [r for r in serial_rows(sweep, built_fmus) if r["motion.P0"] != 180.0]  # the unpatched FMUs
+    same_rows([r for r in rows if r["status"] == "ok"], good)
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert summary["by_status"] == {"crash": 1, "ok": 3}
 
 
 def _parts(out: Path) -> list[Path]:
