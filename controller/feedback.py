@@ -132,9 +132,10 @@ class FeedbackLaw:
         arc's direction kept once chosen (``direction`` != 0): a feedback law does not reverse the
         joint because the state wandered across the A/B boundary (Theorem 1-3)."""
         c = self.canonical
-        p = plan(c, x1, x2)
-        if direction == 0 or p.direction == direction:
-            return p
+        if direction == 0:
+            return plan(c, x1, x2)
+        # the structure of that direction, from the same (clamped) state :func:`plan` compares both
+        # from: what plan() returns when it picks this direction, so the other one is not computed
         gn0 = c.sign * c.g(x1)
         return _candidate(c, x1, min(c.sign * x2, -abs(gn0) / c.u_max), gn0, direction)[1]
 
