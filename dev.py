@@ -102,6 +102,19 @@ def _ensure_wine_prefix() -> None:
     _run([wineserver, "-w"], env=env)  # wineboot returns before the prefix is written
 
 
+#: the project's packages (pyproject.toml's packages.find), byte-compiled by :func:`_byte_compile`
+PACKAGES = ("controller", "plant", "cosim", "acrobat", "fmu_src", "build_scripts")
+
+
+def _byte_compile() -> None:
+    """The project's modules compiled to ``__pycache__`` (only those changed since: compileall looks at
+    the mtimes). The project is installed editable, so pip compiles none of them, and where
+    PYTHONDONTWRITEBYTECODE is set (as on these machines) no process writes them either: each of the
+    few hundred interpreters the tests start (the command line, sweep workers, isolated runs)
+    compiled them from source again, about 60 ms each."""
+    _run([str(BIN / "python"), "-m", "compileall", "-q", *PACKAGES], cwd=ROOT, stdout=subprocess.DEVNULL)
+
+
 def main(argv: list[str]) -> int:
     if not argv or argv[0] not in {"run", "test"}:
         print(__doc__)
@@ -118,6 +131,7 @@ def main(argv: list[str]) -> int:
     if argv[0] == "test":
         try:
             _ensure_wine_prefix()
+            _byte_compile()
         except SetupError as err:
             print(f"dev.py: error: {err}", file=sys.stderr)
             return 1
