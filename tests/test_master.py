@@ -28,6 +28,7 @@ from cosim import (AlgebraicLoopError, Component, ConfigurationError, Connection
 from cosim.graph import exchange_waves
 from cosim.master import exact_step
 from cosim.ssp import fmpy_parameter_set
+from master_test_fmus import build_test_fmu
 
 ROOT = Path(__file__).resolve().parents[1]
 FMU_SRC = Path(__file__).resolve().parent / "fmus"
@@ -44,24 +45,20 @@ T3 = T2 + (HI - LO)
 @pytest.fixture(scope="session")
 def fmus(tmp_path_factory) -> dict[str, Path]:
     """Build the test FMUs once per session (pythonfmu's builder; state handling declared)."""
-    from pythonfmu.builder import FmuBuilder
-
     dest = tmp_path_factory.mktemp("cosim_fmus")
     built = {}
     for key, script in SCRIPTS.items():
-        built[key] = FmuBuilder.build_FMU(FMU_SRC / script, dest=dest, project_files=[FMU_SRC / "cosim_testkit.py"],
-                                          needsExecutionTool="true", canGetAndSetFMUstate="true",
-                                          canSerializeFMUstate="true", canHandleVariableCommunicationStepSize="true")
+        built[key] = build_test_fmu(FMU_SRC / script, dest=dest,
+                                    needsExecutionTool="true", canGetAndSetFMUstate="true",
+                                    canSerializeFMUstate="true", canHandleVariableCommunicationStepSize="true")
     return built
 
 
 @pytest.fixture(scope="session")
 def fmus_stateless(tmp_path_factory) -> dict[str, Path]:
     """The integrator and the faulty clock built with pythonfmu's default canGetAndSetFMUstate=false."""
-    from pythonfmu.builder import FmuBuilder
-
     dest = tmp_path_factory.mktemp("cosim_fmus_stateless")
-    return {key: FmuBuilder.build_FMU(FMU_SRC / SCRIPTS[key], dest=dest, project_files=[FMU_SRC / "cosim_testkit.py"])
+    return {key: build_test_fmu(FMU_SRC / SCRIPTS[key], dest=dest)
             for key in ("integrator", "faulty")}
 
 

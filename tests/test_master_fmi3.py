@@ -38,6 +38,7 @@ from fmu_fixtures import built_fmus  # noqa: F401  (fixture)
 
 from acrobat.problem import diver_problem
 from acrobat.simulation import acrobat_system, simulate_problem
+from master_test_fmus import build_test_fmu
 
 ROOT = Path(__file__).resolve().parents[1]
 FMU_SRC = Path(__file__).resolve().parent / "fmus"
@@ -49,13 +50,11 @@ G, E, H0 = 9.81, 0.7, 1.0  # BouncingBall's defaults
 
 @pytest.fixture(scope="module")
 def fmus(tmp_path_factory) -> dict[str, Path]:
-    from pythonfmu.builder import FmuBuilder
-
     out = tmp_path_factory.mktemp("fmi3_master")
     built = {name: build_event_fmu(name, out) for name in ("Stair", "Sawtooth", "BouncingBall")}
     for key, script in (("integrator", "cosim_test_integrator.py"), ("gain", "cosim_test_gain.py")):
-        built[key] = FmuBuilder.build_FMU(FMU_SRC / script, dest=out, project_files=[FMU_SRC / "cosim_testkit.py"],
-                                          canGetAndSetFMUstate="true", canHandleVariableCommunicationStepSize="true")
+        built[key] = build_test_fmu(FMU_SRC / script, dest=out,
+                                    canGetAndSetFMUstate="true", canHandleVariableCommunicationStepSize="true")
     return built
 
 

@@ -20,6 +20,7 @@ from pathlib import Path
 import pytest
 
 from cosim import AlgebraicLoopError, Component, ConfigurationError, Connection, System, read_ssp, simulate, write_ssp
+from master_test_fmus import build_test_fmu
 
 ROOT = Path(__file__).resolve().parents[1]
 FMU_SRC = Path(__file__).resolve().parent / "fmus"
@@ -29,11 +30,9 @@ SCRIPTS = {"integrator": "cosim_test_integrator.py", "gain": "cosim_test_gain.py
 
 @pytest.fixture(scope="module")
 def fmus(tmp_path_factory) -> dict[str, Path]:
-    from pythonfmu.builder import FmuBuilder
-
     dest = tmp_path_factory.mktemp("door_fmus")
-    return {key: FmuBuilder.build_FMU(FMU_SRC / script, dest=dest, project_files=[FMU_SRC / "cosim_testkit.py"],
-                                      canGetAndSetFMUstate="true", canHandleVariableCommunicationStepSize="true")
+    return {key: build_test_fmu(FMU_SRC / script, dest=dest,
+                                canGetAndSetFMUstate="true", canHandleVariableCommunicationStepSize="true")
             for key, script in SCRIPTS.items()}
 
 
@@ -139,10 +138,7 @@ def test_bad_parameter_values_are_refused_before_any_fmu_is_instantiated(fmus, t
     """The faults FMU appends every call it gets (setup_experiment first) to COSIM_TEST_CALL_LOG:
     no file means no instance was created. Before the fix these refusals came from fmi2Set* inside
     the run, after every FMU had been instantiated."""
-    from pythonfmu.builder import FmuBuilder
-
-    faults = FmuBuilder.build_FMU(FMU_SRC / "cosim_test_faults.py", dest=tmp_path,
-                                  project_files=[FMU_SRC / "cosim_testkit.py"])
+    faults = build_test_fmu(FMU_SRC / "cosim_test_faults.py", dest=tmp_path)
     log = tmp_path / "calls.log"
     monkeypatch.setenv("COSIM_TEST_CALL_LOG", str(log))
     for params, value, allowed in (({"t_fail": "soon"}, "f.t_fail = 'soon'", "Real needs a finite number"),

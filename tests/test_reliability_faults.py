@@ -27,6 +27,7 @@ import pytest
 from waiting import wait_for
 
 from cosim import Component, ConfigurationError, Connection, MasterError, System, simulate, simulate_isolated
+from master_test_fmus import build_test_fmu
 
 ROOT = Path(__file__).resolve().parents[1]
 FMU_SRC = Path(__file__).resolve().parent / "fmus"
@@ -37,11 +38,9 @@ GOOD_Y1 = (1 - 2 * 0.01) ** 100  # y(1) of the good loop, closed form
 
 @pytest.fixture(scope="module")
 def fmus(tmp_path_factory) -> dict[str, Path]:
-    from pythonfmu.builder import FmuBuilder
-
     dest = tmp_path_factory.mktemp("fault_fmus")
-    return {key: FmuBuilder.build_FMU(FMU_SRC / script, dest=dest, project_files=[FMU_SRC / "cosim_testkit.py"],
-                                      canGetAndSetFMUstate="true", canHandleVariableCommunicationStepSize="true")
+    return {key: build_test_fmu(FMU_SRC / script, dest=dest,
+                                canGetAndSetFMUstate="true", canHandleVariableCommunicationStepSize="true")
             for key, script in SCRIPTS.items()}
 
 

@@ -24,6 +24,7 @@ from waiting import wait_for
 
 from cosim import Component, ConfigurationError, Connection, MasterError, System, simulate
 from fmu_fixtures import built_fmus  # noqa: F401  (the acrobat FMUs, built once per process)
+from master_test_fmus import build_test_fmu
 
 ROOT = Path(__file__).resolve().parents[1]
 FMU_SRC = Path(__file__).resolve().parent / "fmus"
@@ -33,13 +34,11 @@ LONG = ("--step", "1e-5")  # 160,000 steps of the diver: several seconds
 
 @pytest.fixture(scope="module")
 def test_fmus(tmp_path_factory) -> dict[str, Path]:
-    from pythonfmu.builder import FmuBuilder
-
     dest = tmp_path_factory.mktemp("output_fmus")
     scripts = {"integrator": "cosim_test_integrator.py", "gain": "cosim_test_gain.py",
                "faults": "cosim_test_faults.py"}
-    return {key: FmuBuilder.build_FMU(FMU_SRC / script, dest=dest, project_files=[FMU_SRC / "cosim_testkit.py"],
-                                      canGetAndSetFMUstate="true", canHandleVariableCommunicationStepSize="true")
+    return {key: build_test_fmu(FMU_SRC / script, dest=dest,
+                                canGetAndSetFMUstate="true", canHandleVariableCommunicationStepSize="true")
             for key, script in scripts.items()}
 
 

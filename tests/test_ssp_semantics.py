@@ -23,6 +23,7 @@ import pytest
 from cosim import ConfigurationError, read_ssp, simulate
 from importer_helpers import run_libcosim_ssp
 from fmu_fixtures import built_fmus  # noqa: F401  (the acrobat FMUs, built once per process)
+from master_test_fmus import build_test_fmu
 
 FMU_SRC = Path(__file__).resolve().parent / "fmus"
 Y0, H, N = 0.75, 0.01, 100
@@ -43,12 +44,10 @@ UNITS = """<ssd:Units>
 
 @pytest.fixture(scope="module")
 def fmus(tmp_path_factory) -> dict[str, Path]:
-    from pythonfmu.builder import FmuBuilder
-
     dest = tmp_path_factory.mktemp("ssp_fmus")
     scripts = {"integrator": "cosim_test_integrator.py", "schedule": "cosim_test_schedule.py"}
-    return {key: FmuBuilder.build_FMU(FMU_SRC / script, dest=dest, project_files=[FMU_SRC / "cosim_testkit.py"],
-                                      canGetAndSetFMUstate="true", canHandleVariableCommunicationStepSize="true")
+    return {key: build_test_fmu(FMU_SRC / script, dest=dest,
+                                canGetAndSetFMUstate="true", canHandleVariableCommunicationStepSize="true")
             for key, script in scripts.items()}
 
 

@@ -20,7 +20,7 @@ import time
 from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Real
 from pythonfmu.enums import Fmi2Initial, Fmi2Status
 
-from cosim_testkit import declare_output_dependencies
+from cosim_testkit import declare_output_dependencies, guard_runtime_exit
 
 
 class CosimTestFaults(Fmi2Slave):
@@ -28,6 +28,7 @@ class CosimTestFaults(Fmi2Slave):
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
+        guard_runtime_exit(self.resources)
         self.t_fail = 0.5
         self.mode = 1.0
         self.h_ok = 0.0

@@ -9,7 +9,7 @@ from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Real
 from pythonfmu.enums import Fmi2Status
 from pythonfmu.enums import Fmi2Initial
 
-from cosim_testkit import declare_output_dependencies
+from cosim_testkit import declare_output_dependencies, guard_runtime_exit
 
 
 class CosimTestFaulty(Fmi2Slave):
@@ -17,6 +17,7 @@ class CosimTestFaulty(Fmi2Slave):
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
+        guard_runtime_exit(self.resources)
         self.t_fail = 0.5
         self.mode = 1.0
         self.h_ok = 0.0

@@ -3,12 +3,15 @@ importer must assume direct feedthrough u -> y."""
 from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Real
 from pythonfmu.enums import Fmi2Initial
 
+from cosim_testkit import guard_runtime_exit
+
 
 class CosimTestGain(Fmi2Slave):
     description = "Static gain for the co-simulation master's tests"
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
+        guard_runtime_exit(self.resources)
         self.k = 1.0
         self.u = 0.0
         self.register_variable(Real("k", causality=Fmi2Causality.parameter, variability=Fmi2Variability.fixed,

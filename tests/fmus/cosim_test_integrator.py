@@ -6,7 +6,7 @@ any difference from the analytic trajectory is the master's doing.
 from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Real
 from pythonfmu.enums import Fmi2Initial
 
-from cosim_testkit import declare_output_dependencies
+from cosim_testkit import declare_output_dependencies, guard_runtime_exit
 
 
 class CosimTestIntegrator(Fmi2Slave):
@@ -14,6 +14,7 @@ class CosimTestIntegrator(Fmi2Slave):
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
+        guard_runtime_exit(self.resources)
         self.y0 = 0.0
         self.gain = 1.0
         self.u = 0.0

@@ -11,7 +11,7 @@ that pythonfmu does not save by itself: ``_get_fmu_state``/``_set_fmu_state`` ca
 from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Real
 from pythonfmu.enums import Fmi2Initial
 
-from cosim_testkit import declare_output_dependencies
+from cosim_testkit import declare_output_dependencies, guard_runtime_exit
 
 
 class CosimTestRelay(Fmi2Slave):
@@ -19,6 +19,7 @@ class CosimTestRelay(Fmi2Slave):
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
+        guard_runtime_exit(self.resources)
         self.hi = 1.0
         self.lo = -1.0
         self.u_up = 1.0

@@ -10,7 +10,7 @@ stays finite, as the master requires of outputs it records).
 from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
 from pythonfmu.enums import Fmi2Initial
 
-from cosim_testkit import declare_output_dependencies
+from cosim_testkit import declare_output_dependencies, guard_runtime_exit
 
 
 class CosimTestSchedule(Fmi2Slave):
@@ -18,6 +18,7 @@ class CosimTestSchedule(Fmi2Slave):
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
+        guard_runtime_exit(self.resources)
         self.t_on = 0.25
         self.t_off = 0.75
         self.v = 0.0

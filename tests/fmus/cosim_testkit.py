@@ -5,7 +5,19 @@ single interpreter (docs/fmi-findings.md) always holds the same code.
 """
 from __future__ import annotations
 
+from pathlib import Path
 from xml.etree.ElementTree import Element
+
+
+def guard_runtime_exit(resources: str | None) -> None:
+    """Install the controller FMU's exit guard for this FMU's pythonfmu runtime (pythonfmu 0.7.0
+    writes to freed memory at a process's exit, docs/fmi-findings.md). The guard's module is shipped
+    beside this file (tests/master_test_fmus.py); pythonfmu's builder instantiates the slave from
+    ``tests/fmus`` itself, where there is no runtime to guard."""
+    if resources and (Path(resources) / "acrobat_fmu_workarounds.py").is_file():
+        from acrobat_fmu_workarounds import guard_runtime_exit as guard
+
+        guard(resources)
 
 
 def declare_output_dependencies(root: Element, dependencies: dict[str, list[str]]) -> Element:
