@@ -79,10 +79,12 @@ def _ensure_venv() -> None:
         _run([str(BIN / "python"), "-m", "pip", "install", "-q", "--upgrade", "pip"])
         _run([str(BIN / "python"), "-m", "pip", "install", "-q", "-e", f"{ROOT}[test,plot]"], hint="see pip's message above")
         STAMP.write_text(spec)
-        # Zig's first compile for each target builds that target's C runtime (about a minute on a new
-        # machine): done here, once, not inside a timed test
-        _run([str(BIN / "python"), "-m", "build_scripts.toolchain"], cwd=ROOT)
     _ensure_debian_packages()
+    # Zig's first compile for each target builds that target's C runtime (one to two minutes of CPU):
+    # done here, not inside a test. Every time, not only after an install (0.3 s when the cache holds
+    # them): a machine can keep .venv/ and still find Zig's cache cold (seen here in a new session:
+    # the suite's first build took 64 s of CPU instead of 3 s, the Windows host's compile 70 s)
+    _run([str(BIN / "python"), "-m", "build_scripts.toolchain"], cwd=ROOT, stdout=subprocess.DEVNULL)
 
 
 #: the wine prefix the tests run Windows programs in (tests/test_plant_fmu.py), one per machine like Zig's cache
