@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import contextlib
 import logging
+import multiprocessing
 import os
 import signal
 import threading
@@ -78,6 +79,13 @@ class Engine:
                          "distributed.admin.system-monitor.interval": "5s"})
         if self.scheduler is None:
             n = self.n_workers or os.cpu_count() or 1
+            if (dask.config.get("distributed.worker.multiprocessing-method") == "spawn"
+                    and "forkserver" in multiprocessing.get_all_start_methods()):
+                # the local workers forked from one process that imported Dask once, not each a fresh
+                # interpreter importing it again (dask's default, spawn): 1.1 s of CPU and 0.3 s less
+                # per sweep on 2 workers (measured on examples/sweeps/noise.toml); a method other than
+                # spawn set in dask's configuration is kept
+                dask.config.set({"distributed.worker.multiprocessing-method": "forkserver"})
             with _children_ignore_terminal_signals():
                 # the scheduler's HTTP server always starts (None means its default port 8787, with a
                 # warning on stderr when that is taken): a free port on this machine only
