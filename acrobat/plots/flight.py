@@ -78,6 +78,8 @@ def animate_diver(series: Mapping[str, Any], path, fps: float = 15.0, *, frames:
                     lines.append(f"phase: {_phase_name(ph[i])}")
                 text.set_text("\n".join(lines))
                 writer.grab_frame()
+                if n == 0:  # nothing that sizes the layout changes between frames: keep the first
+                    fig.set_layout_engine("none")  # frame's, instead of solving it again each frame
     w, h = image_size(path)
     return Picture(path, w, h, len(idx), {})
 
