@@ -104,6 +104,14 @@ def _ensure_wine_prefix() -> None:
     _run([wineserver, "-w"], env=env)  # wineboot returns before the prefix is written
 
 
+def _ensure_stock_venv() -> None:
+    """The tests' second venv (a stock CPython with only libcosimpy and ecospy, ``.venv-stock/``) made
+    here, once, not inside a test (a venv and a pip install: seconds to a minute on a bare machine);
+    ``tests/importer_helpers.py`` says what it holds and makes it again when its pins change."""
+    _run([str(BIN / "python"), "tests/importer_helpers.py"], cwd=ROOT, stdout=subprocess.DEVNULL,
+         hint="the tests' second venv needs pip to reach the package index")
+
+
 #: the project's packages (pyproject.toml's packages.find), byte-compiled by :func:`_byte_compile`
 PACKAGES = ("controller", "plant", "cosim", "acrobat", "fmu_src", "build_scripts")
 
@@ -133,6 +141,7 @@ def main(argv: list[str]) -> int:
     if argv[0] == "test":
         try:
             _ensure_wine_prefix()
+            _ensure_stock_venv()
             _byte_compile()
         except SetupError as err:
             print(f"dev.py: error: {err}", file=sys.stderr)
