@@ -81,9 +81,10 @@ def _ensure_venv() -> None:
         STAMP.write_text(spec)
     _ensure_debian_packages()
     # Zig's first compile for each target builds that target's C runtime (one to two minutes of CPU):
-    # done here, not inside a test. Every time, not only after an install (0.3 s when the cache holds
-    # them): a machine can keep .venv/ and still find Zig's cache cold (seen here in a new session:
-    # the suite's first build took 64 s of CPU instead of 3 s, the Windows host's compile 70 s)
+    # done here, not inside a test (every compile runs in one folder, build_scripts.toolchain.COMPILE_DIR,
+    # so the tests' builds find what this put in the cache). Every time, not only after an install
+    # (0.3 s when the cache holds them): a machine can keep .venv/ and still find Zig's cache cold
+    # (seen here in a new session: the suite's first build took 64 s of CPU instead of 3 s)
     _run([str(BIN / "python"), "-m", "build_scripts.toolchain"], cwd=ROOT, stdout=subprocess.DEVNULL)
 
 

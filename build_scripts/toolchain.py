@@ -14,7 +14,8 @@ Compilation is warning-free by rule (``-Wall -Wextra -Werror``), C99, with float
 off (``-ffp-contract=off``: no fused multiply-add on any target, so every platform rounds like the
 Python reference), and only the ``FMI2_Export`` functions visible. The first build on a machine fills
 Zig's cache with each target's C runtime (about a minute for all targets); later builds take well
-under a second per binary.
+under a second per binary. Every compile runs in one fixed folder, :data:`COMPILE_DIR`, whatever
+folder the build was started from (see there).
 """
 from __future__ import annotations
 
@@ -27,10 +28,18 @@ import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
-__all__ = ["Target", "PLATFORMS", "PLATFORMS_FMI3", "ZIG_VERSION", "ToolchainError", "zig_version", "compile_shared", "finish", "write_universal_macho"]
+__all__ = ["Target", "PLATFORMS", "PLATFORMS_FMI3", "ZIG_VERSION", "COMPILE_DIR", "ToolchainError", "zig_version",
+           "zig_cc", "compile_shared", "finish", "write_universal_macho"]
 
 #: the ziglang release the builds are made and tested with (pyproject.toml pins the same)
 ZIG_VERSION = "0.17.1"
+
+#: The working folder of every compile: the file system's root. Zig's cache files the C runtime it
+#: builds for a target under the path of its own library folder as seen from the compiler's working
+#: folder (measured: the same compile run from /tmp/p2/ub and from /tmp/p2/xx shares one cache
+#: entry; run from /tmp, or from the repository, it builds the runtime again: a minute for Windows).
+#: One fixed folder lets every build, started from wherever, and dev.py's warm-up share the cache.
+COMPILE_DIR = Path(os.path.abspath(os.sep))
 
 CFLAGS = ("-std=c99", "-O2", "-g0", "-s", "-Wall", "-Wextra", "-Werror", "-fvisibility=hidden", "-ffp-contract=off")
 
@@ -82,6 +91,13 @@ def zig_version() -> str:
     return done.stdout.strip()
 
 
+def zig_cc(args: list[str], env: dict[str, str] | None = None) -> subprocess.Popen:
+    """Start ``zig cc`` with ``args`` in :data:`COMPILE_DIR` (so every path in ``args`` must be
+    absolute); stdout and stderr are pipes of text."""
+    return subprocess.Popen([*_zig(), "cc", *args], cwd=COMPILE_DIR, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, env=env)
+
+
 def compile_shared(target: Target, sources: list[Path], include_dirs: list[Path], output: Path,
                    defines: dict[str, str] | None = None) -> subprocess.Popen:
     """Start compiling ``sources`` into the shared library ``output`` for ``target``; returns the process.
@@ -89,18 +105,17 @@ def compile_shared(target: Target, sources: list[Path], include_dirs: list[Path]
     Each compile runs in its own scratch folder (Zig writes ``.pdb``/``.lib`` beside a Windows DLL);
     :func:`finish` waits for it and moves only the library to ``output``.
     """
-    scratch = Path(tempfile.mkdtemp(prefix="acrobat_cc_"))
+    scratch = Path(tempfile.mkdtemp(prefix="acrobat_cc_")).resolve()
     built = scratch / output.name
-    cmd = [*_zig(), "cc", "-target", target.triple, "-shared", *CFLAGS]
+    args = ["-target", target.triple, "-shared", *CFLAGS]
     if not target.triple.startswith("x86_64-windows"):
-        cmd.append("-fPIC")
-    cmd += [f"-I{d}" for d in include_dirs]
-    cmd += [f"-D{k}={v}" for k, v in (defines or {}).items()]
-    cmd += ["-o", str(built), *map(str, sources), *target.libraries]
+        args.append("-fPIC")
+    args += [f"-I{Path(d).resolve()}" for d in include_dirs]
+    args += [f"-D{k}={v}" for k, v in (defines or {}).items()]
+    args += ["-o", str(built), *(str(Path(s).resolve()) for s in sources), *target.libraries]
     if target.suffix == ".dylib":  # the library's own name, not the scratch path (reproducible, relocatable)
-        cmd.append(f"-Wl,-install_name,@rpath/{output.name}")
-    env = dict(os.environ)
-    process = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+        args.append(f"-Wl,-install_name,@rpath/{output.name}")
+    process = zig_cc(args)
     process.acrobat_job = (scratch, built, output, target)  # type: ignore[attr-defined]
     return process
 
@@ -166,8 +181,8 @@ def warm_cache() -> list[str]:
         # win64 FMI host to run under wine)
         main = Path(tmp) / "main.c"
         main.write_text("int main(void) { return 0; }\n")
-        program = subprocess.Popen([*_zig(), "cc", "-target", "x86_64-windows-gnu", "-o", str(Path(tmp) / "main.exe"),
-                                    str(main)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        program = zig_cc(["-target", "x86_64-windows-gnu", "-O2", "-o", str(Path(tmp).resolve() / "main.exe"),
+                          str(main.resolve())])
         for job in jobs:
             finish(job)
         _, err = program.communicate()

@@ -428,10 +428,10 @@ def test_windows_binary_runs_under_wine(tmp_path):
     wine = _wine()
     folder, md = plant_binary()
     host = tmp_path / "fmi2_host.exe"
-    done = subprocess.run([sys.executable, "-m", "ziglang", "cc", "-target", "x86_64-windows-gnu", "-O2",
-                           f"-I{plant_fmu.fmi_headers()}", "-o", str(host),
-                           str(Path(__file__).parent / "native_host" / "fmi2_host.c")], capture_output=True, text=True)
-    assert done.returncode == 0, done.stderr
+    done = toolchain.zig_cc(["-target", "x86_64-windows-gnu", "-O2", f"-I{Path(plant_fmu.fmi_headers()).resolve()}",
+                             "-o", str(host.resolve()), str(Path(__file__).resolve().parent / "native_host" / "fmi2_host.c")])
+    _, err = done.communicate(timeout=300)
+    assert done.returncode == 0, err
     vr = {v.name: v.valueReference for v in md.modelVariables}
     prefix = Path.home() / ".cache" / "acrobat" / "wine-prefix"
     prefix.parent.mkdir(parents=True, exist_ok=True)
