@@ -5,9 +5,10 @@
 AcrobatController.fmu carries, under ``resources/``: its script (``acrobat_controller_fmu.py``, a
 unique module name), the slave core ``acrobat_fmu_support.py`` and its helpers by job
 (``acrobat_fmu_workarounds.py``, ``acrobat_fmu_state.py``, ``acrobat_fmu_description.py``), a copy
-of the repository's ``controller/`` package in ``acrobat_bundle/`` (no ``__pycache__``; imported in
-isolation, see ``fmu_src/acrobat_fmu_workarounds.py``; its scalar law runs on ``math``, so a stock
-CPython >= 3.10 is enough), pythonfmu's runtime and a ``requirements.txt`` that asks for nothing; and an FMI
+of the repository's ``controller/`` package in ``acrobat_bundle/`` (imported in isolation, see
+``fmu_src/acrobat_fmu_workarounds.py``; its scalar law runs on ``math``, so a stock CPython >= 3.10
+is enough), pythonfmu's runtime, checked-hash bytecode of all these for the building CPython
+(:func:`add_bytecode`; other CPythons compile the sources) and a ``requirements.txt`` that asks for nothing; and an FMI
 ``documentation/index.html`` (:mod:`build_scripts.controller_doc`). Capability flags are passed to
 the builder explicitly (it rewrites them after the slave's ``to_xml``). Its linux64 binary is a small
 C loader in front of pythonfmu's (:mod:`build_scripts.controller_loader`). AcrobatPlant.fmu is compiled C for linux64, win64 and darwin64 with
@@ -16,10 +17,13 @@ its sources (:mod:`build_scripts.plant_fmu`).
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import os
+import py_compile
 import shutil
 import sys
 import tempfile
+import zipfile
 from pathlib import Path
 
 from controller import solve
@@ -47,7 +51,7 @@ BUNDLED_PACKAGES = ("controller",)
 REQUIREMENTS = "# AcrobatController needs CPython >= 3.10 and its standard library only: nothing to install\n"
 DEFAULT_OUT = "build/fmus"
 
-__all__ = ["MODELS", "build_fmus", "build_all", "write_system_ssp", "fmus_are_stale", "source_files", "capability_flags", "main"]
+__all__ = ["MODELS", "build_fmus", "add_bytecode", "build_all", "write_system_ssp", "fmus_are_stale", "source_files", "capability_flags", "main"]
 
 _IGNORE = shutil.ignore_patterns("__pycache__", "*.pyc", "*.pyo")
 
@@ -93,6 +97,31 @@ def _stage_bundle(stage: Path) -> list[Path]:
     return [bundle, *(stage / module.name for module in SUPPORT), requirements]
 
 
+def add_bytecode(fmu: str | os.PathLike) -> None:
+    """Add to the archive ``fmu`` (in place) the bytecode of every ``resources/**.py`` for this CPython:
+    ``__pycache__/<name>.<cache tag>.pyc`` beside each source, checked-hash pycs (PEP 552).
+
+    A host whose CPython has this cache tag imports them after checking them against the source's
+    hash (the extraction sets every file's mtime, so timestamp pycs would never match); any other
+    CPython ignores them and compiles the sources, as without them. Measured: a fresh process's first
+    instantiation of the controller 0.10 -> 0.07 s of CPU (its bundle and pythonfmu's copy are
+    4000 lines compiled otherwise in every process that loads the FMU). The code objects name
+    their files by the archive path (``resources/...``), not by this build's temporary folder.
+    """
+    fmu = Path(fmu)
+    with zipfile.ZipFile(fmu) as archive:
+        sources = {n: archive.read(n) for n in archive.namelist() if n.startswith("resources/") and n.endswith(".py")}
+    with tempfile.TemporaryDirectory(prefix="acrobat_pyc_") as tmp, zipfile.ZipFile(fmu, "a", zipfile.ZIP_DEFLATED) as archive:
+        for name, text in sorted(sources.items()):
+            source = Path(tmp) / name
+            source.parent.mkdir(parents=True, exist_ok=True)
+            source.write_bytes(text)
+            pyc = importlib.util.cache_from_source(str(source))
+            py_compile.compile(str(source), cfile=pyc, dfile=name, doraise=True,
+                               invalidation_mode=py_compile.PycInvalidationMode.CHECKED_HASH)
+            archive.write(pyc, Path(pyc).relative_to(tmp).as_posix())
+
+
 def build_fmus(out_dir: str | os.PathLike = DEFAULT_OUT) -> dict[str, Path]:
     """Build both FMUs into ``out_dir`` (created if needed); returns ``{model name: path of the .fmu}``.
 
@@ -124,6 +153,7 @@ def build_fmus(out_dir: str | os.PathLike = DEFAULT_OUT) -> dict[str, Path]:
                 staging = tmp_path / f"{name}.fmu"
                 FmuBuilder.build_FMU(script, dest=staging, project_files=project_files, **flags)
                 controller_loader.install_loader(staging, name)  # linux64: finds a CPython by itself
+                add_bytecode(staging)
                 add_documentation(staging)
                 target = out / f"{name}.fmu"
                 shutil.move(str(staging), str(target))

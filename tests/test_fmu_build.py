@@ -10,6 +10,7 @@ imported by the tests leaks into them.
 from __future__ import annotations
 
 import ast
+import importlib.util
 import json
 import math
 import os
@@ -74,7 +75,15 @@ def test_build_writes_both_fmus_with_bundled_sources(built_fmus):
             for module in build.SUPPORT:  # the slave core and its helpers, beside the script
                 assert z.read(f"resources/{module.name}") == module.read_bytes(), module.name
             assert f"binaries/linux64/{name}.so" in names
-            assert not [n for n in names if "__pycache__" in n or n.endswith(".pyc")]
+            # bytecode for this CPython beside every source, checked against the source's hash when
+            # imported (PEP 552: flags 0b11), so a host never runs code that differs from the source
+            sources = sorted(n for n in names if n.startswith("resources/") and n.endswith(".py"))
+            pycs = {importlib.util.cache_from_source(n) for n in sources}
+            assert pycs == {n for n in names if n.endswith(".pyc")} and len(sources) > 20
+            for source in sources:
+                header = z.read(importlib.util.cache_from_source(source))[:16]
+                assert header[:4] == importlib.util.MAGIC_NUMBER and int.from_bytes(header[4:8], "little") == 0b11
+                assert header[8:] == importlib.util.source_hash(z.read(source)), source
             # the bundled packages are byte-identical copies of the sources the tests use; the
             # controller bundles only controller/ (its scalar law needs no numpy, the plant's does)
             bundled = ("controller",) if name == "AcrobatController" else ("controller", "plant")
