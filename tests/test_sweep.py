@@ -14,7 +14,6 @@ import math
 import os
 import shutil
 import signal
-import socket
 import subprocess
 import sys
 from pathlib import Path
@@ -339,12 +338,6 @@ chunk = 5
 
 # --- a real cluster: a worker killed, the command killed, --resume --------------------------------
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 #: appended to the controller FMU's script: a segfault in fmi2ExitInitializationMode for P0 > 175
 #: (ctypes reads address 0), the way a broken FMU takes its process down
 CRASH_PATCH = """
@@ -400,20 +393,28 @@ def _parts(out: Path) -> list[Path]:
 
 @pytest.fixture
 def cluster(tmp_path):
-    """A `dask scheduler` and two `dask worker` processes (no nanny: a killed worker stays dead)."""
-    port = _free_port()
+    """A `dask scheduler` and two `dask worker` processes (no nanny: a killed worker stays dead).
+
+    The scheduler picks its own port and writes its address to a scheduler file, which the workers
+    read (a port chosen here and bound later by the scheduler could be taken meanwhile by another
+    test's local cluster). Their logs go to ``tmp_path/*.log``, quoted by :func:`_logs`."""
     dask = str(Path(sys.executable).with_name("dask"))
     (tmp_path / "tmp").mkdir()
     env = {**ENV, "TMPDIR": str(tmp_path / "tmp")}  # the killed worker's FMU folder stays in the test's folder
-    procs = [subprocess.Popen([dask, "scheduler", "--host", "127.0.0.1", "--port", str(port), "--no-dashboard"],
-                              env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=tmp_path)]
-    address = f"tcp://127.0.0.1:{port}"
-    workers = [subprocess.Popen([dask, "worker", address, "--nthreads", "1", "--no-nanny", "--no-dashboard",
-                                 "--local-directory", str(tmp_path / f"w{i}"), "--name", f"w{i}"],
-                                env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=tmp_path)
-               for i in range(2)]
+    address_file = tmp_path / "scheduler.json"
+    procs = [subprocess.Popen([dask, "scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
+                               "--scheduler-file", str(address_file)],
+                              env=env, stdout=subprocess.DEVNULL, stderr=open(tmp_path / "scheduler.log", "w"), cwd=tmp_path)]
+    workers = [subprocess.Popen([dask, "worker", "--scheduler-file", str(address_file), "--nthreads", "1", "--no-nanny",
+                                 "--no-dashboard", "--local-directory", str(tmp_path / f"w{i}"), "--name", f"w{i}"],
+                                env=env, stdout=subprocess.DEVNULL, stderr=open(tmp_path / f"w{i}.log", "w"), cwd=tmp_path)
+               for i in range(2)]  # they wait for the scheduler file
+    wait_for(lambda: address_file.is_file() and "address" in address_file.read_text() or procs[0].poll() is not None,
+             60, "the scheduler's address")
+    assert procs[0].poll() is None, _logs(tmp_path)
+    address = json.loads(address_file.read_text())["address"]
     try:
-        yield address, workers
+        yield address, procs[0], workers
     finally:
         for p in [*workers, *procs]:
             if p.poll() is None:
@@ -426,8 +427,18 @@ def cluster(tmp_path):
                 p.wait(timeout=10)
 
 
+def _logs(folder: Path, lines: int = 12) -> str:
+    """The last lines of the cluster's logs, for an assertion's message."""
+    return "\n".join(f"--- {log.name}\n" + "\n".join(log.read_text(errors="replace").splitlines()[-lines:])
+                     for log in sorted(folder.glob("*.log")))
+
+
 def test_cluster_sweep_survives_a_killed_worker_and_a_killed_command(tmp_path, built_fmus, cluster, capsys):
-    address, workers = cluster
+    """A `dask scheduler` and two `dask worker` processes: one worker SIGKILLed mid-sweep (every run
+    once, equal to the serial runs); the command SIGKILLed, then --resume; the scheduler SIGKILLed
+    (the command gives up reconnecting after distributed.comm.timeouts.connect, 1 s here, says so in
+    one line and exits 1; the parts on disk stay)."""
+    address, scheduler, workers = cluster
     fmu_dir = Path(built_fmus["AcrobatPlant"]).parent
     sweep = write(tmp_path / "s.toml", f'''problem = "{DIVER}"
 [sweep]
@@ -451,11 +462,14 @@ chunk = 4
     assert cmd.poll() is None, "the sweep finished before the worker could be killed"
     workers[0].send_signal(signal.SIGKILL)
     stdout, stderr = cmd.communicate(timeout=120)
-    assert cmd.returncode == 0, stderr
+    assert cmd.returncode == 0, stderr + _logs(tmp_path)
     assert workers[0].wait(timeout=10) == -signal.SIGKILL
     rows = read_rows(out)
     assert [r["run"] for r in rows] == list(range(100))  # every run once
     same_rows(rows, reference)
+    # the sweep's inputs are a worker plugin the scheduler keeps, not data a worker took with it
+    # (scattered data once lived on the killed worker alone, and the sweep waited for it for ever)
+    assert "lose scattered data" not in (tmp_path / "scheduler.log").read_text()
 
     # 2. the command itself SIGKILLed mid-sweep (one worker left), then --resume
     out2 = tmp_path / "out2"
@@ -470,7 +484,7 @@ chunk = 4
     status, _ = here(capsys, "sweep", sweep, "--out", out2, "--scheduler", address, "--fmu-dir", fmu_dir)
     assert status == 2 and "--resume" in here.stderr  # unfinished parts are not thrown away unasked
     res = acrobat("sweep", sweep, "--out", out2, "--scheduler", address, "--fmu-dir", fmu_dir, "--resume")
-    assert res.returncode == 0, res.stderr
+    assert res.returncode == 0, res.stderr + _logs(tmp_path)
     rows2 = read_rows(out2)
     assert [r["run"] for r in rows2] == list(range(100))
     same_rows(rows2, reference)
@@ -480,6 +494,21 @@ chunk = 4
     assert not _parts(out2)  # merged: the parts are gone, the manifest says complete
     status, out = here(capsys, "sweep", sweep, "--out", out2, "--scheduler", address, "--fmu-dir", fmu_dir, "--resume")
     assert status == 0 and "nothing to run" in here.stderr and out.startswith("100 runs")
+
+    # 3. the scheduler SIGKILLed mid-sweep: one line, exit 1, the chunks written so far kept
+    out3 = tmp_path / "out3"
+    cmd = subprocess.Popen([*ACROBAT, "sweep", str(sweep), "--out", str(out3), "--scheduler", address, "--fmu-dir",
+                            str(fmu_dir)], env={**ENV, "DASK_DISTRIBUTED__COMM__TIMEOUTS__CONNECT": "1s"},
+                           stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    wait_for(lambda: len(_parts(out3)) >= 2 or cmd.poll() is not None, 120, "two chunks on disk")
+    assert cmd.poll() is None, "the sweep finished before the scheduler could be killed"
+    scheduler.send_signal(signal.SIGKILL)
+    _, stderr = cmd.communicate(timeout=60)
+    ours = [line for line in stderr.splitlines() if line.startswith("acrobat sweep:")]
+    assert cmd.returncode == 1 and len(ours) == 1, stderr
+    assert "connection to the scheduler" in ours[0] and "--resume" in ours[0], ours[0]
+    on_disk = int(ours[0].split(" runs are on disk")[0].rsplit(";", 1)[1].split(" of ")[0])
+    assert on_disk == sum(pq.read_table(part).num_rows for part in _parts(out3)) and on_disk >= 8
 
 
 def test_ctrl_c_stops_a_local_sweep_and_resume_finishes_it(tmp_path, capsys):

@@ -130,7 +130,7 @@ def _run_sweep(args, spec, workers) -> int:
     import cosim
 
     from ..output import EXIT_SIGNAL, OutputFolder, stop_on_signals
-    from .engine import Engine
+    from .engine import Engine, SchedulerLost
     from .store import PartStore
 
     stop = cosim.StopRequest()
@@ -160,6 +160,10 @@ def _run_sweep(args, spec, workers) -> int:
                 progress = engine.run(spec, store, todo, bundle, stop, on_chunk) if todo else None
                 n_workers = progress.workers if progress is not None else engine.workers()
                 described = engine.description
+        except SchedulerLost as err:
+            print(f"acrobat sweep: error: {err}; {store.runs_on_disk()} of {spec.runs} runs are on disk in "
+                  f"{store.parts}; run the same command with --resume when it is back", file=sys.stderr, flush=True)
+            return EXIT_FAILED
         finally:
             if bar is not None:
                 bar.close()

@@ -4,8 +4,10 @@
   thread each; default one per core), started and stopped here; or ``--scheduler ADDRESS``, an
   existing cluster (``dask scheduler`` + ``dask worker``), used as it is and left running.
 * Work: the sweep is cut into chunks of ``[sweep] chunk`` consecutive runs (the cut depends on the
-  sweep alone, never on the workers); each chunk is one task, :func:`acrobat.sweep.work.run_chunk`.
-  The sweep and the FMU files are sent to every worker once (``Client.scatter(broadcast=True)``);
+  sweep alone, never on the workers); each chunk is one task, :func:`acrobat.sweep.work.run_chunk`
+  (through :func:`acrobat.sweep.plugin.run_chunk_on_worker`).
+  The sweep and the FMU files reach every worker once, as a worker plugin the scheduler keeps
+  (:mod:`acrobat.sweep.plugin`: also the workers that join later, and nothing lost with a worker);
   at most a few tasks per worker are in flight, so the scheduler holds thousands of tasks at
   most and the command can stop at once.
 * Nothing lost: a finished chunk's rows are written to its Parquet part at once
@@ -32,18 +34,31 @@ from dataclasses import dataclass, field
 
 from .spec import SweepSpec
 from .store import PartStore, failed_rows, to_table
-from .work import RESULT_COLUMNS, run_chunk, run_chunk_to_part
+from .work import RESULT_COLUMNS
 
-__all__ = ["Engine", "SweepProgress"]
+__all__ = ["Engine", "SweepProgress", "SchedulerLost"]
 
 #: tasks in flight per worker: enough to keep each busy while a result travels back
 IN_FLIGHT_PER_WORKER = 3
-CONNECT_TIMEOUT_S = 30
+#: connecting to a scheduler, and reconnecting after the connection was lost, give up after dask's
+#: ``distributed.comm.timeouts.connect`` (its default: 30 s; e.g. DASK_DISTRIBUTED__COMM__TIMEOUTS__CONNECT=10s)
+CONNECT_TIMEOUT_KEY = "distributed.comm.timeouts.connect"
 #: a finished chunk's result (a table of rows, or two counts) comes back in well under a second;
 #: one that does not within this time was held by a worker that died after finishing it, and the
 #: chunk is run again under a new key (dask's own rescheduling of such a result was seen to hang
 #: the sweep: "Couldn't gather 1 keys, rescheduling", then nothing for minutes)
 GATHER_TIMEOUT_S = 20
+
+
+class SchedulerLost(RuntimeError):
+    """The client lost its scheduler and could not reconnect: the chunks on disk stay for ``--resume``."""
+
+
+def _connect_timeout() -> float:
+    import dask
+    from dask.utils import parse_timedelta
+
+    return float(parse_timedelta(dask.config.get(CONNECT_TIMEOUT_KEY, "30s"), default="s"))
 
 
 @dataclass
@@ -92,11 +107,11 @@ class Engine:
                 self.cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
                                             dashboard_address="127.0.0.1:0", silence_logs=logging.ERROR,
                                             host="127.0.0.1", memory_limit=0)
-            self.client = Client(self.cluster, timeout=CONNECT_TIMEOUT_S)
+            self.client = Client(self.cluster, timeout=_connect_timeout())
         else:
-            self.client = Client(self.scheduler, timeout=CONNECT_TIMEOUT_S)
+            self.client = Client(self.scheduler, timeout=_connect_timeout())
             if self.n_workers:
-                self.client.wait_for_workers(self.n_workers, timeout=CONNECT_TIMEOUT_S)
+                self.client.wait_for_workers(self.n_workers, timeout=_connect_timeout())
         self.client.run(_warm_up)  # every worker imports the numerics now, not inside its first chunk
         # and sends a table back once: the first result's transfer set-up is not a chunk's (measured: ~2 s)
         workers = list(self.client.scheduler_info(n_workers=-1).get("workers", {}))
@@ -133,10 +148,12 @@ class Engine:
         wall = time.perf_counter()
         client = self.client
         if self.workers() == 0:
-            client.wait_for_workers(1, timeout=CONNECT_TIMEOUT_S)
+            client.wait_for_workers(1, timeout=_connect_timeout())
         progress.workers = self.workers()
-        spec_f = client.scatter(spec, broadcast=True, hash=False)
-        bundle_f = client.scatter(bundle, broadcast=True, hash=False) if bundle is not None else None
+        from .plugin import SweepInputs, plugin_name, run_chunk_on_worker, run_chunk_to_part_on_worker
+
+        inputs = plugin_name(spec, bundle)
+        client.register_plugin(SweepInputs(spec, bundle), name=inputs)  # every worker, also later ones
         queue = list(reversed(todo))
         running: dict = {}
         retried: set[int] = set()
@@ -150,10 +167,10 @@ class Engine:
             if resubmitted.get(cid):
                 key += f"-again-{resubmitted[cid]}"
             if local:  # the worker writes the part itself: on this machine, the rows need not travel
-                future = client.submit(run_chunk_to_part, spec_f, bundle_f, start, end, isolated,
+                future = client.submit(run_chunk_to_part_on_worker, inputs, start, end, isolated,
                                        str(store.part_path(cid)), key=key, pure=False, retries=0)
             else:
-                future = client.submit(run_chunk, spec_f, bundle_f, start, end, isolated, key=key, pure=False, retries=0)
+                future = client.submit(run_chunk_on_worker, inputs, start, end, isolated, key=key, pure=False, retries=0)
             running[future] = cid
 
         def fill() -> None:
@@ -163,6 +180,9 @@ class Engine:
 
         fill()
         while running and not stop.requested:
+            if client.status not in ("running", "connecting"):  # it gave up reconnecting: nothing will come
+                raise SchedulerLost(f"the connection to the scheduler {self.scheduler or 'of the local cluster'} was "
+                                    f"lost and not regained within {_connect_timeout():g} s ({CONNECT_TIMEOUT_KEY})")
             try:
                 done, _ = wait(list(running), timeout=0.25, return_when="FIRST_COMPLETED")
             except TimeoutError:
@@ -170,6 +190,9 @@ class Engine:
             except Exception:  # futures cancelled under us (a stop, a scheduler that forgot them): redo those
                 if stop.requested:
                     break
+                if client.status != "running":  # reconnecting: wait for it, without spinning meanwhile
+                    time.sleep(0.25)
+                    continue
                 for future, cid in list(running.items()):
                     if future.status == "cancelled":
                         del running[future]
@@ -214,6 +237,10 @@ class Engine:
             progress.interrupted = stop.reason
             for future in running:
                 future.cancel()
+        try:  # the scheduler and the workers let go of the FMUs' bytes (a resume registers them again)
+            client.unregister_worker_plugin(inputs)
+        except Exception:  # pragma: no cover - a cluster going away as it stops
+            pass
         progress.wall_time_s = time.perf_counter() - wall
         return progress
 
