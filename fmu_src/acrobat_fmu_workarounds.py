@@ -148,7 +148,8 @@ def keep_first_definitions() -> None:
         del frame
 
 
-#: pythonfmu runtimes (``binaries/linux64/*.so``) of the instances created in this process.
+#: pythonfmu runtimes (``binaries/linux64/*.so``) of the instances created in this process, by
+#: the names the dynamic loader filed them under (:func:`_loaded_name`)
 _RUNTIMES: set[str] = set()
 _RUNTIMES_LOCK = threading.Lock()
 _RUNTIMES_GUARDED = False
@@ -170,7 +171,8 @@ def guard_runtime_exit(resources: str | os.PathLike | None) -> None:
     by ``dlclose`` runs the two in the safe order. When the host is a Python program, each runtime
     of these FMUs still loaded at the interpreter's exit is given its ``finalizePythonInterpreter``
     call then, while the pointer is alive, so the later C destructors find it empty (in 0.7.0 it
-    only resets that pointer: a Python host's interpreter was not started by pythonfmu). A native
+    only resets that pointer: a Python host's interpreter was not started by pythonfmu). The
+    runtimes are remembered by the loader's own names for them (:func:`_loaded_name`). A native
     host (pythonfmu started the interpreter: ``sys.orig_argv`` empty), another pythonfmu version
     (``resources/pythonfmu/_version.py``) and other FMUs' runtimes are left alone. Never raises.
     """
@@ -186,9 +188,9 @@ def guard_runtime_exit(resources: str | os.PathLike | None) -> None:
             return
         # pythonfmu's runtime: beside the FMU's own binary, or behind the project's loader in pythonfmu/
         linux64 = Path(resources).parent / "binaries" / "linux64"
-        libraries = {str(p) for p in (*linux64.glob("*.so"), *linux64.glob("pythonfmu/*.so"))}
+        libraries = {_loaded_name(p) for p in (*linux64.glob("*.so"), *linux64.glob("pythonfmu/*.so"))}
         with _RUNTIMES_LOCK:
-            _RUNTIMES.update(libraries)
+            _RUNTIMES.update(name for name in libraries if name)
             if not _RUNTIMES_GUARDED:
                 atexit.register(_release_runtimes)
                 _RUNTIMES_GUARDED = True
@@ -196,18 +198,53 @@ def guard_runtime_exit(resources: str | os.PathLike | None) -> None:
         pass
 
 
-def _release_runtimes() -> None:
+_RTLD_DI_LINKMAP = 2  # <dlfcn.h>
+
+
+def _loaded_name(path: Path) -> str | None:
+    """The name under which the dynamic loader holds the loaded library ``path`` (its link map's
+    ``l_name``: the string the importer's dlopen was given), or None if it is not loaded.
+
+    At exit only that string finds the library again: ecos passes ``resources`` as ``//tmp/...``
+    for a library it loaded as ``/tmp/...`` and has deleted the files by then, so a dlopen of the
+    path read here (RTLD_NOLOAD) failed, no runtime was released, and the process died after its
+    last line ("corrupted double-linked list", once in a suite run). Now, while the file exists,
+    dlopen finds the loaded object by its inode whatever the spelling; dlinfo tells its name."""
+    dl = ctypes.CDLL(None)
+    dl.dlopen.restype, dl.dlopen.argtypes = ctypes.c_void_p, [ctypes.c_char_p, ctypes.c_int]
+    dl.dlinfo.restype, dl.dlinfo.argtypes = ctypes.c_int, [ctypes.c_void_p, ctypes.c_int, ctypes.c_void_p]
+    dl.dlclose.restype, dl.dlclose.argtypes = ctypes.c_int, [ctypes.c_void_p]
+    handle = dl.dlopen(os.fsencode(path), os.RTLD_LAZY | os.RTLD_NOLOAD)
+    if not handle:
+        return None
+    try:
+        link_map = ctypes.c_void_p()
+        if dl.dlinfo(handle, _RTLD_DI_LINKMAP, ctypes.byref(link_map)) != 0 or not link_map.value:
+            return None
+        # struct link_map { ElfW(Addr) l_addr; char *l_name; ... } (<link.h>)
+        name = ctypes.c_char_p.from_address(link_map.value + ctypes.sizeof(ctypes.c_void_p)).value
+        return os.fsdecode(name) if name else None
+    finally:
+        dl.dlclose(handle)  # the reference this dlopen took: the importer's unloading stays its own
+
+
+
+def _release_runtimes() -> list[str]:
+    """Give each runtime still loaded its ``finalizePythonInterpreter`` call; returns their names."""
     with _RUNTIMES_LOCK:
-        paths = sorted(_RUNTIMES)
+        names = sorted(_RUNTIMES)
         _RUNTIMES.clear()
-    for path in paths:
+    released = []
+    for name in names:
         try:  # RTLD_NOLOAD: only a runtime still loaded (the others already ran their destructors)
-            release = ctypes.CDLL(path, mode=os.RTLD_NOLOAD).finalizePythonInterpreter
+            release = ctypes.CDLL(name, mode=os.RTLD_NOLOAD).finalizePythonInterpreter
         except (OSError, AttributeError):
             continue
         try:
             release.restype = None
             release.argtypes = []
             release()
+            released.append(name)
         except Exception:  # pragma: no cover - exiting anyway
             pass
+    return released

@@ -937,9 +937,7 @@ def late_switch_bound(h: float, t_end: float, samples: int = 41) -> tuple[float,
 
 if __name__ == "__main__" and sys.argv[1:] == ["--child"]:
     _child()
-
-
-if __name__ == "__main__":  # python tests/importer_helpers.py: the second venv made (dev.py's set-up)
+elif __name__ == "__main__":  # python tests/importer_helpers.py: the second venv made (dev.py's set-up)
     try:
         print(stock_python())
     except RuntimeError as err:

@@ -523,6 +523,21 @@ def test_process_exit_writes_no_freed_memory(tmp_path, built_fmus, third_fmu, fe
                                         f"free at exit (pythonfmu changed?)\n{done.stderr[-3000:]}")
 
 
+def test_process_exit_after_ecos_writes_no_freed_memory(tmp_path, built_fmus, fence):
+    """The same guard when ecos is the importer: it extracts the FMU to /tmp, passes ``resources`` as
+    ``//tmp/...`` for a library it loaded as ``/tmp/...``, and deletes the folder after the run, so
+    the guard must find the runtime by the loader's own name for it (a child that had run ecos died
+    after its last line with "corrupted double-linked list" in CI). The fence turns pythonfmu's
+    write after free at exit into SIGSEGV (rc -11 before the fix, every time)."""
+    spec = {"tool": "ecos", "fmu": str(built_fmus["AcrobatController"]), "instance": "controller", "step": 0.01,
+            "n_steps": 5, "observe": {"controller": ["u"]}}
+    done = subprocess.run([sys.executable, str(ROOT / "tests" / "stock_host.py"), json.dumps(spec)], cwd=tmp_path,
+                          capture_output=True, text=True, timeout=120, env=dict(os.environ, LD_PRELOAD=str(fence)))
+    rows = json.loads(done.stdout.strip().splitlines()[-1])["rows"]
+    assert [r["controller.u"] for r in rows] == [-5.0] * 5  # the paper's first arc: u = -u_max
+    assert done.returncode == 0, f"write after free at exit (rc {done.returncode}):\n{done.stderr[-3000:]}"
+
+
 def test_script_globals_keep_exact_reference_counts(tmp_path, built_fmus, third_fmu):
     """pythonfmu 0.7.0's class finder releases one reference to the script's globals per
     instantiation that it never took; keep_first_definitions gives it back (and frees the re-run's
