@@ -118,18 +118,34 @@ def _interval(f, n_sub):
 
 
 @dataclass(frozen=True)
-class _FreeProblem:
-    """The direct multiple-shooting problem, its decision variables and its parameters."""
+class _Parameters:
+    """What changes from case to case in a problem built once: CasADi parameters of its ``Opti``."""
 
     opti: ca.Opti
-    X: ca.MX
-    U: ca.MX
-    T: ca.MX
     c: ca.MX  # (M1, A1, M2, A2, P0)
     q0: ca.MX
     qT: ca.MX
     u_max: ca.MX
     psi_max: ca.MX
+
+    @classmethod
+    def of(cls, opti: ca.Opti) -> "_Parameters":
+        return cls(opti, opti.parameter(5), opti.parameter(2), opti.parameter(2), opti.parameter(), opti.parameter())
+
+    def set(self, c, q0, qT, u_max, psi_max) -> None:
+        for parameter, value in ((self.c, c), (self.q0, q0), (self.qT, qT), (self.u_max, u_max),
+                                 (self.psi_max, psi_max)):
+            self.opti.set_value(parameter, value)
+
+
+@dataclass(frozen=True)
+class _FreeProblem:
+    """The direct multiple-shooting problem: its decision variables and its parameters."""
+
+    X: ca.MX
+    U: ca.MX
+    T: ca.MX
+    p: _Parameters
 
 
 @functools.lru_cache(maxsize=None)
@@ -141,8 +157,8 @@ def _free_problem(N: int, n_sub: int) -> _FreeProblem:
     X = opti.variable(2, N + 1)
     U = opti.variable(1, N)
     T = opti.variable()
-    c, q0, qT = opti.parameter(5), opti.parameter(2), opti.parameter(2)
-    u_max, psi_max = opti.parameter(), opti.parameter()
+    p = _Parameters.of(opti)
+    c, q0, qT, u_max, psi_max = p.c, p.q0, p.qT, p.u_max, p.psi_max
     h = T / N / n_sub
     # the N intervals in one call (column k: X[:, k], U[k] -> the state that must equal X[:, k + 1])
     opti.subject_to(X[:, 1:] == _interval(_rhs(), n_sub).map(N)(X[:, :N], U, h, c))
@@ -155,16 +171,14 @@ def _free_problem(N: int, n_sub: int) -> _FreeProblem:
     # expand: IPOPT evaluates the problem as one SX graph (the same operations; MX's virtual machine
     # took twice the time)
     opti.solver("ipopt", {"print_time": False, "expand": True}, {**_IPOPT_QUIET, "max_iter": 3000, "tol": 1e-10})
-    return _FreeProblem(opti, X, U, T, c, q0, qT, u_max, psi_max)
+    return _FreeProblem(X, U, T, p)
 
 
 def _free_solve(c, q0, qT, u_max, T_guess, first_sign, N, n_sub, psi_max):
     """One direct multiple-shooting solve from a guess that first moves the leg by ``first_sign``."""
     problem = _free_problem(N, n_sub)
-    opti = problem.opti
-    for parameter, value in ((problem.c, c), (problem.q0, q0), (problem.qT, qT), (problem.u_max, u_max),
-                             (problem.psi_max, psi_max)):
-        opti.set_value(parameter, value)
+    opti = problem.p.opti
+    problem.p.set(c, q0, qT, u_max, psi_max)
 
     # Guess: psi goes towards the fold on the side ``first_sign`` (0.9 pi) and back to psi_r, theta
     # linearly; T from the crude estimate. Fixed, hence deterministic (every variable's initial value
@@ -235,15 +249,10 @@ def _phase_integrator(tol: float):
 
 @dataclass(frozen=True)
 class _PhaseProblem:
-    """The phase-duration problem of one arc sequence, its durations and its parameters."""
+    """The phase-duration problem of one arc sequence: its durations and its parameters."""
 
-    opti: ca.Opti
     D: ca.MX
-    c: ca.MX  # (M1, A1, M2, A2, P0)
-    q0: ca.MX
-    qT: ca.MX
-    u_max: ca.MX
-    psi_max: ca.MX
+    p: _Parameters
 
 
 @functools.lru_cache(maxsize=None)
@@ -253,9 +262,9 @@ def _phase_problem(structure: str, tol: float) -> _PhaseProblem:
     n = len(structure)
     opti = ca.Opti()
     D = opti.variable(n)
-    c, q0, qT = opti.parameter(5), opti.parameter(2), opti.parameter(2)
-    u_max, psi_max = opti.parameter(), opti.parameter()
-    x = q0
+    p = _Parameters.of(opti)
+    c, qT, u_max, psi_max = p.c, p.qT, p.u_max, p.psi_max
+    x = p.q0
     for i, s in enumerate(structure):
         x = flow(x0=x, p=ca.vertcat(D[i], _PHASE_U[s] * u_max, c))["xf"]
         opti.subject_to(opti.bounded(-psi_max, x[0], psi_max))  # fold bound at each phase end
@@ -268,16 +277,14 @@ def _phase_problem(structure: str, tol: float) -> _PhaseProblem:
         {**_IPOPT_QUIET, "max_iter": 500, "tol": 1e-12, "constr_viol_tol": 1e-11,
          "hessian_approximation": "limited-memory", "bound_relax_factor": 0.0},
     )
-    return _PhaseProblem(opti, D, c, q0, qT, u_max, psi_max)
+    return _PhaseProblem(D, p)
 
 
 def _refine(c, q0, qT, u_max, structure, d_guess, psi_max, tol):
     """Minimise the sum of phase durations for the fixed arc sequence ``structure``."""
     problem = _phase_problem(structure, tol)
-    opti = problem.opti
-    for parameter, value in ((problem.c, c), (problem.q0, q0), (problem.qT, qT), (problem.u_max, u_max),
-                             (problem.psi_max, psi_max)):
-        opti.set_value(parameter, value)
+    opti = problem.p.opti
+    problem.p.set(c, q0, qT, u_max, psi_max)
     opti.set_initial(problem.D, np.asarray(d_guess, dtype=float))
     try:
         sol = opti.solve()
