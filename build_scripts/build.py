@@ -104,7 +104,7 @@ def add_bytecode(fmu: str | os.PathLike) -> None:
     A host whose CPython has this cache tag imports them after checking them against the source's
     hash (the extraction sets every file's mtime, so timestamp pycs would never match); any other
     CPython ignores them and compiles the sources, as without them. Measured: a fresh process's first
-    instantiation of the controller 0.10 -> 0.07 s of CPU (its bundle and pythonfmu's copy are
+    instantiation of the controller 0.10 -> 0.06 s of CPU (its bundle and pythonfmu's copy are
     4000 lines compiled otherwise in every process that loads the FMU). The code objects name
     their files by the archive path (``resources/...``), not by this build's temporary folder.
     """

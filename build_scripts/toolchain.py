@@ -91,11 +91,11 @@ def zig_version() -> str:
     return done.stdout.strip()
 
 
-def zig_cc(args: list[str], env: dict[str, str] | None = None) -> subprocess.Popen:
+def zig_cc(args: list[str]) -> subprocess.Popen:
     """Start ``zig cc`` with ``args`` in :data:`COMPILE_DIR` (so every path in ``args`` must be
     absolute); stdout and stderr are pipes of text."""
     return subprocess.Popen([*_zig(), "cc", *args], cwd=COMPILE_DIR, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, env=env)
+                            stderr=subprocess.PIPE, text=True)
 
 
 def compile_shared(target: Target, sources: list[Path], include_dirs: list[Path], output: Path,

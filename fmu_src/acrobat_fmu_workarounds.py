@@ -228,7 +228,6 @@ def _loaded_name(path: Path) -> str | None:
         dl.dlclose(handle)  # the reference this dlopen took: the importer's unloading stays its own
 
 
-
 def _release_runtimes() -> list[str]:
     """Give each runtime still loaded its ``finalizePythonInterpreter`` call; returns their names."""
     with _RUNTIMES_LOCK:

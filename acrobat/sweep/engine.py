@@ -45,8 +45,10 @@ IN_FLIGHT_PER_WORKER = 3
 CONNECT_TIMEOUT_KEY = "distributed.comm.timeouts.connect"
 #: a finished chunk's result (a table of rows, or two counts) comes back in well under a second;
 #: one that does not within this time was held by a worker that died after finishing it, and the
-#: chunk is run again under a new key (dask's own rescheduling of such a result was seen to hang
-#: the sweep: "Couldn't gather 1 keys, rescheduling", then nothing for minutes)
+#: chunk is run again under a new key. Dask reschedules such a chunk itself, but was seen to hang
+#: the sweep ("Couldn't gather 1 keys, rescheduling", then nothing for minutes) while the inputs were
+#: scattered data, which the dead worker could take with it (now a worker plugin, :mod:`.plugin`):
+#: kept as a bound on the wait, whatever dask does
 GATHER_TIMEOUT_S = 20
 
 
